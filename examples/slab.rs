@@ -5,7 +5,8 @@
 //! ```text
 //! cargo run --release --example slab -- [--cells 46,46,8] [--strategy direct|pcg|pcg32|bfgs|modified]
 //!     [--bfgs-updates 15] [--refactor-ratio 0.5] [--parallel-factor]
-//!     [--ordering nd|amd] [--tolerance 1e-8] [--initial-increment 1]
+//!     [--precision double|single] [--reuse] [--ordering nd|amd] [--tolerance 1e-8]
+//!     [--initial-increment 1] [--max-increment 1]
 //! ```
 //!
 //! Prints one JSON object: the solver statistics, the displacement under the patch centre (mm)
@@ -61,6 +62,12 @@ fn run() -> Result<(), String> {
                 Some(v) => v.parse().map_err(|e| format!("--refactor-ratio: {e}"))?,
                 None => 0.5,
             },
+            precision: match value("--precision").as_deref().unwrap_or("double") {
+                "double" => Precision::Double,
+                "single" => Precision::Single,
+                other => return Err(format!("unknown --precision {other} (double, single)")),
+            },
+            reuse_across_increments: args.iter().any(|a| a == "--reuse"),
         },
         other => {
             return Err(format!(
@@ -85,7 +92,8 @@ fn run() -> Result<(), String> {
         parallel_factorization: args.iter().any(|a| a == "--parallel-factor"),
         ..SolverOptions::default()
     };
-    let problem = slab(cells, parse("--initial-increment", 1.0)?);
+    let mut problem = slab(cells, parse("--initial-increment", 1.0)?);
+    problem.step.max_increment = parse("--max-increment", 1.0)?;
     let solution = solve(&problem, &options).map_err(|e| e.to_string())?;
     let centre = problem
         .mesh

@@ -1,5 +1,6 @@
 //! `facetwin bench solver`: facetwin's FE solver against CalculiX on the same deck, with a
-//! converged reference (CalculiX C3D20R on the same mesh) to say which is more accurate.
+//! converged reference (CalculiX C3D20R, quadratic, on a series of meshes) to say which is more
+//! accurate.
 //!
 //! The slab: 100 x 100 x 20 mm, `nx x ny x nz` C3D8, Yeoh C10 = 2.5e-3, C20 = 1.175e-3 MPa,
 //! D1 = 8 /MPa, clamped at z = 0, 2 N total in -z on the central 20 x 20 mm patch of the top face
@@ -12,6 +13,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
 use clap::{Args, Subcommand, ValueEnum};
+use serde::Serialize;
 
 use crate::fem::inp::ccx::{find_ccx, run_ccx, run_measured, CcxRun};
 use crate::fem::inp::{write_inp, WriteOptions};
@@ -23,8 +25,8 @@ use crate::{Error, Result};
 #[derive(Subcommand, Debug)]
 pub enum BenchCommand {
     /// The FE solver against CalculiX (ccx) on the Yeoh slab: wall time and peak memory of both,
-    /// and both errors against a converged reference (ccx C3D20R). Prints one JSON object and
-    /// writes it to OUT/bench.json.
+    /// and both errors against a converged reference (ccx C3D20R on a series of meshes, the
+    /// finest being the reference). Prints one JSON object and writes it to OUT/bench.json.
     Solver(BenchSolverArgs),
     /// Registration of a known synthetic warp of the real CT, facetwin vs elastix.
     Register(super::register::BenchRegisterArgs),
@@ -32,7 +34,7 @@ pub enum BenchCommand {
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum Reference {
-    /// CalculiX C3D20R (quadratic) on the same mesh.
+    /// CalculiX C3D20R (quadratic) on the meshes of `--reference-cells`.
     C3d20r,
     /// No reference (times and memory only).
     None,
@@ -52,6 +54,12 @@ pub struct BenchSolverArgs {
     /// The converged reference.
     #[arg(long, value_enum, default_value = "c3d20r")]
     pub reference: Reference,
+    /// Meshes of the C3D20R reference series, coarse to fine (repeat the flag; even cell counts
+    /// so that the top centre is a node). The finest is the reference; the change from the one
+    /// before it estimates the reference's own discretisation error.
+    #[arg(long = "reference-cells", value_parser = parse_cells,
+          default_values = ["12,12,2", "24,24,4", "36,36,6"])]
+    pub reference_cells: Vec<[usize; 3]>,
 }
 
 fn parse_cells(text: &str) -> std::result::Result<[usize; 3], String> {
@@ -337,29 +345,100 @@ pub fn run(command: BenchCommand) -> Result<()> {
 /// Displacements by doubled-grid point.
 type Field = HashMap<[usize; 3], [f64; 3]>;
 
-/// What the figures of one solver are.
-fn accuracy(field: &Field, centre: [usize; 3], reference: Option<&Field>) -> serde_json::Value {
+/// The figures compared across meshes (the reference is on other meshes, so nodes do not
+/// coincide): the deflection of the top centre, the largest displacement and the work of the
+/// load `sum F . u` (N mm), a global measure that converges like the energy.
+#[derive(Clone, Copy, Debug, Serialize)]
+struct Measures {
+    centre_uz_mm: f64,
+    max_displacement_mm: f64,
+    load_work_nmm: f64,
+}
+
+fn measures(field: &Field, cells: [usize; 3], quadratic: bool) -> Measures {
     let norm = |u: &[f64; 3]| (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
-    let max_u = field.values().map(norm).fold(0.0, f64::max);
-    let centre_uz = field.get(&centre).map_or(f64::NAN, |u| u[2]);
-    let mut value = serde_json::json!({
-        "max_displacement_mm": max_u,
-        "centre_uz_mm": centre_uz,
-    });
-    if let Some(reference) = reference {
-        let ref_max = reference.values().map(norm).fold(0.0, f64::max);
-        let ref_centre = reference.get(&centre).map_or(f64::NAN, |u| u[2]);
-        let mut worst: f64 = 0.0;
-        for (point, u) in field {
-            if let Some(r) = reference.get(point) {
-                worst = worst.max(norm(&[u[0] - r[0], u[1] - r[1], u[2] - r[2]]));
-            }
-        }
-        value["error_max_displacement"] = ((max_u - ref_max) / ref_max).into();
-        value["error_centre_uz"] = ((centre_uz - ref_centre) / ref_centre).into();
-        value["max_nodal_error_over_reference_max"] = (worst / ref_max).into();
+    let top = 2 * cells[2];
+    let load_work_nmm = patch_loads(cells, quadratic)
+        .iter()
+        .map(|(&(i, j), &f)| field.get(&[i, j, top]).map_or(f64::NAN, |u| -f * u[2]))
+        .sum();
+    Measures {
+        centre_uz_mm: field
+            .get(&[cells[0], cells[1], top])
+            .map_or(f64::NAN, |u| u[2]),
+        max_displacement_mm: field.values().map(norm).fold(0.0, f64::max),
+        load_work_nmm,
     }
-    value
+}
+
+/// Relative errors of `m` against `reference`.
+fn errors(m: &Measures, reference: &Measures) -> serde_json::Value {
+    let rel = |a: f64, b: f64| (a - b) / b;
+    serde_json::json!({
+        "error_centre_uz": rel(m.centre_uz_mm, reference.centre_uz_mm),
+        "error_max_displacement": rel(m.max_displacement_mm, reference.max_displacement_mm),
+        "error_load_work": rel(m.load_work_nmm, reference.load_work_nmm),
+    })
+}
+
+fn with_measures(mut json: serde_json::Value, m: &Measures, reference: Option<&Measures>) -> serde_json::Value {
+    merge(&mut json, serde_json::to_value(m).unwrap_or_default());
+    if let Some(r) = reference {
+        merge(&mut json, errors(m, r));
+    }
+    json
+}
+
+/// One C3D20R run of the reference series.
+struct ReferenceRun {
+    cells: [usize; 3],
+    run: CcxRun,
+    measures: Measures,
+}
+
+fn run_reference_series(args: &BenchSolverArgs, threads: usize) -> Result<Vec<ReferenceRun>> {
+    let mut series = Vec::new();
+    for &cells in &args.reference_cells {
+        if cells[0] % 2 == 1 || cells[1] % 2 == 1 {
+            return Err(Error::Invalid(format!(
+                "--reference-cells {cells:?}: use even cell counts along x and y so that the top centre is a node"
+            )));
+        }
+        eprintln!("bench: reference ccx C3D20R on {cells:?} cells");
+        let (deck20, points20) = slab_c3d20r_deck(cells);
+        let dir = args
+            .out
+            .join(format!("reference-{}x{}x{}", cells[0], cells[1], cells[2]));
+        let run = run_ccx(&deck20, &dir, "slab20", threads)?;
+        let field: Field = run
+            .displacements
+            .iter()
+            .filter_map(|(id, u)| points20.get(id).map(|p| (*p, *u)))
+            .collect();
+        let measures = measures(&field, cells, true);
+        series.push(ReferenceRun {
+            cells,
+            run,
+            measures,
+        });
+    }
+    Ok(series)
+}
+
+fn reference_json(series: &[ReferenceRun]) -> serde_json::Value {
+    let finest = series.last().map(|r| r.measures);
+    let runs: Vec<serde_json::Value> = series
+        .iter()
+        .map(|r| {
+            let mut v = with_measures(run_summary(&r.run), &r.measures, finest.as_ref());
+            v["cells"] = serde_json::json!(r.cells);
+            v
+        })
+        .collect();
+    serde_json::json!({
+        "kind": "ccx C3D20R (quadratic, reduced integration); the finest mesh is the reference",
+        "series": runs,
+    })
 }
 
 fn machine() -> serde_json::Value {
@@ -423,7 +502,6 @@ fn bench_solver(args: &BenchSolverArgs) -> Result<()> {
         .zip(&problem.mesh.positions)
         .map(|(&id, &p)| (id, grid_of(p)))
         .collect();
-    let centre = [cells[0], cells[1], 2 * cells[2]];
 
     eprintln!(
         "bench: ccx on {} ({} threads)",
@@ -446,31 +524,24 @@ fn bench_solver(args: &BenchSolverArgs) -> Result<()> {
         &point_of_id,
     );
 
-    let reference = match args.reference {
-        Reference::None => None,
-        Reference::C3d20r => {
-            eprintln!("bench: reference ccx C3D20R on the same mesh");
-            let (deck20, points20) = slab_c3d20r_deck(cells);
-            let run = run_ccx(&deck20, &args.out.join("reference"), "slab20", threads)?;
-            let field: Field = run
-                .displacements
-                .iter()
-                .filter_map(|(id, u)| points20.get(id).map(|p| (*p, *u)))
-                .collect();
-            Some((run, field))
-        }
+    let series = match args.reference {
+        Reference::None => Vec::new(),
+        Reference::C3d20r => run_reference_series(args, threads)?,
     };
-    let reference_field = reference.as_ref().map(|(_, f)| f);
-    let mut ccx_json = run_summary(&ccx);
-    merge(&mut ccx_json, accuracy(&ccx_field, centre, reference_field));
+    let reference = series.last().map(|r| r.measures);
+    let ccx_json = with_measures(
+        run_summary(&ccx),
+        &measures(&ccx_field, cells, false),
+        reference.as_ref(),
+    );
     let (facetwin_json, facetwin_seconds, facetwin_rss) = match &facetwin {
         Ok((measured, stats, field)) => {
-            let mut json = serde_json::json!({
+            let json = serde_json::json!({
                 "wall_seconds": measured.wall_seconds,
                 "peak_rss_mib": measured.peak_rss_kib as f64 / 1024.0,
                 "stats": stats,
             });
-            merge(&mut json, accuracy(field, centre, reference_field));
+            let json = with_measures(json, &measures(field, cells, false), reference.as_ref());
             (json, measured.wall_seconds, measured.peak_rss_kib as f64)
         }
         Err(error) => (
@@ -489,12 +560,7 @@ fn bench_solver(args: &BenchSolverArgs) -> Result<()> {
         "elements": problem.mesh.element_count(),
         "ccx": ccx_json,
         "facetwin": facetwin_json,
-        "reference": reference.as_ref().map(|(run, field)| {
-            let mut v = run_summary(run);
-            merge(&mut v, accuracy(field, centre, None));
-            v["kind"] = "ccx C3D20R, same mesh".into();
-            v
-        }),
+        "reference": (!series.is_empty()).then(|| reference_json(&series)),
         "time_ratio_ccx_over_facetwin": ccx.measured.wall_seconds / facetwin_seconds,
         "memory_ratio_ccx_over_facetwin": ccx.measured.peak_rss_kib as f64 / facetwin_rss,
     });
@@ -574,6 +640,21 @@ mod tests {
         let loads = patch_loads([20, 20, 1], false);
         let corner = loads[&(16, 16)];
         assert!((corner - 0.005 * 25.0 / 4.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn load_work_of_a_uniform_sink_is_force_times_depth() {
+        for (cells, quadratic) in [([4, 4, 2], false), ([6, 6, 2], true)] {
+            let field: Field = (0..=2 * cells[0])
+                .flat_map(|i| (0..=2 * cells[1]).map(move |j| ([i, j, 2 * cells[2]], [0.0, 0.0, -0.5])))
+                .collect();
+            let m = measures(&field, cells, quadratic);
+            assert!((m.load_work_nmm - 0.5 * TOTAL_FORCE).abs() < 1e-12, "{m:?}");
+            assert_eq!(m.centre_uz_mm, -0.5);
+            let worse = Measures { load_work_nmm: 1.1 * m.load_work_nmm, ..m };
+            let e = errors(&worse, &m);
+            assert!((e["error_load_work"].as_f64().unwrap() - 0.1).abs() < 1e-12);
+        }
     }
 
     #[test]

@@ -81,13 +81,20 @@ pub enum LinearStrategy {
     QuasiNewton {
         bfgs_updates: usize,
         refactor_ratio: f64,
+        /// Precision of the reused factorization. Single precision halves the factor's memory
+        /// traffic; the BFGS updates and the double-precision residual keep the answer exact.
+        precision: Precision,
+        /// Keep the factorization (and its BFGS updates) from one load increment to the next
+        /// while it still converges well, rather than factorizing at the start of each one.
+        reuse_across_increments: bool,
     },
 }
 
 impl Default for LinearStrategy {
     /// BFGS on a reused factorization: on the benchmark slab it needed 3 factorizations where
     /// full Newton needed 6 and was 1.3-2.2x faster than Direct, which in turn beat PCG with a
-    /// reused factorization (BENCHMARKS.md).
+    /// reused factorization; a single-precision factor made it 1.7x faster again with the
+    /// same iterations and the same answer (BENCHMARKS.md).
     fn default() -> Self {
         LinearStrategy::bfgs()
     }
@@ -103,11 +110,14 @@ impl LinearStrategy {
         }
     }
 
-    /// BFGS on a reused factorization with the settings measured in BENCHMARKS.md.
+    /// BFGS on a reused single-precision factorization with the settings measured in
+    /// BENCHMARKS.md (falls back to double precision when f32 cannot solve the tangent).
     pub fn bfgs() -> Self {
         LinearStrategy::QuasiNewton {
             bfgs_updates: 15,
             refactor_ratio: 0.5,
+            precision: Precision::Single,
+            reuse_across_increments: false,
         }
     }
 
@@ -116,6 +126,8 @@ impl LinearStrategy {
         LinearStrategy::QuasiNewton {
             bfgs_updates: 0,
             refactor_ratio: 0.5,
+            precision: Precision::Double,
+            reuse_across_increments: false,
         }
     }
 }

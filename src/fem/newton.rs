@@ -31,6 +31,9 @@ pub struct Newton {
     factor_age: usize,
     /// BFGS corrections on top of the reused factorization (quasi-Newton strategy).
     bfgs: BfgsMemory,
+    /// Set when a fresh single-precision factor solved its own tangent too inaccurately (a
+    /// tangent too ill-conditioned for f32): every later factorization is in double precision.
+    single_precision_failed: bool,
 }
 
 /// The pairs `s = u_{k+1} - u_k`, `y = r_{k+1} - r_k` of the BFGS inverse update, oldest first.
@@ -103,6 +106,7 @@ impl Newton {
             full: vec![[0.0; 3]; model.map.node_count],
             factor_age: usize::MAX,
             bfgs: BfgsMemory::default(),
+            single_precision_failed: false,
         }
     }
 
@@ -206,20 +210,66 @@ impl Newton {
                     attempt += 1;
                 }
             }
-            LinearStrategy::QuasiNewton { .. } => {
-                if self.factor_age == usize::MAX {
+            LinearStrategy::QuasiNewton { precision, .. } => {
+                let fresh = self.factor_age == usize::MAX;
+                if fresh {
                     // The caller has evaluated the tangent at the current state.
-                    self.factorize(model, Precision::Double, stats)?;
+                    self.factorize(model, self.effective(precision), stats)?;
                     self.bfgs.clear();
                 }
                 du.copy_from_slice(&rhs);
                 let start = Instant::now();
                 self.bfgs.apply(&mut self.cholesky, du);
                 stats.seconds.solve += start.elapsed().as_secs_f64();
+                if fresh && self.effective(precision) == Precision::Single {
+                    self.check_single_precision(model, du, &rhs, stats)?;
+                }
                 self.factor_age += 1;
                 Ok(())
             }
         }
+    }
+
+    fn effective(&self, precision: Precision) -> Precision {
+        if self.single_precision_failed {
+            Precision::Double
+        } else {
+            precision
+        }
+    }
+
+    /// A fresh single-precision factor must solve its own tangent to 1e-3 (one product with the
+    /// tangent); otherwise the tangent is too ill-conditioned for f32: refactorize in double
+    /// precision, solve again, and stay in double precision.
+    fn check_single_precision(
+        &mut self,
+        model: &Model,
+        du: &mut [f64],
+        rhs: &[f64],
+        stats: &mut SolveStats,
+    ) -> Result<(), IncrementFailure> {
+        let mut product = vec![0.0; du.len()];
+        model.pattern.multiply(&self.values, du, &mut product);
+        let error: f64 = product
+            .iter()
+            .zip(rhs)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f64>()
+            .sqrt();
+        let relative = error / linear::norm(rhs).max(f64::MIN_POSITIVE);
+        if relative <= 1e-3 {
+            return Ok(());
+        }
+        self.single_precision_failed = true;
+        stats.warnings.push(format!(
+            "the single-precision factorization solved its tangent only to {relative:.1e}; factorizing in double precision from now on"
+        ));
+        self.factorize(model, Precision::Double, stats)?;
+        du.copy_from_slice(rhs);
+        let start = Instant::now();
+        self.cholesky.solve_in_place(du);
+        stats.seconds.solve += start.elapsed().as_secs_f64();
+        Ok(())
     }
 
     fn factorize(
@@ -253,8 +303,37 @@ impl Newton {
         options: &SolverOptions,
         stats: &mut SolveStats,
     ) -> Result<IncrementReport, IncrementFailure> {
+        let outcome = self.iterate(model, u, lambda, options, stats);
+        if outcome.is_err() {
+            // The factor may be of a diverged or inverted state: never carry it on.
+            self.factor_age = usize::MAX;
+        }
+        outcome
+    }
+
+    /// Whether this increment may start on the factorization left by the previous one.
+    fn reuses_factor(&self, options: &SolverOptions) -> bool {
+        matches!(
+            options.linear,
+            LinearStrategy::QuasiNewton {
+                reuse_across_increments: true,
+                ..
+            }
+        ) && self.factor_age != usize::MAX
+            && self.cholesky.is_factored()
+    }
+
+    fn iterate(
+        &mut self,
+        model: &Model,
+        u: &mut Vec<f64>,
+        lambda: f64,
+        options: &SolverOptions,
+        stats: &mut SolveStats,
+    ) -> Result<IncrementReport, IncrementFailure> {
         let start_u = u.clone();
-        self.evaluate(model, u, lambda, true, stats)
+        let reuse = self.reuses_factor(options);
+        self.evaluate(model, u, lambda, !reuse, stats)
             .map_err(IncrementFailure::Inverted)?;
         let external = lambda.abs() * linear::norm(&model.external);
         let r0 = linear::norm(&self.residual);
@@ -265,6 +344,7 @@ impl Newton {
             LinearStrategy::QuasiNewton {
                 bfgs_updates,
                 refactor_ratio,
+                ..
             } => Some((bfgs_updates, refactor_ratio)),
             _ => None,
         };
@@ -274,10 +354,10 @@ impl Newton {
         } else {
             options.max_iterations
         };
-        if quasi.is_some() {
+        if quasi.is_some() && !reuse {
             self.factor_age = usize::MAX;
         }
-        let mut tangent_current = true;
+        let mut tangent_current = !reuse;
         // Consecutive iterations solved with a tangent factorized at their own state.
         let mut fresh_run = 0;
         for iteration in 0..max_iterations {
