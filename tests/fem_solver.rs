@@ -724,11 +724,51 @@ fn quasi_newton_on_a_reused_factorization_matches_the_direct_solve() {
             }
         }
         let stats = &solution.stats;
+        // bulk / shear = 100: the default single-precision factor is good enough here.
+        assert!(
+            !stats
+                .warnings
+                .iter()
+                .any(|w| w.contains("double precision")),
+            "{:?}",
+            stats.warnings
+        );
         assert!(
             stats.factorizations < stats.newton_iterations,
             "{strategy:?}: {} factorizations for {} iterations",
             stats.factorizations,
             stats.newton_iterations
         );
+    }
+}
+
+#[test]
+fn single_precision_factor_falls_back_to_double_on_an_ill_conditioned_tangent() {
+    // bulk / shear = 1e5: seven digits of f32 cannot solve this tangent to 1e-2.
+    let bulk = 1e5;
+    let problem = cantilever(2, bulk, true, 2e-3);
+    let reference = solve_with(&problem, 1.0, bulk, &direct());
+    let options = SolverOptions {
+        linear: LinearStrategy::bfgs(),
+        ..SolverOptions::default()
+    };
+    let solution = Solver::with_materials(&problem, material(1.0, bulk), &options)
+        .unwrap()
+        .solve()
+        .unwrap();
+    assert!(
+        solution
+            .stats
+            .warnings
+            .iter()
+            .any(|w| w.contains("double precision")),
+        "no fallback: {:?}",
+        solution.stats.warnings
+    );
+    let scale = tip_deflection(&problem, &reference);
+    for (a, b) in solution.displacement.iter().zip(&reference) {
+        for i in 0..3 {
+            assert!((a[i] - b[i]).abs() < 1e-6 * scale);
+        }
     }
 }

@@ -230,6 +230,8 @@ pub struct SolveStats {
     pub factor_nnz: usize,
     pub load_steps: usize,
     pub cutbacks: usize,
+    /// Why each failed increment was undone (load fraction tried, reason), in order.
+    pub cutback_reasons: Vec<String>,
     pub newton_iterations: usize,
     pub factorizations: usize,
     pub indefinite_factorizations: usize,
@@ -468,6 +470,9 @@ impl<'p> Solver<'p> {
                 }
                 Err(failure) => {
                     u = before;
+                    stats
+                        .cutback_reasons
+                        .push(format!("{next:.4}: {}", self.describe_failure(&failure)));
                     if let IncrementFailure::ZeroPivot(unknown) = failure {
                         return Err(self.singular_error(unknown));
                     }
@@ -497,6 +502,21 @@ impl<'p> Solver<'p> {
             displacement,
             stats,
         })
+    }
+
+    fn describe_failure(&self, failure: &IncrementFailure) -> String {
+        match failure {
+            IncrementFailure::Inverted(inv) => format!(
+                "element {} inverted (det F = {:.3e})",
+                assembly::element_id(self.problem, inv.element),
+                inv.jacobian
+            ),
+            IncrementFailure::Diverged(why) => why.clone(),
+            IncrementFailure::ZeroPivot(unknown) => format!(
+                "zero pivot at {}",
+                self.model.map.describe_free(self.problem, *unknown)
+            ),
+        }
     }
 
     fn singular_error(&self, unknown: usize) -> SolveError {

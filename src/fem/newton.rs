@@ -238,9 +238,10 @@ impl Newton {
         }
     }
 
-    /// A fresh single-precision factor must solve its own tangent to 1e-3 (one product with the
-    /// tangent); otherwise the tangent is too ill-conditioned for f32: refactorize in double
-    /// precision, solve again, and stay in double precision.
+    /// A fresh single-precision factor must solve its own tangent to 1e-2 (one product with the
+    /// tangent): BFGS only needs a good approximate inverse, the residual stays in double
+    /// precision. Worse than that, the tangent is too ill-conditioned for f32: refactorize in
+    /// double precision, solve again, and stay in double precision.
     fn check_single_precision(
         &mut self,
         model: &Model,
@@ -257,7 +258,7 @@ impl Newton {
             .sum::<f64>()
             .sqrt();
         let relative = error / linear::norm(rhs).max(f64::MIN_POSITIVE);
-        if relative <= 1e-3 {
+        if relative <= 1e-2 {
             return Ok(());
         }
         self.single_precision_failed = true;
