@@ -277,3 +277,36 @@ fn gravity_with_left_paralysis_sags_the_left_commissure_more() {
     let asym = state.report.commissures.unwrap();
     assert!(asym.height_difference_mm < asym.rest_height_difference_mm);
 }
+
+#[test]
+fn a_thread_scenario_exported_as_a_deck_solves_to_the_same_displacements() {
+    use facetwin::fem::inp::{parse_inp, write_inp, WriteOptions};
+    let case = case(THREAD);
+    let built = build::build(&case.scenario, &case.model).unwrap();
+    let (deck, report) = write_inp(&built.problem, &WriteOptions::default()).unwrap();
+    assert!(deck.contains("*EQUATION") && deck.contains("TYPE=T3D2"));
+    // The only loss: cables become plain trusses (all taut under this pull).
+    assert!(report.warnings.iter().any(|w| w.contains("tension-only")));
+    assert!(report.warnings.iter().any(|w| w.contains("fibre")));
+    let reread = parse_inp(&deck, "exported.inp").unwrap();
+    assert_eq!(reread.constraints.len(), built.problem.constraints.len());
+    assert_eq!(reread.trusses.len(), built.problem.trusses.len());
+    // The deck has no fibres: compare with the scenario's problem without them (the muscle as
+    // its neo-Hookean matrix), which is what the warnings say was written.
+    let mut expected = built.problem.clone();
+    expected.fibres.clear();
+    for m in &mut expected.materials {
+        if let MaterialModel::Muscle { c10, d1, .. } = m.model {
+            m.model = MaterialModel::NeoHookean { c10, d1 };
+        }
+    }
+    let direct = facetwin::fem::solve(&expected, &SolverOptions::default()).unwrap();
+    let from_deck = facetwin::fem::solve(&reread, &SolverOptions::default()).unwrap();
+    let scale = direct.stats.max_displacement_mm;
+    assert!(scale > 1e-3, "the pull moves the tissue: {scale} mm");
+    for (a, b) in direct.displacement.iter().zip(&from_deck.displacement) {
+        for i in 0..3 {
+            assert!((a[i] - b[i]).abs() <= 1e-6 * scale, "{a:?} vs {b:?}");
+        }
+    }
+}

@@ -1,4 +1,5 @@
-//! `facetwin export inp MODEL.inp --out FILE.inp`: a model as a deck that CalculiX 2.20 runs.
+//! `facetwin export inp MODEL --out FILE.inp`: a deck, or a scenario over its face model, as a
+//! deck that CalculiX 2.20 runs.
 
 use std::path::PathBuf;
 
@@ -17,8 +18,12 @@ pub enum ExportCommand {
 
 #[derive(Args, Debug)]
 pub struct ExportInpArgs {
-    /// The model: an .inp deck (later issues add generated models and scenarios).
+    /// The model: an .inp deck, or a scenario (.json) whose problem (face model, threads as T3D2
+    /// trusses tied by *EQUATION, gravity, bone moves) is built first.
     pub model: PathBuf,
+    /// Scenario inputs by dotted name, NAME=VALUE (repeatable), e.g. --set thread1.force=5 (N).
+    #[arg(long = "set", value_name = "NAME=VALUE")]
+    pub set: Vec<String>,
     /// The deck to write (written atomically).
     #[arg(long)]
     pub out: PathBuf,
@@ -37,8 +42,31 @@ pub fn run(command: ExportCommand) -> crate::Result<()> {
     }
 }
 
+/// The problem of `args.model`: read from the deck, or built from the scenario.
+fn load_problem(args: &ExportInpArgs) -> crate::Result<crate::fem::Problem> {
+    let is_scenario = args
+        .model
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("json"));
+    if !is_scenario {
+        if !args.set.is_empty() {
+            return Err(crate::Error::Invalid(
+                "--set applies to scenarios (.json), not to .inp decks".into(),
+            ));
+        }
+        return read_inp(&args.model);
+    }
+    let mut case = crate::scenario::Case::open(&args.model)?;
+    case.set_all(&super::scenario::parse_sets(&args.set)?)?;
+    let built = crate::scenario::build::build(&case.scenario, &case.model)?;
+    for warning in &built.warnings {
+        eprintln!("warning: {warning}");
+    }
+    Ok(built.problem)
+}
+
 fn export_inp(args: &ExportInpArgs) -> crate::Result<()> {
-    let problem = read_inp(&args.model)?;
+    let problem = load_problem(args)?;
     let options = WriteOptions {
         hex_type: args.hex_type.clone(),
         heading: format!(
