@@ -449,6 +449,21 @@ fn sample_ljson_has_68_ibug_points() {
     assert_eq!(l.landmarks.names[67], "ibug_68");
     assert_eq!(l.groups.len(), 7);
     assert_eq!(l.groups.iter().map(|g| g.1.len()).sum::<usize>(), 68);
+    // The file stores its points by group (chin, leye, reye, leyebrow, nose, reyebrow, mouth);
+    // they must come out in iBUG order: the nose tip is the most anterior point (+z faces out of
+    // this scan), the brows lie above the eyes, the subject's right eye (ibug_37) at -x.
+    let at = |n: usize| l.landmarks.get(&format!("ibug_{n:02}")).unwrap();
+    let most_anterior = (1..=68)
+        .max_by(|&a, &b| at(a)[2].total_cmp(&at(b)[2]))
+        .unwrap();
+    assert_eq!(most_anterior, 31);
+    for (brow, eye) in [(20, 38), (25, 45)] {
+        assert!(at(brow)[1] > at(eye)[1] + 5.0, "brow {brow} over eye {eye}");
+    }
+    assert!(at(37)[0] < at(40)[0] && at(40)[0] < at(43)[0] && at(43)[0] < at(46)[0]);
+    assert!(at(49)[0] < at(55)[0]);
+    let mouth = l.groups.iter().find(|g| g.0 == "mouth").unwrap();
+    assert_eq!(mouth.1, (48..68).collect::<Vec<_>>());
     // The landmarks lie on the scan: within a few mm of a vertex.
     if let Some(obj) = sample(samples::JAMES_OBJ) {
         let s = imaging::read_surface(&obj).unwrap();

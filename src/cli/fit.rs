@@ -9,7 +9,7 @@ use crate::imaging::components::largest_component;
 use crate::imaging::{extract_isosurface, read_landmarks, read_nifti_volume, read_surface};
 use crate::mesh::{FaceModel, Landmarks, TriSurface, Vec3};
 use crate::register::closest::bounds;
-use crate::register::fit::{fit, FitModel, FitParams, Patient};
+use crate::register::fit::{fit_with_progress, FitModel, FitParams, Patient};
 use crate::register::qa::{write_atomic, write_vtu};
 
 /// Fit the generic model to a patient: landmark TPS (or principal axes + ICP), elastic skin
@@ -87,6 +87,17 @@ fn ct_surfaces(path: &std::path::Path) -> crate::Result<(TriSurface, TriSurface)
     Ok((skin, bone))
 }
 
+/// A spinner on stderr naming the fit's current stage (hidden when stderr is not a terminal).
+fn stage_spinner() -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new_spinner();
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{elapsed_precise} {spinner} {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()),
+    );
+    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    bar
+}
+
 pub fn run(args: &FitArgs) -> crate::Result<()> {
     let clock = Instant::now();
     let model = FaceModel::load(&args.model)?;
@@ -114,7 +125,11 @@ pub fn run(args: &FitArgs) -> crate::Result<()> {
         min_scaled_jacobian: args.min_scaled_jacobian,
         ..FitParams::default()
     };
-    let result = fit(&fit_model, &patient, &params)?;
+    let bar = stage_spinner();
+    let result = fit_with_progress(&fit_model, &patient, &params, &|stage| {
+        bar.set_message(stage.to_string())
+    })?;
+    bar.finish_and_clear();
     let mut fitted = model.clone();
     fitted.mesh = result.mesh;
     for landmark in fitted.landmarks.values_mut() {

@@ -130,6 +130,80 @@ pub fn slicer_markups_json(landmarks: &Landmarks) -> String {
     serde_json::to_string_pretty(&root).unwrap_or_default()
 }
 
+/// The labelled groups of an ljson group: (label, 0-based point indices below `count`).
+fn ljson_groups(group: &Value, count: usize) -> Vec<(String, Vec<usize>)> {
+    let mut groups = Vec::new();
+    for label in group
+        .get("labels")
+        .and_then(Value::as_array)
+        .into_iter()
+        .flatten()
+    {
+        let name = label
+            .get("label")
+            .and_then(Value::as_str)
+            .unwrap_or("")
+            .to_owned();
+        let mask: Vec<usize> = label
+            .get("mask")
+            .and_then(Value::as_array)
+            .into_iter()
+            .flatten()
+            .filter_map(|v| v.as_u64().map(|x| x as usize))
+            .filter(|&i| i < count)
+            .collect();
+        groups.push((name, mask));
+    }
+    groups
+}
+
+/// The file indices in iBUG-68 order, when the labels say the points are stored by group in
+/// another order. menpo's older files (the sample `james.ljson`) store chin, leye, reye,
+/// leyebrow, nose, reyebrow, mouth one after the other; iBUG numbers jaw, the image-left (subject's
+/// right) brow, the other brow, nose, image-left eye, other eye, mouth. Naming the points by file
+/// position would pair eyes with brows and fold the thin-plate spline. `None` when the labels are
+/// not the 7 iBUG groups (the file order is then taken as iBUG order).
+fn ibug_order(groups: &[(String, Vec<usize>)], count: usize) -> Option<Vec<usize>> {
+    if count != 68 {
+        return None;
+    }
+    let canonical = |label: &str| {
+        let l = label.to_lowercase().replace(['_', ' '], "");
+        let l = l.replace("left", "l").replace("right", "r");
+        match l.as_str() {
+            "chin" | "jaw" => Some(0),
+            "leyebrow" => Some(1),
+            "reyebrow" => Some(2),
+            "nose" => Some(3),
+            "leye" => Some(4),
+            "reye" => Some(5),
+            "mouth" => Some(6),
+            _ => None,
+        }
+    };
+    const SIZES: [usize; 7] = [17, 5, 5, 9, 6, 6, 20];
+    let mut by_part: [Option<&Vec<usize>>; 7] = [None; 7];
+    for (label, mask) in groups {
+        let part = canonical(label)?;
+        if mask.len() != SIZES[part] || by_part[part].is_some() {
+            return None;
+        }
+        by_part[part] = Some(mask);
+    }
+    let order: Vec<usize> = by_part
+        .iter()
+        .flatten()
+        .flat_map(|m| m.iter().copied())
+        .collect();
+    let mut seen = vec![false; count];
+    for &i in &order {
+        if std::mem::replace(&mut seen[i], true) {
+            return None;
+        }
+    }
+    (order.len() == count).then_some(order)
+}
+
 /// menpo landmarks with the file's labelled groups.
 #[derive(Clone, Debug, Default)]
 pub struct LjsonLandmarks {
@@ -181,6 +255,19 @@ pub fn parse_ljson(text: &str, file: &str) -> Result<LjsonLandmarks> {
             })?;
         positions.push(xyz);
     }
+    let mut groups = ljson_groups(group, positions.len());
+    if let Some(order) = ibug_order(&groups, positions.len()) {
+        positions = order.iter().map(|&i| positions[i]).collect();
+        let mut new_index = vec![0; order.len()];
+        for (new, &old) in order.iter().enumerate() {
+            new_index[old] = new;
+        }
+        for (_, mask) in &mut groups {
+            for i in mask.iter_mut() {
+                *i = new_index[*i];
+            }
+        }
+    }
     let prefix = if positions.len() == 68 {
         "ibug".to_string()
     } else {
@@ -190,28 +277,6 @@ pub fn parse_ljson(text: &str, file: &str) -> Result<LjsonLandmarks> {
     let names = (1..=positions.len())
         .map(|n| format!("{prefix}_{n:0width$}"))
         .collect();
-    let mut groups = Vec::new();
-    for label in group
-        .get("labels")
-        .and_then(Value::as_array)
-        .into_iter()
-        .flatten()
-    {
-        let name = label
-            .get("label")
-            .and_then(Value::as_str)
-            .unwrap_or("")
-            .to_owned();
-        let mask: Vec<usize> = label
-            .get("mask")
-            .and_then(Value::as_array)
-            .into_iter()
-            .flatten()
-            .filter_map(|v| v.as_u64().map(|x| x as usize))
-            .filter(|&i| i < positions.len())
-            .collect();
-        groups.push((name, mask));
-    }
     Ok(LjsonLandmarks {
         landmarks: Landmarks { names, positions },
         groups,

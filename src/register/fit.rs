@@ -12,7 +12,7 @@ use super::align::{fit_similarity, icp, principal_axes_start};
 use super::closest::SurfaceIndex;
 use super::qa::{distances, summarize, within_percent, QaReport};
 use super::repair::{jacobian_stats, repair, RepairParams};
-use super::surface::{boundary_surface, elastic_fit, harmonic_extension, ElasticParams};
+use super::surface::{boundary_surface, column_extension, elastic_fit, ElasticParams};
 use super::tps::ThinPlateSpline;
 use super::vec::sub;
 
@@ -80,7 +80,42 @@ fn flags(n: usize, nodes: &[u32]) -> crate::Result<Vec<bool>> {
 
 /// Runs the fit; see the module documentation.
 pub fn fit(model: &FitModel, patient: &Patient, params: &FitParams) -> crate::Result<Fit> {
+    fit_with_progress(model, patient, params, &|_| {})
+}
+
+/// Wall time of each stage of the fit (s), in the report so that slow stages show.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct StageSeconds {
+    pub global_start: f64,
+    pub elastic_skin: f64,
+    pub elastic_bone: f64,
+    pub extension: f64,
+    pub repair: f64,
+    pub distances: f64,
+}
+
+/// Times the stages: `lap` returns the seconds since the previous lap.
+struct Laps(Instant);
+
+impl Laps {
+    fn lap(&mut self) -> f64 {
+        let now = Instant::now();
+        let seconds = (now - self.0).as_secs_f64();
+        self.0 = now;
+        seconds
+    }
+}
+
+/// [`fit`], telling `progress` the name of each stage as it begins.
+pub fn fit_with_progress(
+    model: &FitModel,
+    patient: &Patient,
+    params: &FitParams,
+    progress: &dyn Fn(&str),
+) -> crate::Result<Fit> {
     let clock = Instant::now();
+    let mut laps = Laps(clock);
+    let mut stages = StageSeconds::default();
     let n = model.mesh.node_count();
     if model.skin_nodes.is_empty() {
         return Err(crate::Error::Invalid(
@@ -93,6 +128,7 @@ pub fn fit(model: &FitModel, patient: &Patient, params: &FitParams) -> crate::Re
     let mut mesh = model.mesh.clone();
     let mut warnings = Vec::new();
 
+    progress("global start (landmarks or principal axes)");
     let start = global_start(
         model,
         patient,
@@ -103,6 +139,9 @@ pub fn fit(model: &FitModel, patient: &Patient, params: &FitParams) -> crate::Re
     )?;
 
     let after_start = mesh.positions.clone();
+    let jacobian_after_start = jacobian_stats(&mesh, params.min_scaled_jacobian);
+    stages.global_start = laps.lap();
+    progress("elastic registration of the skin");
     let skin_triangles = boundary_surface(&mesh, &skin_flag);
     let outcome = elastic_fit(
         &mut mesh.positions,
@@ -119,7 +158,9 @@ pub fn fit(model: &FitModel, patient: &Patient, params: &FitParams) -> crate::Re
     }
     let mut known = skin_flag.clone();
     let mut bone_stats = None;
+    stages.elastic_skin = laps.lap();
     if let Some(bone) = patient.bone {
+        progress("elastic registration of the bone-attached nodes");
         let bone_index = SurfaceIndex::new(bone)?;
         let bone_triangles = boundary_surface(&mesh, &bone_flag);
         let covered: Vec<u32> = model
@@ -144,6 +185,8 @@ pub fn fit(model: &FitModel, patient: &Patient, params: &FitParams) -> crate::Re
             .collect();
         bone_stats = Some(summarize(&distances(&points, &bone_index)));
     }
+    stages.elastic_bone = laps.lap();
+    progress("extension to the inner nodes (along the columns)");
     let mut displacement: Vec<Vec3> = mesh
         .positions
         .iter()
@@ -151,7 +194,13 @@ pub fn fit(model: &FitModel, patient: &Patient, params: &FitParams) -> crate::Re
         .zip(&known)
         .map(|((p, q), k)| if *k { sub(*p, *q) } else { [0.0; 3] })
         .collect();
-    harmonic_extension(&mesh, &known, &mut displacement);
+    column_extension(
+        &mesh,
+        &after_start,
+        model.skin_nodes,
+        &known,
+        &mut displacement,
+    );
     for (p, (q, d)) in mesh
         .positions
         .iter_mut()
@@ -160,6 +209,8 @@ pub fn fit(model: &FitModel, patient: &Patient, params: &FitParams) -> crate::Re
         *p = [q[0] + d[0], q[1] + d[1], q[2] + d[2]];
     }
 
+    stages.extension = laps.lap();
+    progress("repair of bad elements");
     let threshold = params.min_scaled_jacobian;
     let before = jacobian_stats(&mesh, threshold);
     let repair_report = repair(
@@ -169,6 +220,7 @@ pub fn fit(model: &FitModel, patient: &Patient, params: &FitParams) -> crate::Re
             fixed: known.clone(),
             sweeps: 20,
             max_rings: 2,
+            release_fixed: true,
         },
     )?;
     let after = jacobian_stats(&mesh, threshold);
@@ -180,6 +232,8 @@ pub fn fit(model: &FitModel, patient: &Patient, params: &FitParams) -> crate::Re
         ));
     }
 
+    stages.repair = laps.lap();
+    progress("skin distances");
     let measured: Vec<u32> = model
         .skin_nodes
         .iter()
@@ -201,12 +255,15 @@ pub fn fit(model: &FitModel, patient: &Patient, params: &FitParams) -> crate::Re
     for (&v, &dv) in measured.iter().zip(&d) {
         node_distance[v as usize] = dv;
     }
+    stages.distances = laps.lap();
     let report = QaReport {
         start,
+        stage_seconds: stages,
         skin_distance_mm: summarize(&d),
         within_2mm_percent: within_percent(&d, 2.0),
         bone_distance_mm: bone_stats,
         min_scaled_jacobian: after.min_scaled_jacobian,
+        jacobian_after_start,
         jacobian_before_repair: before,
         jacobian_after_repair: after,
         repaired_elements: repair_report.repaired_elements,

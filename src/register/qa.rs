@@ -55,6 +55,9 @@ pub struct QaReport {
     pub within_2mm_percent: f64,
     /// Bone-attached nodes to the bone surface, when a CT gave one.
     pub bone_distance_mm: Option<DistanceStats>,
+    /// After the global start (TPS or ICP), before the elastic registration.
+    pub jacobian_after_start: JacobianStats,
+    /// After the elastic registration and the harmonic extension.
     pub jacobian_before_repair: JacobianStats,
     pub jacobian_after_repair: JacobianStats,
     pub repair: RepairReport,
@@ -64,6 +67,8 @@ pub struct QaReport {
     pub skin_nodes_measured: usize,
     pub skin_nodes_excluded: usize,
     pub warnings: Vec<String>,
+    /// Wall time of each stage of the fit.
+    pub stage_seconds: super::fit::StageSeconds,
     pub seconds: f64,
 }
 

@@ -1,18 +1,26 @@
 //! Repair of a warped mesh: every element whose Jacobian determinant is non-positive, or whose
 //! scaled Jacobian is below a threshold, at a corner or a Gauss point, is made valid by moving
-//! free nodes. Each free node of the bad elements' neighbourhood in turn minimises a local
-//! untangling energy (in the spirit of Knupp's untangling functional, on scaled Jacobians so it is
-//! free of scale): `sum over its elements' sample points of max(0, target - J_s)^2`, plus a pull
-//! `w |x - x0|^2` to where the warp put it. Neighbourhoods grow by one element ring when a pass
+//! free nodes. Each free node of the bad elements' neighbourhood minimises a local untangling
+//! energy (in the spirit of Knupp's untangling functional, on scaled Jacobians so it is free of
+//! scale): `sum over its elements' sample points of max(0, target - J_s)^2`, plus a pull
+//! `w |x - x0|^2` to where the warp put it, by gradient steps with the analytic gradient.
+//!
+//! Only the bad elements and a few element rings around them are touched, so the cost follows the
+//! number of bad elements, not the mesh size. Nodes of the neighbourhood are coloured so that no
+//! two nodes of one colour share an element; the nodes of one colour are then independent and
+//! relax in parallel (Gauss-Seidel over colours). Neighbourhoods grow by one ring when a round
 //! cannot fix them. Units: mm.
 
 use std::collections::BTreeSet;
+use std::sync::OnceLock;
+
+use rayon::prelude::*;
 
 use crate::fem::element::quadrature::{hex8_shape, wedge6_shape};
 use crate::mesh::quality::{HEX_CORNERS, WEDGE_CORNERS};
 use crate::mesh::{Element, ElementKind, Vec3, VolumeMesh};
 
-use super::vec::{dist, norm, sub};
+use super::vec::{cross, dist, dot, norm};
 
 /// Repair settings.
 #[derive(Clone, Debug)]
@@ -21,10 +29,13 @@ pub struct RepairParams {
     pub min_scaled_jacobian: f64,
     /// Nodes that must not move (e.g. skin and bone-attached nodes).
     pub fixed: Vec<bool>,
-    /// Sweeps over a neighbourhood before growing it.
+    /// Sweeps over a neighbourhood per round.
     pub sweeps: usize,
-    /// Times a neighbourhood may grow by one ring.
+    /// Largest number of element rings around the bad elements that may move.
     pub max_rings: usize,
+    /// When elements stay bad with the fixed nodes held, free the fixed nodes of those elements
+    /// and try again (their move then shows in the QA distances).
+    pub release_fixed: bool,
 }
 
 /// What the repair did.
@@ -35,6 +46,10 @@ pub struct RepairReport {
     pub bad_elements_after: usize,
     pub moved_nodes: usize,
     pub largest_move_mm: f64,
+    /// Rounds of neighbourhood relaxation used.
+    pub rounds: usize,
+    /// Fixed nodes (skin, bone) freed as a last resort.
+    pub released_fixed_nodes: usize,
     /// Ids (external numbers) of elements still below the threshold.
     pub unrepaired_element_ids: Vec<u64>,
 }
@@ -64,11 +79,6 @@ fn sample_points(kind: ElementKind) -> Vec<Vec3> {
     }
 }
 
-/// Shape function derivatives with respect to the natural coordinates at `p`.
-fn shape_derivatives(kind: ElementKind, p: Vec3) -> Vec<Vec3> {
-    shape_functions(kind, p).1
-}
-
 /// Shape function values and natural derivatives at `p`: the FE stage's, so that repair judges
 /// elements exactly as the solver integrates them.
 pub(crate) fn shape_functions(kind: ElementKind, p: Vec3) -> (Vec<f64>, Vec<Vec3>) {
@@ -78,21 +88,44 @@ pub(crate) fn shape_functions(kind: ElementKind, p: Vec3) -> (Vec<f64>, Vec<Vec3
     }
 }
 
-/// The Jacobian determinant and the scaled Jacobian (determinant over the product of the column
-/// norms, in [-1, 1]) at one natural point.
-fn jacobian_at(kind: ElementKind, x: &[Vec3], p: Vec3) -> (f64, f64) {
-    let dn = shape_derivatives(kind, p);
+/// Largest node count of an element kind.
+const MAX_NODES: usize = 8;
+
+/// Shape function derivatives at every sample point of a kind, `[sample][node]`, computed once:
+/// the quality checks run millions of times during a repair.
+fn derivative_table(kind: ElementKind) -> &'static [Vec<Vec3>] {
+    static HEX: OnceLock<Vec<Vec<Vec3>>> = OnceLock::new();
+    static WEDGE: OnceLock<Vec<Vec<Vec3>>> = OnceLock::new();
+    let cell = match kind {
+        ElementKind::Hex8 => &HEX,
+        ElementKind::Wedge6 => &WEDGE,
+    };
+    cell.get_or_init(|| {
+        sample_points(kind)
+            .into_iter()
+            .map(|p| shape_functions(kind, p).1)
+            .collect()
+    })
+}
+
+/// The Jacobian's columns `d x / d xi_c` at one sample point.
+fn jacobian_columns(x: &[Vec3], dn: &[Vec3]) -> [Vec3; 3] {
     let mut cols = [[0.0; 3]; 3];
-    for (xa, d) in x.iter().zip(&dn) {
+    for (xa, d) in x.iter().zip(dn) {
         for (c, col) in cols.iter_mut().enumerate() {
             for r in 0..3 {
                 col[r] += xa[r] * d[c];
             }
         }
     }
-    let [a, b, c] = cols;
-    let det = a[0] * (b[1] * c[2] - b[2] * c[1]) - b[0] * (a[1] * c[2] - a[2] * c[1])
-        + c[0] * (a[1] * b[2] - a[2] * b[1]);
+    cols
+}
+
+/// The Jacobian determinant and the scaled Jacobian (determinant over the product of the column
+/// norms, in [-1, 1]; -1 for a degenerate column) at one sample point.
+fn jacobian_at(x: &[Vec3], dn: &[Vec3]) -> (f64, f64) {
+    let [a, b, c] = jacobian_columns(x, dn);
+    let det = dot(a, cross(b, c));
     let scale = norm(a) * norm(b) * norm(c);
     let scaled = if scale > 0.0 { det / scale } else { -1.0 };
     (det, scaled)
@@ -101,18 +134,22 @@ fn jacobian_at(kind: ElementKind, x: &[Vec3], p: Vec3) -> (f64, f64) {
 /// Smallest Jacobian determinant (mm^3 per unit natural volume) and smallest scaled Jacobian of
 /// an element over its corners and Gauss points.
 pub fn element_quality(mesh: &VolumeMesh, element: &Element) -> (f64, f64) {
-    let x: Vec<Vec3> = element
-        .node_slice()
-        .iter()
-        .map(|&n| mesh.positions[n as usize])
-        .collect();
-    quality_of(element.kind, &x)
+    let x = element_positions(mesh, element);
+    quality_of(element.kind, &x[..element.kind.node_count()])
+}
+
+fn element_positions(mesh: &VolumeMesh, element: &Element) -> [Vec3; MAX_NODES] {
+    let mut x = [[0.0; 3]; MAX_NODES];
+    for (slot, &n) in x.iter_mut().zip(element.node_slice()) {
+        *slot = mesh.positions[n as usize];
+    }
+    x
 }
 
 fn quality_of(kind: ElementKind, x: &[Vec3]) -> (f64, f64) {
-    sample_points(kind)
-        .into_iter()
-        .map(|p| jacobian_at(kind, x, p))
+    derivative_table(kind)
+        .iter()
+        .map(|dn| jacobian_at(x, dn))
         .fold((f64::INFINITY, f64::INFINITY), |(d, s), (dp, sp)| {
             (d.min(dp), s.min(sp))
         })
@@ -132,7 +169,6 @@ pub struct JacobianStats {
 
 /// Jacobian statistics of every element.
 pub fn jacobian_stats(mesh: &VolumeMesh, threshold: f64) -> JacobianStats {
-    use rayon::prelude::*;
     let q: Vec<(f64, f64)> = mesh
         .elements
         .par_iter()
@@ -157,6 +193,14 @@ fn is_bad(mesh: &VolumeMesh, e: &Element, threshold: f64) -> bool {
     d <= 0.0 || s < threshold
 }
 
+/// Indices of the elements below the threshold (or inverted), in parallel.
+fn bad_elements(mesh: &VolumeMesh, threshold: f64) -> Vec<usize> {
+    (0..mesh.element_count())
+        .into_par_iter()
+        .filter(|&e| is_bad(mesh, &mesh.elements[e], threshold))
+        .collect()
+}
+
 /// Repairs the mesh in place; see the module documentation.
 pub fn repair(mesh: &mut VolumeMesh, params: &RepairParams) -> crate::Result<RepairReport> {
     if params.fixed.len() != mesh.node_count() {
@@ -169,34 +213,37 @@ pub fn repair(mesh: &mut VolumeMesh, params: &RepairParams) -> crate::Result<Rep
     let threshold = params.min_scaled_jacobian;
     let start = mesh.positions.clone();
     let incident = node_elements(mesh);
-    let bad: Vec<usize> = (0..mesh.element_count())
-        .filter(|&e| is_bad(mesh, &mesh.elements[e], threshold))
-        .collect();
+    let bad = bad_elements(mesh, threshold);
     let mut report = RepairReport {
         bad_elements_before: bad.len(),
         ..RepairReport::default()
     };
     // Target a little above the threshold so repaired elements do not sit on the edge.
     let target = (threshold + 0.15).min(0.9);
-    // Moving a node can push a neighbour below the threshold: repeat over what is still bad.
-    let mut previous = usize::MAX;
-    for _round in 0..6 {
-        let current: Vec<usize> = (0..mesh.element_count())
-            .filter(|&e| is_bad(mesh, &mesh.elements[e], threshold))
-            .collect();
-        // Stop when nothing is left or a round fixed nothing more (e.g. all nodes fixed).
-        if current.is_empty() || current.len() >= previous {
-            break;
+    let relax = Relaxation {
+        incident: &incident,
+        target,
+        start: &start,
+        reach: local_lengths(mesh, &incident),
+    };
+    let mut current = relax.rounds(mesh, bad.clone(), params, &params.fixed, &mut report);
+    if !current.is_empty() && params.release_fixed {
+        // Last resort: an element whose fixed nodes (skin, bone) are themselves folded cannot be
+        // repaired below them; let those nodes move too. The QA measures them after the repair.
+        let mut fixed = params.fixed.clone();
+        for &e in &current {
+            for &n in mesh.elements[e].node_slice() {
+                if std::mem::replace(&mut fixed[n as usize], false) {
+                    report.released_fixed_nodes += 1;
+                }
+            }
         }
-        previous = current.len();
-        repair_elements(mesh, &current, &incident, params, target, &start);
+        current = relax.rounds(mesh, current, params, &fixed, &mut report);
     }
-    let after: Vec<usize> = (0..mesh.element_count())
-        .filter(|&e| is_bad(mesh, &mesh.elements[e], threshold))
-        .collect();
-    report.bad_elements_after = after.len();
-    report.repaired_elements = bad.iter().filter(|e| !after.contains(e)).count();
-    report.unrepaired_element_ids = after.iter().map(|&e| mesh.element_ids[e]).collect();
+    report.bad_elements_after = current.len();
+    let still: BTreeSet<usize> = current.iter().copied().collect();
+    report.repaired_elements = bad.iter().filter(|e| !still.contains(e)).count();
+    report.unrepaired_element_ids = current.iter().map(|&e| mesh.element_ids[e]).collect();
     for (a, b) in start.iter().zip(&mesh.positions) {
         let d = dist(*a, *b);
         if d > 0.0 {
@@ -207,60 +254,49 @@ pub fn repair(mesh: &mut VolumeMesh, params: &RepairParams) -> crate::Result<Rep
     Ok(report)
 }
 
-/// One pass over the given bad elements, growing each one's neighbourhood as needed.
-fn repair_elements(
-    mesh: &mut VolumeMesh,
-    bad: &[usize],
+/// The free nodes of the given elements and of `rings` element rings around them.
+fn neighbourhood(
+    mesh: &VolumeMesh,
+    elements: &[usize],
     incident: &[Vec<usize>],
-    params: &RepairParams,
-    target: f64,
-    start: &[Vec3],
-) {
-    let threshold = params.min_scaled_jacobian;
-    for &e in bad {
-        // An element whose nodes are all fixed cannot be repaired by moving nodes.
-        if mesh.elements[e]
-            .node_slice()
+    rings: usize,
+    fixed: &[bool],
+) -> Vec<u32> {
+    let mut region: BTreeSet<usize> = elements.iter().copied().collect();
+    for _ in 0..rings {
+        let grown: Vec<usize> = region
             .iter()
-            .all(|&n| params.fixed[n as usize])
-        {
-            continue;
-        }
-        if !is_bad(mesh, &mesh.elements[e], threshold) {
-            continue;
-        }
-        let mut region: BTreeSet<usize> = BTreeSet::from([e]);
-        for _ring in 0..=params.max_rings {
-            let nodes: BTreeSet<u32> = region
-                .iter()
-                .flat_map(|&r| mesh.elements[r].node_slice().to_vec())
-                .filter(|&n| !params.fixed[n as usize])
-                .collect();
-            for _ in 0..params.sweeps {
-                for &n in &nodes {
-                    relax_node(mesh, &incident[n as usize], n as usize, target, start);
-                }
-                if region
-                    .iter()
-                    .all(|&r| !is_bad(mesh, &mesh.elements[r], threshold))
-                {
-                    break;
-                }
-            }
-            if region
-                .iter()
-                .all(|&r| !is_bad(mesh, &mesh.elements[r], threshold))
-            {
-                break;
-            }
-            let grown: Vec<usize> = region
-                .iter()
-                .flat_map(|&r| mesh.elements[r].node_slice().to_vec())
-                .flat_map(|n| incident[n as usize].clone())
-                .collect();
-            region.extend(grown);
-        }
+            .flat_map(|&r| mesh.elements[r].node_slice())
+            .flat_map(|&n| incident[n as usize].iter().copied())
+            .collect();
+        region.extend(grown);
     }
+    let nodes: BTreeSet<u32> = region
+        .iter()
+        .flat_map(|&r| mesh.elements[r].node_slice().iter().copied())
+        .filter(|&n| !fixed[n as usize])
+        .collect();
+    nodes.into_iter().collect()
+}
+
+/// Greedy colouring of `nodes` so that no two nodes of a class share an element.
+fn colour_classes(mesh: &VolumeMesh, nodes: &[u32], incident: &[Vec<usize>]) -> Vec<Vec<u32>> {
+    let mut colour = std::collections::HashMap::with_capacity(nodes.len());
+    let mut classes: Vec<Vec<u32>> = Vec::new();
+    for &n in nodes {
+        let taken: BTreeSet<usize> = incident[n as usize]
+            .iter()
+            .flat_map(|&e| mesh.elements[e].node_slice())
+            .filter_map(|m| colour.get(m).copied())
+            .collect();
+        let c = (0..).find(|c| !taken.contains(c)).unwrap_or(0);
+        colour.insert(n, c);
+        if c == classes.len() {
+            classes.push(Vec::new());
+        }
+        classes[c].push(n);
+    }
+    classes
 }
 
 /// Elements touching each node.
@@ -274,80 +310,211 @@ pub fn node_elements(mesh: &VolumeMesh) -> Vec<Vec<usize>> {
     out
 }
 
-/// The local energy of node `n` at position `x`.
+/// The local untangling problem of one node at a time.
+struct Relaxation<'a> {
+    incident: &'a [Vec<usize>],
+    target: f64,
+    /// Where the warp put each node (the pull's anchor).
+    start: &'a [Vec3],
+    /// Per node, the longest distance to a node of its elements before the repair (mm): the
+    /// scale of its steps and of how far it may go, so that a node cannot run away.
+    reach: Vec<f64>,
+}
+
+/// Per node, the longest distance to a node sharing an element with it (mm).
+fn local_lengths(mesh: &VolumeMesh, incident: &[Vec<usize>]) -> Vec<f64> {
+    (0..mesh.node_count())
+        .into_par_iter()
+        .map(|n| {
+            let x = mesh.positions[n];
+            incident[n]
+                .iter()
+                .flat_map(|&e| mesh.elements[e].node_slice())
+                .map(|&m| dist(mesh.positions[m as usize], x))
+                .fold(0.0, f64::max)
+                .max(1e-9)
+        })
+        .collect()
+}
+
+impl Relaxation<'_> {
+    /// Rounds of neighbourhood relaxation around the `bad` elements until none is left or the
+    /// neighbourhood reached `max_rings` rings without progress; returns what is still bad.
+    fn rounds(
+        &self,
+        mesh: &mut VolumeMesh,
+        bad: Vec<usize>,
+        params: &RepairParams,
+        fixed: &[bool],
+        report: &mut RepairReport,
+    ) -> Vec<usize> {
+        let threshold = params.min_scaled_jacobian;
+        let mut current = bad;
+        let mut rings = 1;
+        let mut best = usize::MAX;
+        // Moving a node can push a neighbour below the threshold: repeat over what is still
+        // bad, with a wider neighbourhood whenever a round did not reduce the count.
+        for _round in 0..(4 * (params.max_rings + 1)) {
+            if current.is_empty() || rings > params.max_rings + 1 {
+                break;
+            }
+            let nodes = neighbourhood(mesh, &current, self.incident, rings, fixed);
+            if nodes.is_empty() {
+                break;
+            }
+            let classes = colour_classes(mesh, &nodes, self.incident);
+            for sweep in 0..params.sweeps {
+                for class in &classes {
+                    self.sweep_class(mesh, class);
+                }
+                // Checking costs about one sweep: do it now and then.
+                if sweep % 5 == 4
+                    && current
+                        .iter()
+                        .all(|&e| !is_bad(mesh, &mesh.elements[e], threshold))
+                {
+                    break;
+                }
+            }
+            report.rounds += 1;
+            current = bad_elements(mesh, threshold);
+            if current.len() >= best {
+                rings += 1;
+            }
+            best = best.min(current.len());
+        }
+        current
+    }
+
+    /// Relaxes the (mutually independent) nodes of one colour class in parallel.
+    fn sweep_class(&self, mesh: &mut VolumeMesh, class: &[u32]) {
+        let moves: Vec<(u32, Vec3)> = class
+            .par_iter()
+            .filter_map(|&n| self.relax_node(mesh, n).map(|x| (n, x)))
+            .collect();
+        for (n, x) in moves {
+            mesh.positions[n as usize] = x;
+        }
+    }
+
+    /// `x` pulled back into the ball of twice the node's reach around its anchor.
+    fn within_reach(&self, n: u32, x: Vec3) -> Vec3 {
+        let anchor = self.start[n as usize];
+        let limit = 2.0 * self.reach[n as usize];
+        let d = dist(x, anchor);
+        if d <= limit {
+            return x;
+        }
+        [0, 1, 2].map(|a| anchor[a] + (x[a] - anchor[a]) * limit / d)
+    }
+
+    /// A few descent steps of node `n`'s local energy; the new position if it moved.
+    fn relax_node(&self, mesh: &VolumeMesh, n: u32) -> Option<Vec3> {
+        let elements = &self.incident[n as usize];
+        let x0 = mesh.positions[n as usize];
+        let length = self.reach[n as usize];
+        // A weak pull (per mm^2, relative to the element size) keeps nodes near the warp.
+        let pull = 1e-3 / (length * length);
+        let anchor = self.start[n as usize];
+        let energy = |x: Vec3, gradient: bool| {
+            let (e, g) = local_energy(mesh, elements, n, x, self.target, gradient);
+            let d = [x[0] - anchor[0], x[1] - anchor[1], x[2] - anchor[2]];
+            (
+                e + pull * dot(d, d),
+                [0, 1, 2].map(|a| g[a] + 2.0 * pull * d[a]),
+            )
+        };
+        let mut x = x0;
+        let (mut e, mut g) = energy(x, true);
+        let mut step = 0.25 * length;
+        let mut moved = false;
+        for _ in 0..4 {
+            // Nothing to untangle here: only the pull is left.
+            if e <= pull * dist(x, anchor).powi(2) + 1e-15 {
+                break;
+            }
+            let gn = norm(g);
+            if gn == 0.0 {
+                break;
+            }
+            let mut accepted = false;
+            for _ in 0..20 {
+                let trial = self.within_reach(n, [0, 1, 2].map(|a| x[a] - step * g[a] / gn));
+                let (et, gt) = energy(trial, true);
+                if et < e {
+                    (x, e, g) = (trial, et, gt);
+                    accepted = true;
+                    break;
+                }
+                step *= 0.5;
+            }
+            if !accepted {
+                break;
+            }
+            moved = true;
+            // Let the step grow again after a success.
+            step *= 2.0;
+        }
+        moved.then_some(x)
+    }
+}
+
+/// The untangling energy of node `n` placed at `x`, summed over `elements`, and (when asked) its
+/// gradient with respect to `x`, analytic: the determinant is linear in each Jacobian column with
+/// the cofactor as gradient, and each column is linear in `x` with the shape derivative as factor.
 fn local_energy(
     mesh: &VolumeMesh,
     elements: &[usize],
-    n: usize,
+    n: u32,
     x: Vec3,
     target: f64,
-    anchor: Vec3,
-    pull: f64,
-) -> f64 {
+    gradient: bool,
+) -> (f64, Vec3) {
     let mut energy = 0.0;
+    let mut g = [0.0; 3];
     for &e in elements {
         let el = &mesh.elements[e];
-        let pts: Vec<Vec3> = el
-            .node_slice()
-            .iter()
-            .map(|&m| {
-                if m as usize == n {
-                    x
-                } else {
-                    mesh.positions[m as usize]
-                }
-            })
-            .collect();
-        for p in sample_points(el.kind) {
-            let (_, s) = jacobian_at(el.kind, &pts, p);
-            let short = (target - s).max(0.0);
+        let count = el.kind.node_count();
+        let mut pts = element_positions(mesh, el);
+        let Some(local) = el.node_slice().iter().position(|&m| m == n) else {
+            continue;
+        };
+        pts[local] = x;
+        for dn in derivative_table(el.kind) {
+            let cols = jacobian_columns(&pts[..count], dn);
+            let cof = [
+                cross(cols[1], cols[2]),
+                cross(cols[2], cols[0]),
+                cross(cols[0], cols[1]),
+            ];
+            let det = dot(cols[0], cof[0]);
+            let lengths = cols.map(norm);
+            let scale = lengths[0] * lengths[1] * lengths[2];
+            if scale <= 0.0 {
+                // A collapsed column: the worst value, with no usable direction.
+                energy += (target + 1.0).powi(2);
+                continue;
+            }
+            let s = det / scale;
+            let short = target - s;
+            if short <= 0.0 {
+                continue;
+            }
             energy += short * short;
+            if gradient {
+                let da = dn[local];
+                for r in 0..3 {
+                    let ddet: f64 = (0..3).map(|c| da[c] * cof[c][r]).sum();
+                    let dlog: f64 = (0..3)
+                        .map(|c| da[c] * cols[c][r] / (lengths[c] * lengths[c]))
+                        .sum();
+                    let ds = ddet / scale - s * dlog;
+                    g[r] -= 2.0 * short * ds;
+                }
+            }
         }
     }
-    let d = sub(x, anchor);
-    energy + pull * (d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
-}
-
-/// One descent step of a node's local energy (central-difference gradient, backtracking).
-fn relax_node(mesh: &mut VolumeMesh, elements: &[usize], n: usize, target: f64, start: &[Vec3]) {
-    let x0 = mesh.positions[n];
-    let length = elements
-        .iter()
-        .flat_map(|&e| mesh.elements[e].node_slice().to_vec())
-        .map(|m| dist(mesh.positions[m as usize], x0))
-        .fold(0.0, f64::max)
-        .max(1e-9);
-    // A weak pull (per mm^2, relative to the element size) keeps nodes near the warp.
-    let pull = 1e-3 / (length * length);
-    let anchor = start[n];
-    let e0 = local_energy(mesh, elements, n, x0, target, anchor, pull);
-    if e0 <= pull * dist(x0, anchor).powi(2) + 1e-15 {
-        return;
-    }
-    let h = 1e-4 * length;
-    let mut g = [0.0; 3];
-    for a in 0..3 {
-        let mut xp = x0;
-        xp[a] += h;
-        let mut xm = x0;
-        xm[a] -= h;
-        g[a] = (local_energy(mesh, elements, n, xp, target, anchor, pull)
-            - local_energy(mesh, elements, n, xm, target, anchor, pull))
-            / (2.0 * h);
-    }
-    let gn = norm(g);
-    if gn == 0.0 {
-        return;
-    }
-    let mut step = 0.25 * length;
-    for _ in 0..20 {
-        let trial = [0, 1, 2].map(|a| x0[a] - step * g[a] / gn);
-        if local_energy(mesh, elements, n, trial, target, anchor, pull) < e0 {
-            mesh.positions[n] = trial;
-            return;
-        }
-        step *= 0.5;
-    }
+    (energy, g)
 }
 
 #[cfg(test)]
@@ -390,6 +557,34 @@ mod tests {
     }
 
     #[test]
+    fn analytic_gradient_matches_central_differences() {
+        let mut mesh = VolumeMesh::block([3.0, 2.0, 4.0], [2, 2, 2]);
+        let at = |i: usize, j: usize, k: usize| i + 3 * (j + 3 * k);
+        // Distort the centre node so that several samples fall below the target.
+        let n = at(1, 1, 1) as u32;
+        mesh.positions[n as usize] = [2.6, 1.7, 0.6];
+        let incident = node_elements(&mesh);
+        let x = mesh.positions[n as usize];
+        let (e0, g) = local_energy(&mesh, &incident[n as usize], n, x, 0.6, true);
+        assert!(e0 > 0.1, "the distortion must be felt: {e0}");
+        let h = 1e-6;
+        for a in 0..3 {
+            let mut xp = x;
+            xp[a] += h;
+            let mut xm = x;
+            xm[a] -= h;
+            let fd = (local_energy(&mesh, &incident[n as usize], n, xp, 0.6, false).0
+                - local_energy(&mesh, &incident[n as usize], n, xm, 0.6, false).0)
+                / (2.0 * h);
+            assert!(
+                (fd - g[a]).abs() < 1e-5 * (1.0 + fd.abs()),
+                "axis {a}: {fd} vs {}",
+                g[a]
+            );
+        }
+    }
+
+    #[test]
     fn untangles_a_deliberately_tangled_block() {
         let size = 10.0;
         let mut mesh = VolumeMesh::block([size; 3], [5, 5, 5]);
@@ -405,6 +600,7 @@ mod tests {
             fixed: fixed.clone(),
             sweeps: 60,
             max_rings: 3,
+            release_fixed: false,
         };
         let report = repair(&mut mesh, &params).unwrap();
         let after = jacobian_stats(&mesh, 0.2);

@@ -299,6 +299,99 @@ pub fn harmonic_extension(mesh: &VolumeMesh, known: &[bool], displacement: &mut 
     iterations
 }
 
+/// The through-thickness ("column") edges of the layered mesh: for a hexahedron the edges from
+/// its bottom face (nodes 0-3) to its top face (4-7), for a wedge from 0-2 to 3-5, as the
+/// generic model extrudes its layers.
+fn column_edges(mesh: &VolumeMesh) -> Vec<Vec<u32>> {
+    let mut adj = vec![Vec::new(); mesh.node_count()];
+    for el in &mesh.elements {
+        let n = el.node_slice();
+        let half = n.len() / 2;
+        for k in 0..half {
+            adj[n[k] as usize].push(n[k + half]);
+            adj[n[k + half] as usize].push(n[k]);
+        }
+    }
+    for a in &mut adj {
+        a.sort_unstable();
+        a.dedup();
+    }
+    adj
+}
+
+/// Columns extension: every node reached from a skin node along the through-thickness edges
+/// takes the displacement of its column, blended linearly (by arc length along the column in
+/// `positions`) from the skin node's to the column's deepest known node's when the column
+/// ends on a known node (bone-attached nodes registered to a CT's bone), else the skin node's
+/// alone (the tissue depths of the model are kept). A graph-Laplacian blur cannot do this on
+/// thin layers: the generic model's skin layer is 0.3 mm thick under 3 mm wide elements, so a
+/// blurred displacement of the nodes below the skin inverts it. Nodes on no column fall back
+/// to the harmonic extension. Returns the nodes placed by columns.
+pub fn column_extension(
+    mesh: &VolumeMesh,
+    positions: &[Vec3],
+    skin: &[u32],
+    known: &[bool],
+    displacement: &mut [Vec3],
+) -> usize {
+    let adj = column_edges(mesh);
+    let n = mesh.node_count();
+    let mut depth = vec![usize::MAX; n];
+    let mut columns: Vec<Vec<u32>> = Vec::with_capacity(skin.len());
+    for &s in skin {
+        if depth[s as usize] != usize::MAX {
+            continue;
+        }
+        depth[s as usize] = 0;
+        let mut column = vec![s];
+        let mut current = s;
+        // Walk down: the unvisited column neighbour (one per node in a layered mesh).
+        while let Some(&next) = adj[current as usize]
+            .iter()
+            .find(|&&m| depth[m as usize] == usize::MAX)
+        {
+            depth[next as usize] = column.len();
+            column.push(next);
+            current = next;
+        }
+        columns.push(column);
+    }
+    let mut placed = vec![false; n];
+    for column in &columns {
+        let top = displacement[column[0] as usize];
+        let arc: Vec<f64> = std::iter::once(0.0)
+            .chain(column.windows(2).scan(0.0, |acc, w| {
+                *acc += super::vec::dist(positions[w[0] as usize], positions[w[1] as usize]);
+                Some(*acc)
+            }))
+            .collect();
+        let last = *column.last().unwrap_or(&column[0]) as usize;
+        let length = arc.last().copied().unwrap_or(0.0);
+        let bottom =
+            (known[last] && column.len() > 1 && length > 0.0).then_some(displacement[last]);
+        for (&v, &a) in column.iter().zip(&arc) {
+            if known[v as usize] {
+                placed[v as usize] = true;
+                continue;
+            }
+            displacement[v as usize] = match bottom {
+                Some(b) => {
+                    let t = a / length;
+                    [0, 1, 2].map(|k| top[k] * (1.0 - t) + b[k] * t)
+                }
+                None => top,
+            };
+            placed[v as usize] = true;
+        }
+    }
+    let count = placed.iter().filter(|&&p| p).count();
+    if count < n {
+        let fixed: Vec<bool> = (0..n).map(|v| placed[v] || known[v]).collect();
+        harmonic_extension(mesh, &fixed, displacement);
+    }
+    count
+}
+
 fn edge_graph(mesh: &VolumeMesh) -> Vec<Vec<u32>> {
     let mut adj = vec![Vec::new(); mesh.node_count()];
     for el in &mesh.elements {
@@ -412,6 +505,41 @@ mod tests {
             for a in 0..3 {
                 assert!((t[a] - v[a]).abs() < 1e-6, "{p:?}: {v:?} vs {t:?}");
             }
+        }
+    }
+
+    #[test]
+    fn column_extension_blends_between_skin_and_bone() {
+        // 2 x 2 x 4 block: skin on top (z = 4), bone at the bottom (z = 0).
+        let mesh = VolumeMesh::block([2.0, 2.0, 4.0], [2, 2, 4]);
+        let skin: Vec<u32> = (0..mesh.node_count() as u32)
+            .filter(|&v| mesh.positions[v as usize][2] > 3.999)
+            .collect();
+        let bone = |v: usize| mesh.positions[v][2] < 1e-9;
+        let mut known = vec![false; mesh.node_count()];
+        let mut d = vec![[0.0; 3]; mesh.node_count()];
+        for &v in &skin {
+            known[v as usize] = true;
+            d[v as usize] = [1.0, 0.0, -2.0];
+        }
+        // Without bone: every column moves with its skin node.
+        let mut free = d.clone();
+        let placed = column_extension(&mesh, &mesh.positions, &skin, &known, &mut free);
+        assert_eq!(placed, mesh.node_count());
+        assert!(free.iter().all(|v| *v == [1.0, 0.0, -2.0]));
+        // With the bone known and still: linear in depth.
+        for v in 0..mesh.node_count() {
+            if bone(v) {
+                known[v] = true;
+            }
+        }
+        column_extension(&mesh, &mesh.positions, &skin, &known, &mut d);
+        for (p, v) in mesh.positions.iter().zip(&d) {
+            let t = p[2] / 4.0;
+            assert!(
+                (v[0] - t).abs() < 1e-12 && (v[2] + 2.0 * t).abs() < 1e-12,
+                "{p:?} {v:?}"
+            );
         }
     }
 
