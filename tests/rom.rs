@@ -830,3 +830,403 @@ fn cli_fixture_info_and_eval() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("truncated"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+// ---------------------------------------------------------------------------------------------
+// glTF export
+
+/// Reads a `.glb` back: its JSON document and binary chunk, checking the container's lengths.
+fn parse_glb(bytes: &[u8]) -> (serde_json::Value, Vec<u8>) {
+    let word = |at: usize| u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()) as usize;
+    assert_eq!(&bytes[..4], b"glTF");
+    assert_eq!(word(4), 2, "glTF version");
+    assert_eq!(word(8), bytes.len(), "total length");
+    let json_len = word(12);
+    assert_eq!(&bytes[16..20], b"JSON");
+    assert_eq!(json_len % 4, 0);
+    let document = serde_json::from_slice(&bytes[20..20 + json_len]).unwrap();
+    let bin_at = 20 + json_len;
+    let bin_len = word(bin_at);
+    assert_eq!(&bytes[bin_at + 4..bin_at + 8], b"BIN\0");
+    assert_eq!(bin_at + 8 + bin_len, bytes.len());
+    (document, bytes[bin_at + 8..].to_vec())
+}
+
+/// The float VEC3 data of accessor `index`, checked against its view, count and min/max.
+fn accessor_vec3(document: &serde_json::Value, buffer: &[u8], index: usize) -> Vec<f32> {
+    let accessor = &document["accessors"][index];
+    assert_eq!(accessor["componentType"], 5126);
+    assert_eq!(accessor["type"], "VEC3");
+    let view = &document["bufferViews"][accessor["bufferView"].as_u64().unwrap() as usize];
+    let offset = view["byteOffset"].as_u64().unwrap() as usize;
+    let length = view["byteLength"].as_u64().unwrap() as usize;
+    let count = accessor["count"].as_u64().unwrap() as usize;
+    assert_eq!(length, 12 * count);
+    assert_eq!(offset % 4, 0);
+    let values: Vec<f32> = buffer[offset..offset + length]
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
+        .collect();
+    for c in 0..3 {
+        let lo = values
+            .iter()
+            .skip(c)
+            .step_by(3)
+            .copied()
+            .fold(f32::INFINITY, f32::min);
+        let hi = values
+            .iter()
+            .skip(c)
+            .step_by(3)
+            .copied()
+            .fold(f32::NEG_INFINITY, f32::max);
+        assert_eq!(accessor["min"][c].as_f64().unwrap() as f32, lo);
+        assert_eq!(accessor["max"][c].as_f64().unwrap() as f32, hi);
+    }
+    values
+}
+
+#[test]
+fn gltf_morph_targets_rebuild_the_rom_face() {
+    use facetwin::rom::gltf::{gltf_parts, to_glb};
+    let rom = fixture::synthetic(250, 2);
+    let n = rom.vertex_count();
+    let (document, buffer) = parse_glb(&to_glb(&gltf_parts(&rom, None).unwrap()));
+    assert_eq!(document["asset"]["version"], "2.0");
+    assert!(document["buffers"][0].get("uri").is_none());
+    assert!(document["buffers"][0]["byteLength"].as_u64().unwrap() as usize <= buffer.len());
+    let primitive = &document["meshes"][0]["primitives"][0];
+    assert_eq!(primitive["mode"], 4);
+    let rest = accessor_vec3(
+        &document,
+        &buffer,
+        primitive["attributes"]["POSITION"].as_u64().unwrap() as usize,
+    );
+    assert_eq!(rest.len(), 3 * n);
+    let indices = &document["accessors"][primitive["indices"].as_u64().unwrap() as usize];
+    assert_eq!(
+        indices["count"].as_u64().unwrap() as usize,
+        3 * rom.skin.triangles.len()
+    );
+    let targets = primitive["targets"].as_array().unwrap();
+    assert_eq!(targets.len(), rom.mode_count() + 1);
+    let weights = document["meshes"][0]["weights"].as_array().unwrap();
+    assert_eq!(weights.len(), targets.len());
+    // rest + sum of weighted targets is the ROM's face at the inputs' defaults.
+    let mut face: Vec<f64> = rest.iter().map(|&v| v as f64).collect();
+    for (target, weight) in targets.iter().zip(weights) {
+        let data = accessor_vec3(
+            &document,
+            &buffer,
+            target["POSITION"].as_u64().unwrap() as usize,
+        );
+        let w = weight.as_f64().unwrap();
+        for (f, d) in face.iter_mut().zip(data) {
+            *f += w * d as f64;
+        }
+    }
+    let mut evaluator = Evaluator::new(&rom).unwrap();
+    let mut u = vec![0.0f32; 3 * n];
+    evaluator.evaluate(&evaluator.defaults(), &mut u).unwrap();
+    let worst = (0..3 * n)
+        .map(|j| (face[j] - (rom.skin.positions[j / 3][j % 3] + u[j]) as f64).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        worst < 1e-4,
+        "morph targets differ from the ROM by {worst} mm"
+    );
+    let names = document["meshes"][0]["extras"]["targetNames"]
+        .as_array()
+        .unwrap();
+    assert_eq!(names[0], "mean");
+    assert_eq!(
+        document["meshes"][0]["extras"]["inputs"][1]["name"],
+        "gravity_angle"
+    );
+}
+
+// ---------------------------------------------------------------------------------------------
+// Training from real FE solves (a small layered block with a thread stands in for the face)
+
+fn block_face_model() -> facetwin::mesh::face_model::FaceModel {
+    use facetwin::fem::material::MaterialModel;
+    use facetwin::mesh::face_model::{
+        FaceModel, LayerMaterial, ModelFrame, ModelLandmark, Provenance as ModelProvenance,
+    };
+    use std::collections::BTreeMap;
+    // 30 x 30 x 10 mm; bone below (z = 0), skin on top; layers bottom up.
+    let layers = [
+        ("muscle", 2.0),
+        ("hypodermis", 7.0),
+        ("dermis", 8.5),
+        ("skin", 10.0),
+    ];
+    let mut mesh = facetwin::mesh::VolumeMesh::block([30.0, 30.0, 10.0], [5, 5, 5]);
+    for p in &mut mesh.positions {
+        p[0] -= 15.0;
+    }
+    let mut sets: BTreeMap<&str, Vec<u32>> = BTreeMap::new();
+    for (e, element) in mesh.elements.iter().enumerate() {
+        let z = element
+            .node_slice()
+            .iter()
+            .map(|&n| mesh.positions[n as usize][2])
+            .sum::<f64>()
+            / 8.0;
+        let layer = layers.iter().find(|(_, top)| z < *top).unwrap().0;
+        sets.entry(layer).or_default().push(e as u32);
+    }
+    for (name, set) in sets {
+        mesh.element_sets.insert(name.into(), set);
+    }
+    let on = |f: &dyn Fn([f64; 3]) -> bool| -> Vec<u32> {
+        (0..mesh.positions.len() as u32)
+            .filter(|&n| f(mesh.positions[n as usize]))
+            .collect()
+    };
+    let bottom = on(&|p| p[2] == 0.0);
+    let top = on(&|p| p[2] == 10.0);
+    mesh.node_sets.insert("bone_attached".into(), bottom);
+    mesh.node_sets.insert("skin_surface".into(), top.clone());
+    let centre = *top
+        .iter()
+        .min_by(|&&a, &&b| {
+            let d = |n: u32| {
+                mesh.positions[n as usize][0].abs() + (mesh.positions[n as usize][1] - 15.0).abs()
+            };
+            d(a).total_cmp(&d(b))
+        })
+        .unwrap();
+    let mut landmarks = BTreeMap::new();
+    landmarks.insert(
+        "pronasale".to_string(),
+        ModelLandmark {
+            node: centre,
+            position: mesh.positions[centre as usize],
+            source: "test".into(),
+        },
+    );
+    let material = |c10: f64| LayerMaterial {
+        model: MaterialModel::NeoHookean {
+            c10,
+            d1: 2.0 / (200.0 * c10),
+        },
+        density: 1.0e-9,
+        citation: "test".into(),
+    };
+    let materials = [
+        ("skin", 0.02),
+        ("dermis", 0.01),
+        ("hypodermis", 0.002),
+        ("muscle", 0.003),
+    ]
+    .into_iter()
+    .map(|(n, c)| (n.to_string(), material(c)))
+    .collect();
+    let element_count = mesh.element_count();
+    FaceModel {
+        format: "facetwin-face-model".into(),
+        version: 1,
+        frame: ModelFrame {
+            units: "mm".into(),
+            x: "subject's left".into(),
+            y: "up".into(),
+            z: "out of the face".into(),
+            origin: "block".into(),
+        },
+        mesh,
+        fibres: vec![[0.0; 3]; element_count],
+        layers: layers.iter().rev().map(|(n, _)| n.to_string()).collect(),
+        muscles: Vec::new(),
+        landmarks,
+        materials,
+        provenance: ModelProvenance {
+            generator: "test".into(),
+            source: "block".into(),
+            source_sha256: String::new(),
+            parameters: BTreeMap::new(),
+            references: Vec::new(),
+        },
+    }
+}
+
+const BLOCK_THREAD: &str = r#"{
+    "model": "block.json",
+    "threads": [{ "name": "thread1", "first_cone": {"point": [-8, 8, 10]},
+                  "toward": {"point": [8, 24, 10]}, "force": 0.5, "cones": 3,
+                  "cone_spacing": 5, "length": 20 }],
+    "rom": { "inputs": [{ "name": "thread1.force", "min": 0, "max": 1 }], "tolerance": 0.002 }
+}"#;
+
+fn run_ok(args: &[&str]) -> serde_json::Value {
+    let out = facetwin(args);
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn cli_trains_from_fe_solves_resumes_validates_and_exports_gltf() {
+    let dir = temp_dir("fe-train");
+    block_face_model().save(&dir.join("block.json")).unwrap();
+    let scenario = dir.join("block-thread.json");
+    std::fs::write(&scenario, BLOCK_THREAD).unwrap();
+    let (scenario_s, rom_path) = (scenario.to_str().unwrap(), dir.join("block.ftr"));
+    let rom_s = rom_path.to_str().unwrap();
+    let train_args = [
+        "rom",
+        "train",
+        scenario_s,
+        "--held-out",
+        "3",
+        "--budget",
+        "8",
+        "--out",
+        rom_s,
+        "--json",
+    ];
+    let first = run_ok(&train_args);
+    assert_eq!(first["stop_reason"], "tolerance_met", "{first}");
+    assert!(first["max_error_mm"].as_f64().unwrap() <= 0.002);
+    let solves = first["solves_total"].as_u64().unwrap();
+    assert_eq!(first["solves_now"].as_u64().unwrap(), solves);
+    let rom = decode(&std::fs::read(&rom_path).unwrap()).unwrap();
+    assert_eq!(rom.header.inputs[0].unit, "N");
+    assert_eq!(rom.header.threads, vec!["thread1".to_string()]);
+    assert_eq!(rom.vertex_count(), 36);
+    assert_eq!(rom.skin.triangles.len(), 2 * 25);
+    // The pull moves the skin: the ROM is not trivially zero at 1 N.
+    let mut evaluator = Evaluator::new(&rom).unwrap();
+    let mut u = vec![0.0f32; 3 * rom.vertex_count()];
+    evaluator.evaluate(&[1.0], &mut u).unwrap();
+    assert!(u.iter().any(|v| v.abs() > 0.05), "skin barely moves");
+
+    // A second run finds every solve in the work directory and builds the same ROM.
+    let again = run_ok(&train_args);
+    assert_eq!(again["solves_now"], 0);
+    let rebuilt = decode(&std::fs::read(&rom_path).unwrap()).unwrap();
+    assert_eq!(
+        (rebuilt.mean, rebuilt.modes),
+        (rom.mean.clone(), rom.modes.clone())
+    );
+
+    // Fresh solves at random forces (the first from rest, no continuation) agree with the ROM.
+    let report = run_ok(&[
+        "rom",
+        "validate",
+        rom_s,
+        scenario_s,
+        "--samples",
+        "3",
+        "--json",
+    ]);
+    assert!(
+        report["max_error_mm"].as_f64().unwrap() <= 0.002,
+        "{report}"
+    );
+
+    // Shards and merge give the same ROM as the one machine.
+    let shard_dirs: Vec<String> = (1..=2)
+        .map(|i| dir.join(format!("shard{i}")).display().to_string())
+        .collect();
+    for (i, shard) in shard_dirs.iter().enumerate() {
+        let s = format!("{}/2", i + 1);
+        run_ok(&[
+            "rom",
+            "train",
+            scenario_s,
+            "--held-out",
+            "3",
+            "--budget",
+            "8",
+            "--shard",
+            &s,
+            "--work",
+            shard,
+            "--json",
+        ]);
+    }
+    let merged = dir.join("merged.ftr");
+    run_ok(&[
+        "rom",
+        "merge",
+        scenario_s,
+        "--held-out",
+        "3",
+        "--budget",
+        "8",
+        "--shards",
+        &shard_dirs[0],
+        &shard_dirs[1],
+        "--out",
+        merged.to_str().unwrap(),
+        "--json",
+    ]);
+    let merged = decode(&std::fs::read(&merged).unwrap()).unwrap();
+    assert_eq!(
+        (merged.mean, merged.modes),
+        (rom.mean.clone(), rom.modes.clone())
+    );
+
+    // glTF: a document with its .bin, and a .glb.
+    let gltf = dir.join("face.gltf");
+    let out = facetwin(&["rom", "gltf", rom_s, "--out", gltf.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let document: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&gltf).unwrap()).unwrap();
+    assert_eq!(document["buffers"][0]["uri"], "face.bin");
+    let buffer = std::fs::read(dir.join("face.bin")).unwrap();
+    assert_eq!(
+        document["buffers"][0]["byteLength"].as_u64().unwrap() as usize,
+        buffer.len()
+    );
+    let targets = document["meshes"][0]["primitives"][0]["targets"]
+        .as_array()
+        .unwrap();
+    assert_eq!(targets.len(), rom.mode_count() + 1);
+    let mode1 = accessor_vec3(
+        &document,
+        &buffer,
+        targets[1]["POSITION"].as_u64().unwrap() as usize,
+    );
+    assert_eq!(mode1[4], rom.modes.value(0, 4, rom.vertex_count()));
+    let glb = dir.join("face.glb");
+    let out = facetwin(&["rom", "gltf", rom_s, "--out", glb.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (glb_document, _) = parse_glb(&std::fs::read(&glb).unwrap());
+    assert_eq!(glb_document["accessors"], document["accessors"]);
+
+    // Bad input is named.
+    let out = facetwin(&[
+        "rom",
+        "train",
+        scenario_s,
+        "--input",
+        "thread9.force=0:1",
+        "--out",
+        rom_s,
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("thread9.force"));
+    let out = facetwin(&[
+        "rom",
+        "train",
+        scenario_s,
+        "--input",
+        "thread1.force=2:1",
+        "--out",
+        rom_s,
+    ]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("FROM must be below TO"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -1,13 +1,19 @@
-//! `facetwin rom`: look into a reduced order model file (`.ftr`) and evaluate it.
+//! `facetwin rom`: train a reduced order model (`.ftr`) from full solves of a scenario, merge
+//! shards, validate it against fresh solves, look into it, evaluate it, export it as glTF.
 
 use std::path::{Path, PathBuf};
 
 use clap::{Args, Subcommand};
 
+mod train;
+
 use crate::rom::{decode, encode, fixture, Evaluator, RomFile};
 use crate::{Error, Result};
+use train::{run_gltf, run_merge, run_train, run_validate};
+pub use train::{GltfArgs, MergeArgs, TrainArgs, ValidateArgs};
 
-/// Reduced order model files (.ftr): describe, evaluate, write a synthetic test file.
+/// Reduced order model files (.ftr): train from full solves, merge shards, validate, describe,
+/// evaluate, export as glTF, write a synthetic test file.
 #[derive(Args, Debug)]
 pub struct RomArgs {
     #[command(subcommand)]
@@ -16,6 +22,10 @@ pub struct RomArgs {
 
 #[derive(Subcommand, Debug)]
 pub enum RomCommand {
+    Train(TrainArgs),
+    Merge(MergeArgs),
+    Validate(ValidateArgs),
+    Gltf(GltfArgs),
     /// Describe a ROM: inputs (name, unit, range), modes, training solves, validation errors
     /// (mm) and file size.
     Info {
@@ -58,6 +68,10 @@ pub enum RomCommand {
 /// Runs a `rom` subcommand.
 pub fn run(args: RomArgs) -> Result<()> {
     match args.command {
+        RomCommand::Train(a) => run_train(&a),
+        RomCommand::Merge(a) => run_merge(&a),
+        RomCommand::Validate(a) => run_validate(&a),
+        RomCommand::Gltf(a) => run_gltf(&a),
         RomCommand::Info { file, json } => info(&file, json),
         RomCommand::Eval {
             file,

@@ -7,6 +7,8 @@
 //! * [`quantize`]: storing the modes in 8 or 16 bits with a proven error bound.
 //! * [`fixture`]: a small synthetic ROM for tests of the page and the command line.
 //! * `pod`, `train` (native only): POD by thin SVD and greedy training over a snapshot source.
+//! * `fe_source` (native only): the snapshot source of real training, FE solves of a scenario.
+//! * `gltf` (native only): the ROM's face as glTF 2.0 with the modes as morph targets.
 
 pub mod eval;
 pub mod fixture;
@@ -14,6 +16,10 @@ pub mod format;
 pub mod interp;
 pub mod quantize;
 
+#[cfg(not(target_arch = "wasm32"))]
+pub mod fe_source;
+#[cfg(not(target_arch = "wasm32"))]
+pub mod gltf;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod pod;
 #[cfg(not(target_arch = "wasm32"))]

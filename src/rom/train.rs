@@ -478,7 +478,7 @@ pub fn merge_stores(target: &SnapshotStore, shards: &[PathBuf]) -> Result<usize>
 fn progress(total: usize, what: &str) -> indicatif::ProgressBar {
     let bar = indicatif::ProgressBar::new(total as u64);
     if let Ok(style) = indicatif::ProgressStyle::with_template(&format!(
-        "{{bar:40}} {{pos}}/{{len}} {what} ({{elapsed}}, about {{eta}} left)"
+        "{{bar:40}} {{pos}}/{{len}} {what} ({{elapsed}}, about {{eta}} left) {{msg}}"
     )) {
         bar.set_style(style);
     }
@@ -539,6 +539,10 @@ where
                     (0, 0.0f64),
                     |best, (i, &e)| if e > best.1 { (i, e) } else { best },
                 );
+        snapshots.bar.set_message(format!(
+            "{} training, held-out max error {max_error:.5} mm",
+            training.len()
+        ));
         history.push(GreedyStep {
             training_points: training.len(),
             modes: rom.mode_count(),

@@ -1,0 +1,558 @@
+//! `facetwin rom train | merge | validate | gltf`: the ROM from real full solves of a scenario,
+//! and its face as glTF.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use clap::Args;
+
+use crate::cli::scenario::parse_sets;
+use crate::fem::SolverOptions;
+use crate::files::write_atomically as write_atomic;
+use crate::rom::fe_source::{self, ScenarioSnapshots};
+use crate::rom::gltf::{gltf_parts, to_glb};
+use crate::rom::train::{
+    merge_stores, solve_shard, train, train_from_store, Shard, SnapshotStore, TrainConfig,
+    TrainOutcome,
+};
+use crate::rom::{encode, Evaluator, InputSpec};
+use crate::scenario::{Case, Scenario};
+use crate::{Error, Result};
+
+/// What the ROM is trained over: the scenario, its inputs and the greedy loop's settings. The
+/// shards and the merge of one training must be given the same.
+#[derive(Args, Debug, Clone)]
+pub struct TrainSetup {
+    /// The scenario (JSON; see the README). Its `rom` block declares the inputs, the tolerance
+    /// and the budget unless the options below replace them.
+    pub scenario: PathBuf,
+    /// An input of the ROM and its trained range, NAME=FROM:TO in the input's unit, e.g.
+    /// --input thread1.force=0:20 (N). NAME is a dotted scenario number: THREAD.force (N),
+    /// muscles.MUSCLE (activation, 0..1), BONE_MOVE.amplitude (1 = the move as given).
+    /// Repeat for several inputs. Default: the scenario's `rom.inputs`.
+    #[arg(long = "input", value_name = "NAME=FROM:TO")]
+    pub input: Vec<String>,
+    /// Other scenario numbers fixed for the whole training, NAME=VALUE (repeatable).
+    #[arg(long = "set", value_name = "NAME=VALUE")]
+    pub set: Vec<String>,
+    /// Target: the largest displacement error over every skin node on the held-out solves, mm.
+    /// Default: the scenario's `rom.tolerance`, else 0.01 mm.
+    #[arg(long, value_name = "MM")]
+    pub tolerance: Option<f64>,
+    /// Most full solves, training and held-out together. Default: the scenario's `rom.budget`,
+    /// else 40 for one input, 60 per input for more.
+    #[arg(long, value_name = "SOLVES")]
+    pub budget: Option<usize>,
+    /// Held-out validation solves (kept at this number; each one moved into training is
+    /// replaced by a new one). Default: 8 for one input, 10 per input for more.
+    #[arg(long, value_name = "SOLVES")]
+    pub held_out: Option<usize>,
+}
+
+/// Train a ROM from full FE solves of a scenario: greedy selection of the next training input
+/// where the held-out error is largest, until the tolerance is met or the budget spent. Every
+/// finished solve is kept in the work directory, so a stopped run resumes where it was.
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    #[command(flatten)]
+    pub setup: TrainSetup,
+    /// Where to write the ROM (.ftr), atomically. Needed unless --shard.
+    #[arg(long, value_name = "FILE.ftr")]
+    pub out: Option<PathBuf>,
+    /// Work directory of the finished solves (one file each). Default: FILE.ftr.work next to
+    /// --out.
+    #[arg(long, value_name = "DIR")]
+    pub work: Option<PathBuf>,
+    /// Solve only slice I of N of the fixed plan of solves into --work and stop (no ROM); run
+    /// `facetwin rom merge` over the shards' work directories afterwards. E.g. --shard 2/4.
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<String>,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Build the ROM from the work directories of `rom train --shard I/N` runs (same scenario and
+/// options as the shards): the result equals a one-machine training with the same budget.
+#[derive(Args, Debug)]
+pub struct MergeArgs {
+    #[command(flatten)]
+    pub setup: TrainSetup,
+    /// The shards' work directories.
+    #[arg(long = "shards", value_name = "DIR", num_args = 1.., required = true)]
+    pub shards: Vec<PathBuf>,
+    /// Where to write the ROM (.ftr), atomically.
+    #[arg(long, value_name = "FILE.ftr")]
+    pub out: PathBuf,
+    /// The merged work directory. Default: FILE.ftr.work next to --out.
+    #[arg(long, value_name = "DIR")]
+    pub work: Option<PathBuf>,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Re-solve random inputs of a ROM with the full model and print the maximum and 95th
+/// percentile displacement errors over every skin node (mm).
+#[derive(Args, Debug)]
+pub struct ValidateArgs {
+    /// The ROM (.ftr).
+    pub file: PathBuf,
+    /// The scenario it was trained over.
+    pub scenario: PathBuf,
+    /// Number of random inputs (uniform over the trained ranges) to solve.
+    #[arg(long, default_value_t = 20)]
+    pub samples: usize,
+    /// Seed of the random inputs (the same seed gives the same inputs).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Scenario numbers fixed during training, NAME=VALUE (repeatable).
+    #[arg(long = "set", value_name = "NAME=VALUE")]
+    pub set: Vec<String>,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Export the ROM's face as glTF 2.0: the rest skin, the mean displacement and the modes as
+/// morph targets (mm; the node scales to metres). `.glb` writes one binary file; any other name
+/// writes the JSON document and its buffer next to it as NAME.bin.
+#[derive(Args, Debug)]
+pub struct GltfArgs {
+    /// The ROM (.ftr).
+    pub file: PathBuf,
+    /// FACE.gltf (with FACE.bin) or FACE.glb.
+    #[arg(long, value_name = "FACE.gltf")]
+    pub out: PathBuf,
+}
+
+// ---------------------------------------------------------------------------------------------
+// train and merge
+
+/// A scenario opened for training, with the inputs and the loop's settings resolved.
+struct Prepared {
+    case: Case,
+    inputs: Vec<InputSpec>,
+    config: TrainConfig,
+    provenance: crate::rom::Provenance,
+}
+
+fn prepare(setup: &TrainSetup) -> Result<Prepared> {
+    let mut case = Case::open(&setup.scenario)?;
+    case.set_all(&parse_sets(&setup.set)?)?;
+    let inputs = resolve_inputs(&case.scenario, &setup.input)?;
+    let mut config = TrainConfig::new(inputs.clone());
+    let rom_block = case.scenario.rom.as_ref();
+    if let Some(t) = setup.tolerance.or(rom_block.map(|r| r.tolerance)) {
+        if !(t.is_finite() && t > 0.0) {
+            return Err(Error::Invalid(format!(
+                "tolerance {t} mm: give a positive number of mm, e.g. --tolerance 0.01"
+            )));
+        }
+        config.tolerance_mm = t;
+    }
+    if let Some(b) = setup.budget.or(rom_block.map(|r| r.budget)) {
+        config.max_solves = b;
+    }
+    if let Some(h) = setup.held_out {
+        config.held_out = h;
+    }
+    let label = scenario_label(&setup.scenario, &setup.set);
+    let provenance = fe_source::provenance(&case, &label);
+    Ok(Prepared {
+        case,
+        inputs,
+        config,
+        provenance,
+    })
+}
+
+/// The scenario's file name and the numbers fixed by --set: what the ROM is of.
+fn scenario_label(path: &Path, sets: &[String]) -> String {
+    let name = path.file_name().map_or_else(
+        || path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    );
+    if sets.is_empty() {
+        name
+    } else {
+        format!("{name} with {}", sets.join(", "))
+    }
+}
+
+/// The inputs from `--input NAME=FROM:TO`, or the scenario's `rom.inputs` without any.
+fn resolve_inputs(scenario: &Scenario, given: &[String]) -> Result<Vec<InputSpec>> {
+    if given.is_empty() {
+        let inputs = fe_source::scenario_inputs(scenario)?;
+        if inputs.is_empty() {
+            return Err(Error::Invalid(
+                "no inputs: give --input NAME=FROM:TO (e.g. --input thread1.force=0:20) or declare them in the scenario's \"rom\": {\"inputs\": [...]}".into(),
+            ));
+        }
+        return Ok(inputs);
+    }
+    let declared = fe_source::scenario_inputs(scenario)?;
+    given
+        .iter()
+        .map(|text| {
+            let bad = |why: &str| {
+                Error::Invalid(format!(
+                    "--input {text}: {why}; expected NAME=FROM:TO, e.g. thread1.force=0:20"
+                ))
+            };
+            let (name, range) = text.split_once('=').ok_or_else(|| bad("no '='"))?;
+            let (from, to) = range.split_once(':').ok_or_else(|| bad("no ':'"))?;
+            let number = |s: &str| {
+                s.trim()
+                    .parse::<f64>()
+                    .map_err(|_| bad(&format!("'{s}' is not a number")))
+            };
+            let (from, to) = (number(from)?, number(to)?);
+            if from >= to || !from.is_finite() || !to.is_finite() {
+                return Err(bad("FROM must be below TO, both finite"));
+            }
+            let name = name.trim();
+            let unit = declared
+                .iter()
+                .find(|d| d.name == name)
+                .map_or(fe_source::default_unit(name), |d| d.unit.as_str())
+                .to_string();
+            fe_source::input_spec(scenario, name, &unit, from, to)
+        })
+        .collect()
+}
+
+fn work_dir(work: &Option<PathBuf>, out: Option<&Path>) -> Result<PathBuf> {
+    match (work, out) {
+        (Some(dir), _) => Ok(dir.clone()),
+        (None, Some(out)) => {
+            let mut name = out.as_os_str().to_owned();
+            name.push(".work");
+            Ok(PathBuf::from(name))
+        }
+        (None, None) => Err(Error::Invalid(
+            "--shard needs --work DIR: the directory this shard's solves go to".into(),
+        )),
+    }
+}
+
+pub fn run_train(args: &TrainArgs) -> Result<()> {
+    let clock = Instant::now();
+    let prepared = prepare(&args.setup)?;
+    let work = work_dir(&args.work, args.out.as_deref())?;
+    let store = SnapshotStore::open(&work, &prepared.inputs, &prepared.provenance)?;
+    let config = prepared.config;
+    let provenance = prepared.provenance;
+    let mut source =
+        ScenarioSnapshots::new(prepared.case, prepared.inputs, SolverOptions::default())?;
+    if let Some(shard) = &args.shard {
+        let shard: Shard = shard.parse()?;
+        let report = solve_shard(&config, &store, shard, |x| source.solve(x))?;
+        let summary = serde_json::json!({
+            "shard": format!("{}/{}", shard.index, shard.count),
+            "work": work.display().to_string(),
+            "assigned": report.assigned, "solved": report.solved, "reused": report.reused,
+            "seconds": clock.elapsed().as_secs_f64(),
+        });
+        if args.json {
+            println!("{summary}");
+        } else {
+            println!(
+                "shard {}/{}: {} solves assigned, {} solved now, {} already in {}; {:.1} s",
+                shard.index,
+                shard.count,
+                report.assigned,
+                report.solved,
+                report.reused,
+                work.display(),
+                clock.elapsed().as_secs_f64()
+            );
+        }
+        return Ok(());
+    }
+    let out = args.out.as_deref().ok_or_else(|| {
+        Error::Invalid("--out FILE.ftr is needed (or --shard I/N with --work DIR)".into())
+    })?;
+    let surface = source.surface()?;
+    let outcome = train(&config, &surface, &provenance, Some(&store), |x| {
+        source.solve(x)
+    })?;
+    let size = write_rom(out, &outcome)?;
+    report_training(
+        out,
+        &work,
+        &config,
+        &outcome,
+        size,
+        &source.solve_seconds,
+        clock.elapsed().as_secs_f64(),
+        args.json,
+    );
+    Ok(())
+}
+
+pub fn run_merge(args: &MergeArgs) -> Result<()> {
+    let clock = Instant::now();
+    let prepared = prepare(&args.setup)?;
+    let work = work_dir(&args.work, Some(&args.out))?;
+    let store = SnapshotStore::open(&work, &prepared.inputs, &prepared.provenance)?;
+    for shard in &args.shards {
+        // Each shard must have been solved for the same set-up: its manifest is checked.
+        SnapshotStore::open(shard, &prepared.inputs, &prepared.provenance)?;
+    }
+    let copied = merge_stores(&store, &args.shards)?;
+    let source = ScenarioSnapshots::new(prepared.case, prepared.inputs, SolverOptions::default())?;
+    let surface = source.surface()?;
+    let outcome = train_from_store(&prepared.config, &surface, &prepared.provenance, &store)?;
+    let size = write_rom(&args.out, &outcome)?;
+    if !args.json {
+        println!(
+            "merged {copied} solves from {} shard(s) into {}",
+            args.shards.len(),
+            work.display()
+        );
+    }
+    report_training(
+        &args.out,
+        &work,
+        &prepared.config,
+        &outcome,
+        size,
+        &[],
+        clock.elapsed().as_secs_f64(),
+        args.json,
+    );
+    Ok(())
+}
+
+fn write_rom(out: &Path, outcome: &TrainOutcome) -> Result<usize> {
+    let bytes = encode(&outcome.rom)?;
+    write_atomic(out, &bytes)?;
+    Ok(bytes.len())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn report_training(
+    out: &Path,
+    work: &Path,
+    config: &TrainConfig,
+    outcome: &TrainOutcome,
+    size: usize,
+    solve_seconds: &[f64],
+    seconds: f64,
+    json: bool,
+) {
+    let v = &outcome.rom.header.validation;
+    let mean_solve = if solve_seconds.is_empty() {
+        0.0
+    } else {
+        solve_seconds.iter().sum::<f64>() / solve_seconds.len() as f64
+    };
+    if json {
+        let history: Vec<_> = outcome
+            .history
+            .iter()
+            .map(|s| serde_json::json!({"training_points": s.training_points, "modes": s.modes, "max_error_mm": s.max_error_mm}))
+            .collect();
+        println!(
+            "{}",
+            serde_json::json!({
+                "out": out.display().to_string(), "work": work.display().to_string(),
+                "file_size_bytes": size, "stop_reason": v.stop_reason,
+                "tolerance_mm": config.tolerance_mm, "budget": config.max_solves,
+                "training_points": outcome.training_points, "held_out_points": outcome.held_out_points,
+                "max_error_mm": v.max_error_mm, "p95_error_mm": v.p95_error_mm,
+                "modes": outcome.rom.mode_count(), "solves_total": v.training_solves,
+                "solves_now": outcome.fresh_solves, "mean_solve_seconds": mean_solve,
+                "seconds": seconds, "history": history,
+            })
+        );
+        return;
+    }
+    let stop = match v.stop_reason {
+        crate::rom::StopReason::ToleranceMet => "tolerance met",
+        crate::rom::StopReason::BudgetSpent => "budget of solves spent, tolerance NOT met",
+        crate::rom::StopReason::NotTrained => "not trained",
+    };
+    println!(
+        "wrote {} ({size} bytes, {} modes): {stop}",
+        out.display(),
+        outcome.rom.mode_count()
+    );
+    println!(
+        "  {} training solves + {} held-out = {} full solves ({} now, {:.1} s each on average; the rest from {})",
+        outcome.training_points.len(),
+        outcome.held_out_points.len(),
+        v.training_solves,
+        outcome.fresh_solves,
+        mean_solve,
+        work.display()
+    );
+    println!(
+        "  held-out max error {:.5} mm, p95 {:.5} mm over every skin node (tolerance {} mm); {:.1} s in all",
+        v.max_error_mm, v.p95_error_mm, config.tolerance_mm, seconds
+    );
+}
+
+// ---------------------------------------------------------------------------------------------
+// validate
+
+pub fn run_validate(args: &ValidateArgs) -> Result<()> {
+    let clock = Instant::now();
+    let (rom, _) = super::read_rom(&args.file)?;
+    if args.samples == 0 {
+        return Err(Error::Invalid(
+            "--samples 0: give at least one sample".into(),
+        ));
+    }
+    let mut case = Case::open(&args.scenario)?;
+    case.set_all(&parse_sets(&args.set)?)?;
+    let inputs = rom.header.inputs.clone();
+    let mut source = ScenarioSnapshots::new(case, inputs.clone(), SolverOptions::default())?;
+    let skin_nodes = source.case().model.mesh.node_set("skin_surface")?.len();
+    if skin_nodes != rom.vertex_count() {
+        return Err(Error::Invalid(format!(
+            "{} has {} skin vertices, the model of {} has {skin_nodes} skin nodes: not the model it was trained on",
+            args.file.display(),
+            rom.vertex_count(),
+            args.scenario.display()
+        )));
+    }
+    let mut evaluator = Evaluator::new(&rom)
+        .map_err(|e| Error::Invalid(format!("{}: {e}", args.file.display())))?;
+    let mut random = XorShift(args.seed.max(1));
+    let bar = indicatif::ProgressBar::new(args.samples as u64);
+    let mut per_node = Vec::new();
+    let mut samples = Vec::new();
+    let mut rom_u = vec![0.0f32; 3 * rom.vertex_count()];
+    for _ in 0..args.samples {
+        let x: Vec<f64> = inputs
+            .iter()
+            .map(|i| i.min + random.uniform() * (i.max - i.min))
+            .collect();
+        let exact = source.solve(&x)?;
+        evaluator.evaluate(&x, &mut rom_u)?;
+        let errors: Vec<f64> = rom_u
+            .chunks_exact(3)
+            .zip(exact.chunks_exact(3))
+            .map(|(a, b)| {
+                (0..3)
+                    .map(|c| (a[c] as f64 - b[c]).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            })
+            .collect();
+        let worst = errors.iter().copied().fold(0.0, f64::max);
+        bar.set_message(format!(
+            "max error so far {:.5} mm",
+            worst.max(max_of(&samples))
+        ));
+        samples.push((x, worst));
+        per_node.extend(errors);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let max = max_of(&samples);
+    let p95 = percentile(per_node, 0.95);
+    let mean_solve = source.solve_seconds.iter().sum::<f64>() / source.solve_seconds.len() as f64;
+    if args.json {
+        let list: Vec<_> = samples
+            .iter()
+            .map(|(x, e)| serde_json::json!({"inputs": x, "max_error_mm": e}))
+            .collect();
+        println!(
+            "{}",
+            serde_json::json!({
+                "file": args.file.display().to_string(), "samples": args.samples, "seed": args.seed,
+                "max_error_mm": max, "p95_error_mm": p95, "tolerance_mm": rom.header.tolerance_mm,
+                "mean_solve_seconds": mean_solve, "seconds": clock.elapsed().as_secs_f64(),
+                "per_sample": list,
+            })
+        );
+        return Ok(());
+    }
+    for (x, e) in &samples {
+        println!("  {}: max error {e:.5} mm", source.describe(x));
+    }
+    println!(
+        "{} random inputs (seed {}): max error {max:.5} mm, p95 {p95:.5} mm over every skin node (ROM tolerance {} mm); {:.1} s per solve, {:.1} s in all",
+        args.samples,
+        args.seed,
+        rom.header.tolerance_mm,
+        mean_solve,
+        clock.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+fn max_of(samples: &[(Vec<f64>, f64)]) -> f64 {
+    samples.iter().map(|s| s.1).fold(0.0, f64::max)
+}
+
+fn percentile(mut values: Vec<f64>, q: f64) -> f64 {
+    if values.is_empty() {
+        return 0.0;
+    }
+    values.sort_by(f64::total_cmp);
+    let rank = ((q * values.len() as f64).ceil() as usize).clamp(1, values.len());
+    values[rank - 1]
+}
+
+/// xorshift64*: seeded, so a validation can be repeated on the same inputs.
+struct XorShift(u64);
+
+impl XorShift {
+    fn uniform(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// gltf
+
+pub fn run_gltf(args: &GltfArgs) -> Result<()> {
+    let (rom, _) = super::read_rom(&args.file)?;
+    let glb = args
+        .out
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("glb"));
+    let invalid = |e: crate::rom::RomError| Error::Invalid(format!("{}: {e}", args.file.display()));
+    if glb {
+        let parts = gltf_parts(&rom, None).map_err(invalid)?;
+        let bytes = to_glb(&parts);
+        write_atomic(&args.out, &bytes)?;
+        println!(
+            "wrote {} ({} bytes; {} vertices, {} triangles, {} morph targets: mean + {} modes)",
+            args.out.display(),
+            bytes.len(),
+            rom.vertex_count(),
+            rom.skin.triangles.len(),
+            rom.mode_count() + 1,
+            rom.mode_count()
+        );
+        return Ok(());
+    }
+    let bin_path = args.out.with_extension("bin");
+    let bin_name = bin_path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "face.bin".into());
+    let parts = gltf_parts(&rom, Some(&bin_name)).map_err(invalid)?;
+    let text = serde_json::to_vec_pretty(&parts.document)
+        .map_err(|e| Error::Invalid(format!("cannot write the glTF document: {e}")))?;
+    write_atomic(&bin_path, &parts.buffer)?;
+    write_atomic(&args.out, &text)?;
+    println!(
+        "wrote {} and {} ({} vertices, {} triangles, {} morph targets: mean + {} modes)",
+        args.out.display(),
+        bin_path.display(),
+        rom.vertex_count(),
+        rom.skin.triangles.len(),
+        rom.mode_count() + 1,
+        rom.mode_count()
+    );
+    Ok(())
+}

@@ -1,0 +1,259 @@
+//! The full-order snapshot source of training: real FE solves of a scenario (native only).
+//!
+//! [`ScenarioSnapshots`] wraps a [`Case`]: for given input values (dotted scenario names, e.g.
+//! `thread1.force`) it sets them, builds and solves the scenario and returns the displacement of
+//! every skin node (mm, x y z per skin vertex, in the order of the model's `skin_surface` node
+//! set). Each solve starts from the nearest state solved so far (continuation, distance in inputs
+//! scaled to [0, 1]); the hyperelastic problem has no history, so the start changes only the
+//! Newton path, not the converged state.
+//!
+//! [`ScenarioSnapshots::surface`] gives the skin the ROM file carries: the skin nodes' rest
+//! positions, the outer boundary faces of the mesh over them, the model's landmarks that lie on
+//! the skin and the threads' rest paths.
+
+use std::time::Instant;
+
+use super::format::{InputSpec, Provenance, Skin};
+use super::train::SurfaceInfo;
+use crate::fem::{Solution, SolverOptions};
+use crate::mesh::face_model::FaceModel;
+use crate::register::surface::boundary_surface;
+use crate::scenario::{build, Case, Scenario};
+use crate::{Error, Result};
+
+/// Full solves of one scenario over named inputs, with continuation from the nearest solve.
+pub struct ScenarioSnapshots {
+    case: Case,
+    inputs: Vec<InputSpec>,
+    options: SolverOptions,
+    skin_nodes: Vec<u32>,
+    /// Inputs scaled to [0, 1] and the state solved there.
+    solved: Vec<(Vec<f64>, Solution)>,
+    /// Wall time of each solve done here (s).
+    pub solve_seconds: Vec<f64>,
+}
+
+impl ScenarioSnapshots {
+    /// Checks that every input names a number of the scenario and that its range is usable.
+    pub fn new(case: Case, inputs: Vec<InputSpec>, options: SolverOptions) -> Result<Self> {
+        for input in &inputs {
+            case.scenario.get(&input.name)?;
+            if !(input.min.is_finite() && input.max.is_finite() && input.min < input.max) {
+                return Err(Error::Invalid(format!(
+                    "input {}: range {}..{} is empty or not finite: give FROM < TO",
+                    input.name, input.min, input.max
+                )));
+            }
+        }
+        let skin_nodes = case.model.mesh.node_set("skin_surface")?.to_vec();
+        if skin_nodes.is_empty() {
+            return Err(Error::Invalid(format!(
+                "{}: the model's node set skin_surface is empty: the ROM has no skin to carry",
+                case.model_path.display()
+            )));
+        }
+        Ok(ScenarioSnapshots {
+            case,
+            inputs,
+            options,
+            skin_nodes,
+            solved: Vec::new(),
+            solve_seconds: Vec::new(),
+        })
+    }
+
+    pub fn case(&self) -> &Case {
+        &self.case
+    }
+
+    pub fn inputs(&self) -> &[InputSpec] {
+        &self.inputs
+    }
+
+    /// The skin, landmarks and threads that go into the ROM file.
+    pub fn surface(&self) -> Result<SurfaceInfo> {
+        let model = &self.case.model;
+        let built = build::build(&self.case.scenario, model)?;
+        let mut vertex_of = vec![u32::MAX; model.mesh.node_count()];
+        for (v, &n) in self.skin_nodes.iter().enumerate() {
+            vertex_of[n as usize] = v as u32;
+        }
+        let on_skin: Vec<bool> = vertex_of.iter().map(|&v| v != u32::MAX).collect();
+        let triangles: Vec<[u32; 3]> = boundary_surface(&model.mesh, &on_skin)
+            .into_iter()
+            .map(|t| t.map(|n| vertex_of[n as usize]))
+            .collect();
+        if triangles.is_empty() {
+            return Err(Error::Invalid(format!(
+                "{}: no boundary face of the mesh lies on the skin_surface nodes",
+                self.case.model_path.display()
+            )));
+        }
+        let (landmarks, landmark_vertices): (Vec<String>, Vec<u32>) = model
+            .landmarks
+            .iter()
+            .filter(|(_, l)| on_skin.get(l.node as usize) == Some(&true))
+            .map(|(name, l)| (name.clone(), vertex_of[l.node as usize]))
+            .unzip();
+        let skin = Skin {
+            node_ids: self
+                .skin_nodes
+                .iter()
+                .map(|&n| model.mesh.node_ids[n as usize])
+                .collect(),
+            positions: self
+                .skin_nodes
+                .iter()
+                .map(|&n| model.mesh.positions[n as usize].map(|c| c as f32))
+                .collect(),
+            triangles,
+            region_labels: vec![0; self.skin_nodes.len()],
+            uvs: None,
+            texture_jpeg: None,
+            landmark_vertices,
+            thread_paths: built
+                .threads
+                .iter()
+                .map(|t| t.path.iter().map(|p| p.map(|c| c as f32)).collect())
+                .collect(),
+        };
+        Ok(SurfaceInfo {
+            skin,
+            regions: vec!["skin".into()],
+            landmarks,
+            threads: built.threads.iter().map(|t| t.name.clone()).collect(),
+        })
+    }
+
+    /// Solves the scenario at `x` (input units) and returns the skin displacement (mm).
+    pub fn solve(&mut self, x: &[f64]) -> Result<Vec<f64>> {
+        let unit = self.to_unit(x)?;
+        for (input, &value) in self.inputs.iter().zip(x) {
+            self.case.scenario.set(&input.name, value)?;
+        }
+        let start = self.nearest(&unit);
+        let clock = Instant::now();
+        let state = self
+            .case
+            .solve(&self.options, start.map(|i| &self.solved[i].1))
+            .map_err(|e| Error::Invalid(format!("full solve at {}: {e}", self.describe(x))))?;
+        self.solve_seconds.push(clock.elapsed().as_secs_f64());
+        let u = &state.solution.displacement;
+        let values = self
+            .skin_nodes
+            .iter()
+            .flat_map(|&n| u[n as usize])
+            .collect();
+        self.solved.push((unit, state.solution));
+        Ok(values)
+    }
+
+    /// `thread1.force = 5 N, ...` for messages.
+    pub fn describe(&self, x: &[f64]) -> String {
+        self.inputs
+            .iter()
+            .zip(x)
+            .map(|(i, v)| format!("{} = {v} {}", i.name, i.unit))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
+    fn to_unit(&self, x: &[f64]) -> Result<Vec<f64>> {
+        if x.len() != self.inputs.len() {
+            return Err(Error::Invalid(format!(
+                "{} input values for {} inputs",
+                x.len(),
+                self.inputs.len()
+            )));
+        }
+        Ok(x.iter()
+            .zip(&self.inputs)
+            .map(|(v, s)| (v - s.min) / (s.max - s.min))
+            .collect())
+    }
+
+    fn nearest(&self, unit: &[f64]) -> Option<usize> {
+        let distance = |p: &[f64]| -> f64 {
+            p.iter()
+                .zip(unit)
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f64>()
+        };
+        (0..self.solved.len())
+            .min_by(|&a, &b| distance(&self.solved[a].0).total_cmp(&distance(&self.solved[b].0)))
+    }
+}
+
+/// The unit shown for a dotted scenario name: N for a thread force, 1 for an activation or an
+/// amplitude, mm/s² for gravity.
+pub fn default_unit(name: &str) -> &'static str {
+    if name.ends_with(".force") {
+        "N"
+    } else if name.starts_with("gravity.g") {
+        "mm/s^2"
+    } else {
+        "1"
+    }
+}
+
+/// The inputs declared in the scenario's `rom` block (unit from the name when absent); the
+/// default of each is the scenario's own value, clamped into the range.
+pub fn scenario_inputs(scenario: &Scenario) -> Result<Vec<InputSpec>> {
+    let Some(rom) = &scenario.rom else {
+        return Ok(Vec::new());
+    };
+    rom.inputs
+        .iter()
+        .map(|i| {
+            input_spec(
+                scenario,
+                &i.name,
+                i.unit.as_deref().unwrap_or(default_unit(&i.name)),
+                i.min,
+                i.max,
+            )
+        })
+        .collect()
+}
+
+/// One input over `min..max`; its default is the scenario's value, clamped into the range.
+pub fn input_spec(
+    scenario: &Scenario,
+    name: &str,
+    unit: &str,
+    min: f64,
+    max: f64,
+) -> Result<InputSpec> {
+    let value = scenario.get(name)?;
+    Ok(InputSpec {
+        name: name.into(),
+        unit: unit.into(),
+        min,
+        max,
+        default: value.clamp(min.min(max), max.max(min)),
+    })
+}
+
+/// Provenance of a ROM trained over `case`: the model file and its size in nodes, the scenario.
+pub fn provenance(case: &Case, scenario_label: &str) -> Provenance {
+    Provenance {
+        model: model_label(case),
+        scenario: scenario_label.into(),
+        tool_version: env!("CARGO_PKG_VERSION").into(),
+        created_utc: super::train::now_utc(),
+        patient: None,
+    }
+}
+
+fn model_label(case: &Case) -> String {
+    let model: &FaceModel = &case.model;
+    format!(
+        "{} ({} nodes, {} elements)",
+        case.model_path.file_name().map_or_else(
+            || case.model_path.display().to_string(),
+            |n| n.to_string_lossy().into_owned()
+        ),
+        model.mesh.node_count(),
+        model.mesh.elements.len()
+    )
+}
