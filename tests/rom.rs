@@ -1164,6 +1164,16 @@ fn cli_trains_from_fe_solves_resumes_validates_and_exports_gltf() {
         merged.to_str().unwrap(),
         "--json",
     ]);
+    let out = facetwin(&[
+        "rom",
+        "merge",
+        scenario_s,
+        "--shards",
+        dir.join("nowhere").to_str().unwrap(),
+        "--out",
+        merged.to_str().unwrap(),
+    ]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not a training work directory"));
     let merged = decode(&std::fs::read(&merged).unwrap()).unwrap();
     assert_eq!(
         (merged.mean, merged.modes),

@@ -297,6 +297,12 @@ pub fn run_merge(args: &MergeArgs) -> Result<()> {
     let work = work_dir(&args.work, Some(&args.out))?;
     let store = SnapshotStore::open(&work, &prepared.inputs, &prepared.provenance)?;
     for shard in &args.shards {
+        if !shard.join("manifest.json").is_file() {
+            return Err(Error::Invalid(format!(
+                "--shards {}: not a training work directory (no manifest.json): give the --work DIR of a `rom train --shard I/N` run",
+                shard.display()
+            )));
+        }
         // Each shard must have been solved for the same set-up: its manifest is checked.
         SnapshotStore::open(shard, &prepared.inputs, &prepared.provenance)?;
     }
