@@ -13,6 +13,7 @@
 //! * `fem`: the nonlinear finite element solver (materials, elements, Newton, linear algebra, `.inp`).
 //! * `scenario`: clinical scenarios (threads, gravity, paralysis, bone moves, muscles) and sweeps.
 //! * [`rom`]: the reduced order model; its file format and evaluator are shared with the browser.
+//! * `server`: the local HTTP server of `facetwin serve` (page, API over a workspace, jobs).
 //! * `web`: the WebAssembly page (wgpu renderer, sliders); compiled only for `wasm32`.
 //!
 //! Units everywhere: millimetres, newtons, megapascals (N/mm²), tonnes per mm³ for density and
@@ -36,6 +37,8 @@ pub mod model;
 pub mod register;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod scenario;
+#[cfg(not(target_arch = "wasm32"))]
+pub mod server;
 
 #[cfg(target_arch = "wasm32")]
 pub mod web;

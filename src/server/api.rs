@@ -1,0 +1,461 @@
+//! The routes: `/api/...` (token required) over the workspace, everything else the static page.
+//!
+//! | route | what |
+//! |---|---|
+//! | `GET /api/cases` | the cases, `[{"name", "created", "files": [{"name", "bytes"}]}]` |
+//! | `POST /api/cases` `{"name"}` | creates a case folder (201; 409 if it exists) |
+//! | `GET /api/cases/NAME` | one case |
+//! | `PUT /api/cases/NAME/files/FILE` (raw body) | uploads a file into the case (size-limited, type-checked) |
+//! | `GET /api/files/PATH` | a file of the workspace |
+//! | `GET /api/jobs`, `POST /api/jobs` `{"kind", "case", ...}` | the jobs; starts one (202) |
+//! | `GET /api/jobs/ID` | a job's status |
+//! | `GET /api/jobs/ID/events` | its status as server-sent events (`event: status`) until it ends |
+//! | `POST /api/jobs/ID/cancel` | cancels it (202) |
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::SystemTime;
+
+use axum::body::Body;
+use axum::extract::{DefaultBodyLimit, Path as UrlPath, Request, State};
+use axum::http::{header, HeaderValue, Method, StatusCode, Uri};
+use axum::middleware::{self, Next};
+use axum::response::sse::{Event, KeepAlive, Sse};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post, put};
+use axum::{Json, Router};
+use futures_util::{Stream, StreamExt};
+use serde::Deserialize;
+use tokio::io::AsyncWriteExt;
+
+use super::jobs::{JobSpec, JobStatus, Jobs};
+use super::security::{is_plain_name, resolve_under, Guard};
+use super::site::{mime_type, Site, CONTENT_SECURITY_POLICY};
+use super::uploads::check_type;
+
+/// What every handler sees.
+pub struct AppState {
+    pub guard: Guard,
+    pub site: Option<Site>,
+    pub workspace: Option<Workspace>,
+}
+
+/// The workspace folder (canonical) and its jobs.
+pub struct Workspace {
+    pub root: PathBuf,
+    pub jobs: Arc<Jobs>,
+    /// The largest upload accepted, bytes.
+    pub max_upload: u64,
+}
+
+type Shared = Arc<AppState>;
+
+/// An answer other than success: a status and a sentence saying what to do.
+pub struct Refusal(StatusCode, String);
+
+impl IntoResponse for Refusal {
+    fn into_response(self) -> Response {
+        (self.0, Json(serde_json::json!({ "error": self.1 }))).into_response()
+    }
+}
+
+impl From<(StatusCode, String)> for Refusal {
+    fn from((status, text): (StatusCode, String)) -> Self {
+        Refusal(status, text)
+    }
+}
+
+fn bad_request(error: crate::Error) -> Refusal {
+    Refusal(StatusCode::BAD_REQUEST, error.to_string())
+}
+
+fn internal(error: impl std::fmt::Display) -> Refusal {
+    Refusal(StatusCode::INTERNAL_SERVER_ERROR, error.to_string())
+}
+
+type Answer<T> = Result<T, Refusal>;
+
+pub fn router(state: Shared) -> Router {
+    let max_upload = state
+        .workspace
+        .as_ref()
+        .map_or(0, |w| w.max_upload)
+        .try_into()
+        .unwrap_or(usize::MAX);
+    Router::new()
+        .route("/api/cases", get(list_cases).post(create_case))
+        .route("/api/cases/{case}", get(show_case))
+        .route(
+            "/api/cases/{case}/files/{name}",
+            put(upload)
+                .post(upload)
+                .layer(DefaultBodyLimit::max(max_upload)),
+        )
+        .route("/api/files/{*path}", get(workspace_file))
+        .route("/api/jobs", get(list_jobs).post(start_job))
+        .route("/api/jobs/{id}", get(show_job))
+        .route("/api/jobs/{id}/events", get(job_events))
+        .route("/api/jobs/{id}/cancel", post(cancel_job))
+        .route("/api/{*rest}", get(no_such_route).post(no_such_route))
+        .fallback(static_file)
+        .layer(middleware::from_fn_with_state(Arc::clone(&state), guard))
+        .with_state(state)
+}
+
+/// Host and Origin on every request, the token under `/api/`; security headers on every answer.
+async fn guard(State(state): State<Shared>, request: Request, next: Next) -> Response {
+    let checked = state.guard.check_site(request.headers()).and_then(|()| {
+        if request.uri().path().starts_with("/api/") {
+            state.guard.check_token(request.headers())
+        } else {
+            Ok(())
+        }
+    });
+    let is_api = request.uri().path().starts_with("/api/");
+    let mut response = match checked {
+        Ok(()) => next.run(request).await,
+        Err(refusal) => Refusal::from(refusal).into_response(),
+    };
+    let headers = response.headers_mut();
+    let fixed = [
+        (header::CONTENT_SECURITY_POLICY, CONTENT_SECURITY_POLICY),
+        (header::X_CONTENT_TYPE_OPTIONS, "nosniff"),
+        (header::REFERRER_POLICY, "no-referrer"),
+        (
+            header::HeaderName::from_static("cross-origin-resource-policy"),
+            "same-origin",
+        ),
+        (
+            header::CACHE_CONTROL,
+            if is_api { "no-store" } else { "no-cache" },
+        ),
+    ];
+    for (name, value) in fixed {
+        headers.insert(name, HeaderValue::from_static(value));
+    }
+    response
+}
+
+fn workspace(state: &AppState) -> Answer<&Workspace> {
+    state.workspace.as_ref().ok_or_else(|| {
+        Refusal(
+            StatusCode::NOT_FOUND,
+            "no workspace: start the server with `facetwin serve --workspace DIR`".into(),
+        )
+    })
+}
+
+async fn no_such_route(uri: Uri) -> Refusal {
+    Refusal(
+        StatusCode::NOT_FOUND,
+        format!(
+            "{}: no such API route (see `facetwin serve --help`)",
+            uri.path()
+        ),
+    )
+}
+
+// ---- cases -------------------------------------------------------------------------------------
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct NewCase {
+    name: String,
+}
+
+async fn list_cases(State(state): State<Shared>) -> Answer<Json<Vec<serde_json::Value>>> {
+    let root = workspace(&state)?.root.clone();
+    let cases = tokio::task::spawn_blocking(move || read_cases(&root))
+        .await
+        .map_err(internal)?;
+    Ok(Json(cases))
+}
+
+async fn create_case(
+    State(state): State<Shared>,
+    Json(new): Json<NewCase>,
+) -> Answer<(StatusCode, Json<serde_json::Value>)> {
+    let root = &workspace(&state)?.root;
+    if !is_plain_name(&new.name) {
+        return Err(Refusal(
+            StatusCode::BAD_REQUEST,
+            format!(
+                "case name '{}': use 1 to 100 letters, digits, '-', '_' or '.' (not first)",
+                new.name
+            ),
+        ));
+    }
+    let dir = root.join(&new.name);
+    match std::fs::create_dir(&dir) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+            return Err(Refusal(
+                StatusCode::CONFLICT,
+                format!("a case '{}' exists already", new.name),
+            ))
+        }
+        Err(e) => return Err(internal(format!("{}: {e}", dir.display()))),
+    }
+    let meta = serde_json::json!({ "name": new.name, "created": unix_seconds() });
+    crate::files::write_atomically(&dir.join("case.json"), meta.to_string().as_bytes())
+        .map_err(internal)?;
+    Ok((StatusCode::CREATED, Json(describe_case(&dir))))
+}
+
+async fn show_case(
+    State(state): State<Shared>,
+    UrlPath(case): UrlPath<String>,
+) -> Answer<Json<serde_json::Value>> {
+    let dir = case_dir(workspace(&state)?, &case)?;
+    Ok(Json(describe_case(&dir)))
+}
+
+fn case_dir(workspace: &Workspace, case: &str) -> Answer<PathBuf> {
+    let dir = workspace.root.join(case);
+    if is_plain_name(case) && dir.join("case.json").is_file() {
+        Ok(dir)
+    } else {
+        Err(Refusal(
+            StatusCode::NOT_FOUND,
+            format!("no case '{case}'; create it with POST /api/cases"),
+        ))
+    }
+}
+
+fn read_cases(root: &Path) -> Vec<serde_json::Value> {
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(root)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.join("case.json").is_file())
+        .collect();
+    dirs.sort();
+    dirs.iter().map(|d| describe_case(d)).collect()
+}
+
+/// A case's metadata and its files (the top level of its folder; job results are listed by job).
+fn describe_case(dir: &Path) -> serde_json::Value {
+    let mut value: serde_json::Value = std::fs::read(dir.join("case.json"))
+        .ok()
+        .and_then(|t| serde_json::from_slice(&t).ok())
+        .unwrap_or_else(|| serde_json::json!({}));
+    let mut files: Vec<(String, u64)> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| {
+            let name = e.file_name().into_string().ok()?;
+            let meta = e.metadata().ok()?;
+            (meta.is_file() && !name.starts_with('.') && name != "case.json")
+                .then_some((name, meta.len()))
+        })
+        .collect();
+    files.sort();
+    value["files"] = files
+        .into_iter()
+        .map(|(name, bytes)| serde_json::json!({ "name": name, "bytes": bytes }))
+        .collect();
+    value
+}
+
+// ---- files -------------------------------------------------------------------------------------
+
+/// Streams the body to a hidden file in the case, checks size and type, then renames it.
+async fn upload(
+    State(state): State<Shared>,
+    UrlPath((case, name)): UrlPath<(String, String)>,
+    body: Body,
+) -> Answer<(StatusCode, Json<serde_json::Value>)> {
+    let space = workspace(&state)?;
+    let dir = case_dir(space, &case)?;
+    if !is_plain_name(&name) || name == "case.json" {
+        return Err(Refusal(
+            StatusCode::BAD_REQUEST,
+            format!("file name '{name}': use letters, digits, '-', '_' and '.' (not first)"),
+        ));
+    }
+    let temp = dir.join(format!(
+        ".{name}.upload{}",
+        super::security::random_suffix(6)
+    ));
+    let written = receive(body, &temp, space.max_upload).await;
+    let checked = written.and_then(|size| {
+        check_type(&name, &temp, size)
+            .map(|()| size)
+            .map_err(|e| Refusal(StatusCode::UNSUPPORTED_MEDIA_TYPE, e))
+    });
+    let size = match checked {
+        Ok(size) => size,
+        Err(refusal) => {
+            let _ = tokio::fs::remove_file(&temp).await;
+            return Err(refusal);
+        }
+    };
+    tokio::fs::rename(&temp, dir.join(&name))
+        .await
+        .map_err(|e| internal(format!("{}: {e}", dir.join(&name).display())))?;
+    Ok((
+        StatusCode::CREATED,
+        Json(serde_json::json!({ "path": format!("{case}/{name}"), "bytes": size })),
+    ))
+}
+
+async fn receive(body: Body, temp: &Path, limit: u64) -> Answer<u64> {
+    let mut file = tokio::fs::File::create(temp)
+        .await
+        .map_err(|e| internal(format!("{}: {e}", temp.display())))?;
+    let mut stream = body.into_data_stream();
+    let mut size = 0u64;
+    while let Some(chunk) = stream.next().await {
+        let chunk = chunk.map_err(|e| {
+            // The body limit layer reports an oversized body here.
+            Refusal(
+                StatusCode::PAYLOAD_TOO_LARGE,
+                format!("upload stopped: {e} (at most {limit} bytes; see --max-upload-mb)"),
+            )
+        })?;
+        size += chunk.len() as u64;
+        if size > limit {
+            return Err(Refusal(
+                StatusCode::PAYLOAD_TOO_LARGE,
+                format!("the upload is larger than {limit} bytes; see --max-upload-mb"),
+            ));
+        }
+        file.write_all(&chunk).await.map_err(internal)?;
+    }
+    file.sync_all().await.map_err(internal)?;
+    Ok(size)
+}
+
+/// `GET /api/files/PATH`: the raw (still encoded) path is resolved by `resolve_under`, which
+/// decodes it once and refuses whatever would leave the workspace.
+async fn workspace_file(State(state): State<Shared>, uri: Uri) -> Answer<Response> {
+    let root = &workspace(&state)?.root;
+    let encoded = uri.path().strip_prefix("/api/files/").unwrap_or_default();
+    let file = resolve_under(root, encoded).map_err(|refusal| {
+        Refusal(
+            refusal.status(),
+            format!("{encoded}: not a file of the workspace"),
+        )
+    })?;
+    send_file(&file).await
+}
+
+async fn send_file(file: &Path) -> Answer<Response> {
+    if !file.is_file() {
+        return Err(Refusal(StatusCode::NOT_FOUND, "not a file".into()));
+    }
+    let bytes = tokio::fs::read(file)
+        .await
+        .map_err(|_| Refusal(StatusCode::NOT_FOUND, "cannot read the file".into()))?;
+    Ok(([(header::CONTENT_TYPE, mime_type(file))], bytes).into_response())
+}
+
+async fn static_file(State(state): State<Shared>, method: Method, uri: Uri) -> Answer<Response> {
+    if method != Method::GET && method != Method::HEAD {
+        return Err(Refusal(
+            StatusCode::METHOD_NOT_ALLOWED,
+            "the page is read-only".into(),
+        ));
+    }
+    if uri.path() == "/roms.json" {
+        let names = state.site.as_ref().map(Site::rom_names).unwrap_or_default();
+        return Ok(Json(names).into_response());
+    }
+    let site = state
+        .site
+        .as_ref()
+        .ok_or_else(|| Refusal(StatusCode::NOT_FOUND, "no page is served".into()))?;
+    let file = site
+        .resolve(uri.path())
+        .map_err(|r| Refusal(r.status(), format!("{}: not found", uri.path())))?;
+    send_file(&file).await
+}
+
+// ---- jobs --------------------------------------------------------------------------------------
+
+async fn list_jobs(State(state): State<Shared>) -> Answer<Json<Vec<JobStatus>>> {
+    Ok(Json(workspace(&state)?.jobs.list()))
+}
+
+async fn start_job(
+    State(state): State<Shared>,
+    body: axum::body::Bytes,
+) -> Answer<(StatusCode, Json<JobStatus>)> {
+    let jobs = &workspace(&state)?.jobs;
+    let spec = parse_spec(&body)?;
+    let status = jobs.submit(spec).map_err(bad_request)?;
+    Ok((StatusCode::ACCEPTED, Json(status)))
+}
+
+/// The job's JSON, with the kinds that are planned but not in this build named as such.
+fn parse_spec(body: &[u8]) -> Answer<JobSpec> {
+    let value: serde_json::Value = serde_json::from_slice(body)
+        .map_err(|e| Refusal(StatusCode::BAD_REQUEST, format!("the job is not JSON: {e}")))?;
+    if value["kind"] == "train" {
+        return Err(Refusal(
+            StatusCode::NOT_IMPLEMENTED,
+            "ROM training jobs need the `rom train` stage, which is not in this build yet; \
+             run \"solve\" jobs meanwhile"
+                .into(),
+        ));
+    }
+    serde_json::from_value(value).map_err(|e| {
+        Refusal(
+            StatusCode::BAD_REQUEST,
+            format!("the job: {e} (kinds: \"solve\" {{case, scenario, set}}, \"fit\" {{case, model, skin | ct, landmarks}})"),
+        )
+    })
+}
+
+fn no_job(id: &str) -> Refusal {
+    Refusal(StatusCode::NOT_FOUND, format!("no job '{id}'"))
+}
+
+async fn show_job(
+    State(state): State<Shared>,
+    UrlPath(id): UrlPath<String>,
+) -> Answer<Json<JobStatus>> {
+    let jobs = &workspace(&state)?.jobs;
+    jobs.status(&id).map(Json).ok_or_else(|| no_job(&id))
+}
+
+async fn cancel_job(
+    State(state): State<Shared>,
+    UrlPath(id): UrlPath<String>,
+) -> Answer<(StatusCode, Json<JobStatus>)> {
+    let jobs = &workspace(&state)?.jobs;
+    let status = jobs.cancel(&id).ok_or_else(|| no_job(&id))?;
+    Ok((StatusCode::ACCEPTED, Json(status)))
+}
+
+/// The job's status now and at every change, ending after its final state.
+async fn job_events(
+    State(state): State<Shared>,
+    UrlPath(id): UrlPath<String>,
+) -> Answer<Sse<impl Stream<Item = Result<Event, std::convert::Infallible>>>> {
+    let jobs = &workspace(&state)?.jobs;
+    let receiver = jobs.watch(&id).ok_or_else(|| no_job(&id))?;
+    let stream = futures_util::stream::unfold(Some((receiver, true)), |next| async move {
+        let (mut receiver, first) = next?;
+        if !first && receiver.changed().await.is_err() {
+            return None;
+        }
+        let status = receiver.borrow_and_update().clone();
+        let event = Event::default()
+            .event("status")
+            .json_data(&status)
+            .unwrap_or_else(|_| Event::default().event("status"));
+        let more = (!status.state.is_final()).then_some((receiver, false));
+        Some((Ok(event), more))
+    });
+    Ok(Sse::new(stream).keep_alive(KeepAlive::default()))
+}
+
+fn unix_seconds() -> f64 {
+    SystemTime::now()
+        .duration_since(SystemTime::UNIX_EPOCH)
+        .map(|d| d.as_secs_f64())
+        .unwrap_or(0.0)
+}

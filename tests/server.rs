@@ -1,0 +1,666 @@
+#![cfg(not(target_arch = "wasm32"))]
+//! The HTTP API of `facetwin serve --workspace` against the real binary on a loopback port: the
+//! token, the Host and Origin checks, path escapes however encoded, uploads (size and type),
+//! cases, and solve jobs with their progress stream, cancel and state kept across a restart.
+//!
+//! The client is a few lines of HTTP/1.1 over a `TcpStream`, so that the tests can send what a
+//! browser or a hostile page would (a foreign Host, an Origin, `..` unnormalized).
+
+use std::collections::BTreeMap;
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::TcpStream;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use facetwin::fem::material::MaterialModel;
+use facetwin::mesh::face_model::{FaceModel, LayerMaterial, ModelFrame, Provenance};
+use facetwin::mesh::VolumeMesh;
+
+/// A running `facetwin serve` and what it printed.
+struct Server {
+    child: Child,
+    port: u16,
+    token: String,
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("facetwin-server-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Starts the binary on a free port; reads the JSON announcement and the `token:` line.
+fn start(workspace: &Path, extra: &[&str]) -> Server {
+    let site = workspace.with_extension("site");
+    std::fs::create_dir_all(site.join("www")).unwrap();
+    std::fs::create_dir_all(site.join("pkg")).unwrap();
+    std::fs::write(
+        site.join("www/index.html"),
+        "<!doctype html><title>t</title>",
+    )
+    .unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_facetwin"))
+        .args(["serve", "--port", "0", "--json", "--workspace"])
+        .arg(workspace)
+        .arg("--www")
+        .arg(site.join("www"))
+        .arg("--pkg")
+        .arg(site.join("pkg"))
+        .args(extra)
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("facetwin serve starts");
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let announced: serde_json::Value =
+        serde_json::from_str(&lines.next().unwrap().unwrap()).expect("a JSON announcement");
+    let token_line = lines.next().unwrap().unwrap();
+    let token = token_line
+        .strip_prefix("token: ")
+        .expect("a line 'token: TOKEN'")
+        .to_string();
+    assert!(token.len() >= 16, "{token}");
+    assert!(token
+        .bytes()
+        .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_'));
+    assert_eq!(announced["token"], token.as_str());
+    let port = announced["port"].as_u64().unwrap() as u16;
+    Server { child, port, token }
+}
+
+struct Reply {
+    status: u16,
+    headers: String,
+    body: Vec<u8>,
+}
+
+impl Reply {
+    fn json(&self) -> serde_json::Value {
+        serde_json::from_slice(&self.body).unwrap_or_else(|e| {
+            panic!("{e}: {}", String::from_utf8_lossy(&self.body));
+        })
+    }
+}
+
+impl Server {
+    fn host(&self) -> String {
+        format!("127.0.0.1:{}", self.port)
+    }
+
+    /// A request with the token and the right Host; `extra` adds or replaces headers.
+    fn send(&self, method: &str, path: &str, extra: &[(&str, &str)], body: &[u8]) -> Reply {
+        let mut headers: BTreeMap<String, String> = BTreeMap::new();
+        headers.insert("host".into(), self.host());
+        headers.insert("authorization".into(), format!("Bearer {}", self.token));
+        for (name, value) in extra {
+            if value.is_empty() {
+                headers.remove(*name);
+            } else {
+                headers.insert(name.to_string(), value.to_string());
+            }
+        }
+        let mut stream = self.connect(method, path, &headers, body);
+        let mut raw = Vec::new();
+        stream.read_to_end(&mut raw).unwrap();
+        parse_reply(&raw)
+    }
+
+    fn get(&self, path: &str) -> Reply {
+        self.send("GET", path, &[], b"")
+    }
+
+    fn post_json(&self, path: &str, body: &serde_json::Value) -> Reply {
+        let extra = [("content-type", "application/json")];
+        self.send("POST", path, &extra, body.to_string().as_bytes())
+    }
+
+    fn connect(
+        &self,
+        method: &str,
+        path: &str,
+        headers: &BTreeMap<String, String>,
+        body: &[u8],
+    ) -> TcpStream {
+        let mut stream = TcpStream::connect(("127.0.0.1", self.port)).unwrap();
+        stream
+            .set_read_timeout(Some(Duration::from_secs(120)))
+            .unwrap();
+        let mut head = format!("{method} {path} HTTP/1.1\r\nconnection: close\r\n");
+        for (name, value) in headers {
+            head.push_str(&format!("{name}: {value}\r\n"));
+        }
+        head.push_str(&format!("content-length: {}\r\n\r\n", body.len()));
+        stream.write_all(head.as_bytes()).unwrap();
+        stream.write_all(body).unwrap();
+        stream
+    }
+
+    /// The `status` events of a job's stream, until the stream ends; `on_event` sees each one
+    /// as it arrives (to cancel from there).
+    fn events(
+        &self,
+        id: &str,
+        mut on_event: impl FnMut(&serde_json::Value),
+    ) -> Vec<serde_json::Value> {
+        let mut headers = BTreeMap::new();
+        headers.insert("host".to_string(), self.host());
+        headers.insert(
+            "authorization".to_string(),
+            format!("Bearer {}", self.token),
+        );
+        let stream = self.connect("GET", &format!("/api/jobs/{id}/events"), &headers, b"");
+        let mut reader = BufReader::new(stream);
+        let mut head = String::new();
+        loop {
+            let mut line = String::new();
+            reader.read_line(&mut line).unwrap();
+            if line.trim().is_empty() {
+                break;
+            }
+            head.push_str(&line);
+        }
+        assert!(head.starts_with("HTTP/1.1 200"), "{head}");
+        assert!(
+            head.to_ascii_lowercase().contains("text/event-stream"),
+            "{head}"
+        );
+        let mut text = String::new();
+        let mut events = Vec::new();
+        // The body is chunked: size line, bytes, CRLF; a 0 chunk ends it.
+        loop {
+            let mut size = String::new();
+            if reader.read_line(&mut size).unwrap() == 0 {
+                break;
+            }
+            let size = usize::from_str_radix(size.trim(), 16).expect("a chunk size");
+            if size == 0 {
+                break;
+            }
+            let mut chunk = vec![0u8; size + 2];
+            reader.read_exact(&mut chunk).unwrap();
+            text.push_str(std::str::from_utf8(&chunk[..size]).unwrap());
+            while let Some(end) = text.find("\n\n") {
+                let event: String = text.drain(..end + 2).collect();
+                let data: String = event
+                    .lines()
+                    .filter_map(|l| l.strip_prefix("data: ").or_else(|| l.strip_prefix("data:")))
+                    .collect();
+                if event.lines().any(|l| l == "event: status") {
+                    let value: serde_json::Value = serde_json::from_str(&data).unwrap();
+                    on_event(&value);
+                    events.push(value);
+                }
+            }
+        }
+        events
+    }
+
+    fn wait_final(&self, id: &str) -> serde_json::Value {
+        let deadline = Instant::now() + Duration::from_secs(300);
+        loop {
+            let status = self.get(&format!("/api/jobs/{id}")).json();
+            let state = status["state"].as_str().unwrap().to_string();
+            if !["queued", "running"].contains(&state.as_str()) {
+                return status;
+            }
+            assert!(Instant::now() < deadline, "job {id} still {state}");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+}
+
+fn parse_reply(raw: &[u8]) -> Reply {
+    let split = raw
+        .windows(4)
+        .position(|w| w == b"\r\n\r\n")
+        .expect("a complete head");
+    let headers = String::from_utf8_lossy(&raw[..split]).to_string();
+    let status = headers[9..12].parse().unwrap();
+    let mut body = raw[split + 4..].to_vec();
+    if headers
+        .to_ascii_lowercase()
+        .contains("transfer-encoding: chunked")
+    {
+        body = dechunk(&body);
+    }
+    Reply {
+        status,
+        headers,
+        body,
+    }
+}
+
+fn dechunk(mut data: &[u8]) -> Vec<u8> {
+    let mut out = Vec::new();
+    loop {
+        let line_end = data.windows(2).position(|w| w == b"\r\n").unwrap();
+        let size =
+            usize::from_str_radix(std::str::from_utf8(&data[..line_end]).unwrap().trim(), 16)
+                .unwrap();
+        if size == 0 {
+            return out;
+        }
+        out.extend_from_slice(&data[line_end + 2..line_end + 2 + size]);
+        data = &data[line_end + 4 + size..];
+    }
+}
+
+/// A layered block standing in for the face: muscle, hypodermis, dermis, skin bottom up,
+/// bone below (z = 0), skin on top.
+fn block_model(cells: [usize; 3]) -> FaceModel {
+    const SIZE: [f64; 3] = [40.0, 40.0, 12.0];
+    const LAYERS: [(&str, f64); 4] = [
+        ("muscle", 3.0),
+        ("hypodermis", 8.0),
+        ("dermis", 10.0),
+        ("skin", 12.0),
+    ];
+    let mut mesh = VolumeMesh::block(SIZE, cells);
+    for p in &mut mesh.positions {
+        p[0] -= SIZE[0] / 2.0;
+    }
+    let mut layer_sets: BTreeMap<String, Vec<u32>> = BTreeMap::new();
+    for (e, element) in mesh.elements.iter().enumerate() {
+        let nodes = element.node_slice();
+        let z = nodes
+            .iter()
+            .map(|&n| mesh.positions[n as usize][2])
+            .sum::<f64>()
+            / nodes.len() as f64;
+        let layer = LAYERS.iter().find(|(_, top)| z < *top).unwrap().0;
+        layer_sets.entry(layer.into()).or_default().push(e as u32);
+    }
+    mesh.element_sets.extend(layer_sets);
+    let nodes_at = |z: f64| -> Vec<u32> {
+        (0..mesh.positions.len() as u32)
+            .filter(|&n| mesh.positions[n as usize][2] == z)
+            .collect()
+    };
+    let (bottom, top) = (nodes_at(0.0), nodes_at(SIZE[2]));
+    mesh.node_sets.insert("bone_attached".into(), bottom);
+    mesh.node_sets.insert("skin_surface".into(), top);
+    let soft = |c10: f64| LayerMaterial {
+        model: MaterialModel::NeoHookean {
+            c10,
+            d1: 2.0 / (200.0 * c10),
+        },
+        density: 1.0e-9,
+        citation: "test".into(),
+    };
+    let materials = [
+        ("skin", 0.02),
+        ("dermis", 0.01),
+        ("hypodermis", 0.002),
+        ("muscle", 0.003),
+    ]
+    .into_iter()
+    .map(|(name, c10)| (name.to_string(), soft(c10)))
+    .collect();
+    FaceModel {
+        format: "facetwin-face-model".into(),
+        version: 1,
+        frame: ModelFrame {
+            units: "mm".into(),
+            x: "subject's left".into(),
+            y: "up".into(),
+            z: "out of the face".into(),
+            origin: "block corner".into(),
+        },
+        fibres: vec![[0.0; 3]; mesh.element_count()],
+        mesh,
+        layers: LAYERS.iter().rev().map(|(n, _)| n.to_string()).collect(),
+        muscles: Vec::new(),
+        landmarks: BTreeMap::new(),
+        materials,
+        provenance: Provenance {
+            generator: "test".into(),
+            source: "block".into(),
+            source_sha256: String::new(),
+            parameters: BTreeMap::new(),
+            references: Vec::new(),
+        },
+    }
+}
+
+const THREAD: &str = r#"{
+    "model": "block.json",
+    "threads": [{ "name": "thread1", "first_cone": {"point": [-10, 10, 12]},
+                  "toward": {"point": [10, 30, 12]}, "force": 1.0, "cone_spacing": 6, "length": 30 }]
+}"#;
+
+/// Creates a case holding a block model and the thread scenario, uploaded through the API.
+fn case_with_block(server: &Server, name: &str, cells: [usize; 3]) {
+    let created = server.post_json("/api/cases", &serde_json::json!({ "name": name }));
+    assert_eq!(
+        created.status,
+        201,
+        "{}",
+        String::from_utf8_lossy(&created.body)
+    );
+    let model = block_model(cells).to_json().unwrap();
+    for (file, bytes) in [
+        ("block.json", model.as_bytes()),
+        ("scenario.json", THREAD.as_bytes()),
+    ] {
+        let path = format!("/api/cases/{name}/files/{file}");
+        let reply = server.send("PUT", &path, &[], bytes);
+        assert_eq!(
+            reply.status,
+            201,
+            "{}",
+            String::from_utf8_lossy(&reply.body)
+        );
+    }
+}
+
+#[test]
+fn every_api_request_needs_the_token_the_right_host_and_no_foreign_origin() {
+    let workspace = temp_dir("guard");
+    let server = start(&workspace, &[]);
+    assert_eq!(server.get("/api/cases").status, 200);
+    assert_eq!(
+        server
+            .send("GET", "/api/cases", &[("authorization", "")], b"")
+            .status,
+        401
+    );
+    let wrong = [("authorization", "Bearer not-the-token-at-all-0000")];
+    assert_eq!(server.send("GET", "/api/cases", &wrong, b"").status, 401);
+    let body = serde_json::json!({"name": "x"}).to_string();
+    let no_token = [("authorization", ""), ("content-type", "application/json")];
+    assert_eq!(
+        server
+            .send("POST", "/api/cases", &no_token, body.as_bytes())
+            .status,
+        401
+    );
+    assert!(!workspace.join("x").exists());
+    // DNS rebinding: a name that resolves to 127.0.0.1 but is not this server.
+    let rebound = format!("attacker.example:{}", server.port);
+    for host in [rebound.as_str(), "127.0.0.1", "127.0.0.1:1"] {
+        let reply = server.send("GET", "/api/cases", &[("host", host)], b"");
+        assert!(
+            (400..500).contains(&reply.status),
+            "Host {host}: {}",
+            reply.status
+        );
+        // The page too: a rebinding page must not even load.
+        let page = server.send("GET", "/", &[("host", host)], b"");
+        assert!(
+            (400..500).contains(&page.status),
+            "Host {host}: {}",
+            page.status
+        );
+    }
+    let localhost = format!("localhost:{}", server.port);
+    assert_eq!(
+        server
+            .send("GET", "/api/cases", &[("host", &localhost)], b"")
+            .status,
+        200
+    );
+    for origin in ["http://attacker.example", "null", "http://127.0.0.1:1"] {
+        let reply = server.send("GET", "/api/cases", &[("origin", origin)], b"");
+        assert_eq!(reply.status, 403, "Origin {origin}");
+    }
+    let own = format!("http://127.0.0.1:{}", server.port);
+    assert_eq!(
+        server
+            .send("GET", "/api/cases", &[("origin", &own)], b"")
+            .status,
+        200
+    );
+    // The page itself needs no token, and carries the security headers.
+    let page = server.send("GET", "/", &[("authorization", "")], b"");
+    assert_eq!(page.status, 200);
+    assert!(page
+        .headers
+        .to_ascii_lowercase()
+        .contains("content-security-policy: default-src 'self'"));
+}
+
+#[test]
+fn cases_are_created_listed_and_filled_with_checked_uploads() {
+    let workspace = temp_dir("cases");
+    let server = start(&workspace, &["--max-upload-mb", "1"]);
+    assert_eq!(server.get("/api/cases").json(), serde_json::json!([]));
+    let created = server.post_json("/api/cases", &serde_json::json!({"name": "patient-01"}));
+    assert_eq!(created.status, 201);
+    assert_eq!(created.json()["name"], "patient-01");
+    assert!(workspace.join("patient-01/case.json").is_file());
+    let again = server.post_json("/api/cases", &serde_json::json!({"name": "patient-01"}));
+    assert_eq!(again.status, 409);
+    for bad in ["../evil", ".hidden", "a/b", ""] {
+        let reply = server.post_json("/api/cases", &serde_json::json!({"name": bad}));
+        assert_eq!(reply.status, 400, "{bad}");
+    }
+    let upload = server.send(
+        "PUT",
+        "/api/cases/patient-01/files/skin.obj",
+        &[],
+        b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+    );
+    assert_eq!(
+        upload.status,
+        201,
+        "{}",
+        String::from_utf8_lossy(&upload.body)
+    );
+    let elf = server.send(
+        "PUT",
+        "/api/cases/patient-01/files/skin2.obj",
+        &[],
+        b"\x7fELF\x02\x01\x01\0\0\0",
+    );
+    assert_eq!(elf.status, 415);
+    let exe = server.send(
+        "PUT",
+        "/api/cases/patient-01/files/run.sh",
+        &[],
+        b"#!/bin/sh\n",
+    );
+    assert_eq!(exe.status, 415);
+    let big = vec![b'v'; (1 << 20) + 10];
+    let too_big = server.send("PUT", "/api/cases/patient-01/files/big.obj", &[], &big);
+    assert_eq!(too_big.status, 413);
+    let escape = server.send(
+        "PUT",
+        "/api/cases/patient-01/files/..%2F..%2Fevil.obj",
+        &[],
+        b"v 0 0 0\n",
+    );
+    assert!((400..500).contains(&escape.status), "{}", escape.status);
+    assert!(!workspace.parent().unwrap().join("evil.obj").exists());
+    let cases = server.get("/api/cases").json();
+    assert_eq!(cases.as_array().unwrap().len(), 1);
+    let files: Vec<&str> = cases[0]["files"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(files, ["skin.obj"], "refused uploads leave nothing behind");
+    let served = server.get("/api/files/patient-01/skin.obj");
+    assert_eq!(served.status, 200);
+    assert!(served.body.starts_with(b"v 0 0 0"));
+}
+
+#[test]
+fn no_path_leaves_the_workspace_however_encoded() {
+    let root = temp_dir("escape");
+    let workspace = root.join("workspace");
+    std::fs::create_dir_all(workspace.join("case")).unwrap();
+    std::fs::write(root.join("secret.txt"), "private").unwrap();
+    std::fs::write(workspace.join("case/ok.txt"), "fine").unwrap();
+    #[cfg(unix)]
+    std::os::unix::fs::symlink(root.join("secret.txt"), workspace.join("case/link.txt")).unwrap();
+    let server = start(&workspace, &[]);
+    assert_eq!(server.get("/api/files/case/ok.txt").status, 200);
+    for path in [
+        "/api/files/../secret.txt",
+        "/api/files/case/../../secret.txt",
+        "/api/files/%2e%2e/secret.txt",
+        "/api/files/%2E%2E%2Fsecret.txt",
+        "/api/files/case%2f..%2f..%2fsecret.txt",
+        "/api/files/..%5csecret.txt",
+        "/api/files//etc/passwd",
+        "/api/files/%2Fetc%2Fpasswd",
+        "/api/files/case/link.txt",
+        "/api/files/%252e%252e/secret.txt",
+        "/api/files/case/ok.txt%00",
+        "/../secret.txt",
+        "/%2e%2e/secret.txt",
+    ] {
+        let reply = server.get(path);
+        assert!(
+            (400..500).contains(&reply.status),
+            "{path}: {}",
+            reply.status
+        );
+        assert!(
+            !String::from_utf8_lossy(&reply.body).contains("private"),
+            "{path}"
+        );
+    }
+}
+
+#[test]
+fn a_solve_job_streams_progress_writes_its_results_and_survives_a_restart() {
+    let workspace = temp_dir("solve");
+    let server = start(&workspace, &[]);
+    case_with_block(&server, "p1", [8, 8, 6]);
+    let job = serde_json::json!({"kind": "solve", "case": "p1", "scenario": "scenario.json",
+                                 "set": {"thread1.force": 2.0}});
+    let started = server.post_json("/api/jobs", &job);
+    assert_eq!(
+        started.status,
+        202,
+        "{}",
+        String::from_utf8_lossy(&started.body)
+    );
+    let id = started.json()["id"].as_str().unwrap().to_string();
+    let events = server.events(&id, |_| {});
+    let last = events.last().expect("events");
+    assert_eq!(last["state"], "done", "{last}");
+    assert!(
+        events
+            .iter()
+            .any(|e| e["state"] == "running"
+                && e["message"].as_str().unwrap().starts_with("solving")),
+        "solver progress streamed: {events:?}"
+    );
+    let fractions: Vec<f64> = events
+        .iter()
+        .map(|e| e["progress"].as_f64().unwrap())
+        .collect();
+    assert!(
+        fractions.windows(2).all(|w| w[1] >= w[0] - 0.5),
+        "{fractions:?}"
+    );
+    assert!(
+        last["result"]["max_displacement_mm"].as_f64().unwrap() > 1e-3,
+        "{last}"
+    );
+    let outputs: Vec<String> = last["outputs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|o| o.as_str().unwrap().to_string())
+        .collect();
+    let csv = outputs
+        .iter()
+        .find(|o| o.ends_with("displacements.csv"))
+        .expect("a CSV");
+    let served = server.get(&format!("/api/files/{csv}"));
+    assert_eq!(served.status, 200);
+    assert!(served.body.starts_with(b"node,ux,uy,uz\n"));
+    assert_eq!(
+        served.body.iter().filter(|&&b| b == b'\n').count(),
+        1 + 9 * 9 * 7,
+        "one line per model node"
+    );
+    assert!(!workspace.join(format!("p1/jobs/{id}/out.partial")).exists());
+    // A bad job is refused with the reason.
+    let unknown = server.post_json(
+        "/api/jobs",
+        &serde_json::json!({"kind": "solve", "case": "nope", "scenario": "s.json"}),
+    );
+    assert_eq!(unknown.status, 400);
+    let failing = server.post_json(
+        "/api/jobs",
+        &serde_json::json!({"kind": "solve", "case": "p1", "scenario": "missing.json"}),
+    );
+    let failed = server.wait_final(failing.json()["id"].as_str().unwrap());
+    assert_eq!(failed["state"], "failed");
+    assert!(
+        failed["error"].as_str().unwrap().contains("missing.json"),
+        "{failed}"
+    );
+    // A new server on the same workspace knows the finished job and its results.
+    drop(server);
+    let again = start(&workspace, &[]);
+    let status = again.get(&format!("/api/jobs/{id}")).json();
+    assert_eq!(status["state"], "done");
+    assert_eq!(status["outputs"], last["outputs"]);
+    assert_eq!(again.get(&format!("/api/files/{csv}")).status, 200);
+    assert_eq!(again.get("/api/jobs").json().as_array().unwrap().len(), 2);
+}
+
+#[test]
+fn jobs_are_cancelled_while_running_or_queued() {
+    let workspace = temp_dir("cancel");
+    let server = start(&workspace, &[]);
+    // Fine enough that the solve is still running when the cancel arrives.
+    case_with_block(&server, "p1", [24, 24, 12]);
+    let job = serde_json::json!({"kind": "solve", "case": "p1", "scenario": "scenario.json"});
+    let running = server.post_json("/api/jobs", &job).json()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let queued = server.post_json("/api/jobs", &job).json()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let cancel_queued = server.post_json(
+        &format!("/api/jobs/{queued}/cancel"),
+        &serde_json::json!({}),
+    );
+    assert_eq!(cancel_queued.status, 202);
+    let mut asked = false;
+    let events = server.events(&running, |event| {
+        let solving = event["message"].as_str().unwrap().starts_with("solving");
+        if solving && !asked {
+            asked = true;
+            let reply = server.post_json(
+                &format!("/api/jobs/{running}/cancel"),
+                &serde_json::json!({}),
+            );
+            assert_eq!(reply.status, 202);
+        }
+    });
+    assert!(asked, "the solver reported progress: {events:?}");
+    let last = events.last().unwrap();
+    assert_eq!(last["state"], "cancelled", "{last}");
+    assert!(last["outputs"].as_array().unwrap().is_empty());
+    assert!(!workspace.join(format!("p1/jobs/{running}/out")).exists());
+    assert_eq!(server.wait_final(&queued)["state"], "cancelled");
+    let stored: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(workspace.join(format!("p1/jobs/{running}/job.json"))).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(stored["state"], "cancelled");
+    assert_eq!(
+        server
+            .post_json("/api/jobs/nope/cancel", &serde_json::json!({}))
+            .status,
+        404
+    );
+}
