@@ -664,3 +664,66 @@ fn jobs_are_cancelled_while_running_or_queued() {
         404
     );
 }
+
+#[test]
+fn ct_slices_come_windowed_from_an_uploaded_volume() {
+    use facetwin::mesh::{ImageVolume, VoxelData};
+    let workspace = temp_dir("slices");
+    let server = start(&workspace, &[]);
+    let created = server.post_json("/api/cases", &serde_json::json!({"name": "ct"}));
+    assert_eq!(created.status, 201);
+    // 4 x 3 x 2 voxels of 2 mm; value = 100 i + 10 j + k (HU).
+    let mut values = Vec::new();
+    for k in 0..2i16 {
+        for j in 0..3i16 {
+            for i in 0..4i16 {
+                values.push(100 * i + 10 * j + k);
+            }
+        }
+    }
+    let affine = ImageVolume::axis_aligned_affine([2.0; 3], [0.0; 3]);
+    let volume = ImageVolume::new([4, 3, 2], affine, VoxelData::I16(values)).unwrap();
+    let file = workspace.with_extension("nii");
+    facetwin::imaging::write_nifti(&file, &volume).unwrap();
+    let bytes = std::fs::read(&file).unwrap();
+    let upload = server.send("PUT", "/api/cases/ct/files/head.nii", &[], &bytes);
+    assert_eq!(
+        upload.status,
+        201,
+        "{}",
+        String::from_utf8_lossy(&upload.body)
+    );
+    let info = server.get("/api/volumes/ct/head.nii").json();
+    assert_eq!(info["dims"], serde_json::json!([4, 3, 2]));
+    assert_eq!(info["spacing"], serde_json::json!([2.0, 2.0, 2.0]));
+    let cut = server.get("/api/slices/ct/head.nii?plane=axial&index=1&window=600&level=300");
+    assert_eq!(cut.status, 200);
+    let lower = cut.headers.to_ascii_lowercase();
+    assert!(
+        lower.contains("x-slice-width: 4") && lower.contains("x-slice-height: 3"),
+        "{lower}"
+    );
+    assert_eq!(cut.body.len(), 12);
+    // Top-left is i = 0, j = 2 (up), k = 1: 21 HU in the window 0..600 -> 9.
+    assert_eq!(cut.body[0], 9);
+    // Bottom-right: i = 3, j = 0 -> 301 HU -> 128.
+    assert_eq!(cut.body[11], 128);
+    let past = server.get("/api/slices/ct/head.nii?plane=axial&index=2");
+    assert_eq!(past.status, 400);
+    assert!(String::from_utf8_lossy(&past.body).contains("past the volume"));
+    assert_eq!(
+        server
+            .get("/api/slices/ct/head.nii?plane=oblique&index=0")
+            .status,
+        400
+    );
+    let escape = server.get("/api/slices/ct/%2e%2e/%2e%2e/x.nii?plane=axial&index=0");
+    assert!((400..500).contains(&escape.status));
+    let no_token = server.send(
+        "GET",
+        "/api/slices/ct/head.nii?plane=axial&index=0",
+        &[("authorization", "")],
+        b"",
+    );
+    assert_eq!(no_token.status, 401);
+}

@@ -11,13 +11,15 @@
 //! | `GET /api/jobs/ID` | a job's status |
 //! | `GET /api/jobs/ID/events` | its status as server-sent events (`event: status`) until it ends |
 //! | `POST /api/jobs/ID/cancel` | cancels it (202) |
+//! | `GET /api/volumes/PATH` | a NIfTI volume's grid: `{"dims", "spacing", "affine", "range"}` |
+//! | `GET /api/slices/PATH?plane=axial&index=N&window=400&level=40` | one plane, 8-bit grey, top row first; `x-slice-width`, `x-slice-height`, `x-slice-count` headers |
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::SystemTime;
 
 use axum::body::Body;
-use axum::extract::{DefaultBodyLimit, Path as UrlPath, Request, State};
+use axum::extract::{DefaultBodyLimit, Path as UrlPath, Query, Request, State};
 use axum::http::{header, HeaderValue, Method, StatusCode, Uri};
 use axum::middleware::{self, Next};
 use axum::response::sse::{Event, KeepAlive, Sse};
@@ -31,6 +33,7 @@ use tokio::io::AsyncWriteExt;
 use super::jobs::{JobSpec, JobStatus, Jobs};
 use super::security::{is_plain_name, resolve_under, Guard};
 use super::site::{mime_type, Site, CONTENT_SECURITY_POLICY};
+use super::slices::{slice, SliceQuery, VolumeCache};
 use super::uploads::check_type;
 
 /// What every handler sees.
@@ -46,6 +49,8 @@ pub struct Workspace {
     pub jobs: Arc<Jobs>,
     /// The largest upload accepted, bytes.
     pub max_upload: u64,
+    /// The CT the planning page is looking at.
+    pub volumes: VolumeCache,
 }
 
 type Shared = Arc<AppState>;
@@ -92,6 +97,8 @@ pub fn router(state: Shared) -> Router {
                 .layer(DefaultBodyLimit::max(max_upload)),
         )
         .route("/api/files/{*path}", get(workspace_file))
+        .route("/api/volumes/{*path}", get(volume_info))
+        .route("/api/slices/{*path}", get(volume_slice))
         .route("/api/jobs", get(list_jobs).post(start_job))
         .route("/api/jobs/{id}", get(show_job))
         .route("/api/jobs/{id}/events", get(job_events))
@@ -331,15 +338,70 @@ async fn receive(body: Body, temp: &Path, limit: u64) -> Answer<u64> {
 /// `GET /api/files/PATH`: the raw (still encoded) path is resolved by `resolve_under`, which
 /// decodes it once and refuses whatever would leave the workspace.
 async fn workspace_file(State(state): State<Shared>, uri: Uri) -> Answer<Response> {
-    let root = &workspace(&state)?.root;
-    let encoded = uri.path().strip_prefix("/api/files/").unwrap_or_default();
-    let file = resolve_under(root, encoded).map_err(|refusal| {
+    let file = workspace_path(&workspace(&state)?.root, &uri, "/api/files/")?;
+    send_file(&file).await
+}
+
+/// The workspace file behind the rest of a route's raw path (e.g. `/api/slices/`).
+fn workspace_path(root: &Path, uri: &Uri, prefix: &str) -> Answer<PathBuf> {
+    let encoded = uri.path().strip_prefix(prefix).unwrap_or_default();
+    resolve_under(root, encoded).map_err(|refusal| {
         Refusal(
             refusal.status(),
             format!("{encoded}: not a file of the workspace"),
         )
-    })?;
-    send_file(&file).await
+    })
+}
+
+/// Reads (or takes from the cache) the volume on a blocking thread: a CT takes a while to inflate.
+async fn volume_at(
+    state: &Shared,
+    uri: &Uri,
+    prefix: &str,
+) -> Answer<Arc<crate::mesh::ImageVolume>> {
+    let path = workspace_path(&workspace(state)?.root, uri, prefix)?;
+    let state = Arc::clone(state);
+    tokio::task::spawn_blocking(move || {
+        let space = state.workspace.as_ref().expect("checked above");
+        space.volumes.get(&path)
+    })
+    .await
+    .map_err(internal)?
+    .map_err(|e| Refusal(StatusCode::UNPROCESSABLE_ENTITY, e.to_string()))
+}
+
+async fn volume_info(State(state): State<Shared>, uri: Uri) -> Answer<Json<serde_json::Value>> {
+    let volume = volume_at(&state, &uri, "/api/volumes/").await?;
+    let (low, high) = volume.value_range();
+    Ok(Json(serde_json::json!({
+        "dims": volume.dims, "spacing": volume.spacing, "affine": volume.affine,
+        "range": [low, high], "units": "mm",
+    })))
+}
+
+async fn volume_slice(
+    State(state): State<Shared>,
+    uri: Uri,
+    Query(query): Query<SliceQuery>,
+) -> Answer<Response> {
+    let volume = volume_at(&state, &uri, "/api/slices/").await?;
+    let cut = slice(&volume, &query).map_err(bad_request)?;
+    let headers = [
+        (header::CONTENT_TYPE, "application/octet-stream".to_string()),
+        (
+            header::HeaderName::from_static("x-slice-width"),
+            cut.width.to_string(),
+        ),
+        (
+            header::HeaderName::from_static("x-slice-height"),
+            cut.height.to_string(),
+        ),
+        (
+            header::HeaderName::from_static("x-slice-count"),
+            cut.count.to_string(),
+        ),
+    ];
+    Ok((headers, cut.grey).into_response())
 }
 
 async fn send_file(file: &Path) -> Answer<Response> {

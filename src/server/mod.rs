@@ -5,7 +5,8 @@
 //! * [`security`]: the token, the Host/Origin checks, paths that stay in their root.
 //! * [`api`]: the routes (table there); [`site`]: the static page, package and ROM files.
 //! * [`jobs`]: the background jobs (queue, progress, cancel, state kept in the workspace);
-//!   [`kinds`](mod@kinds): what each kind of job runs; [`uploads`]: type checks of uploads.
+//!   [`kinds`](mod@kinds): what each kind of job runs; [`uploads`]: type checks of uploads;
+//!   [`slices`]: CT planes through a window/level for the planning page.
 //!
 //! Workspace layout: `CASE/case.json`, the case's uploaded files beside it, and
 //! `CASE/jobs/ID/job.json` with the job's results in `CASE/jobs/ID/out/`.
@@ -15,6 +16,7 @@ pub mod jobs;
 mod kinds;
 pub mod security;
 pub mod site;
+pub mod slices;
 pub mod uploads;
 
 use std::io::Write;
@@ -88,6 +90,7 @@ fn open_workspace(dir: &std::path::Path, max_upload: u64) -> Result<Workspace> {
         root,
         jobs,
         max_upload,
+        volumes: Default::default(),
     })
 }
 
@@ -105,11 +108,16 @@ fn announce(config: &Config, port: u16, token: &str, workspace: Option<&Workspac
         .map(Site::rom_names)
         .unwrap_or_default();
     let root = workspace.map(|w| w.root.display().to_string());
+    let plan = format!(
+        "http://127.0.0.1:{port}/plan.html#token={}",
+        percent_encode(token)
+    );
     if config.json {
         println!(
             "{}",
             serde_json::json!({"url": page, "port": port, "roms": roms, "token": token,
-                "url_with_token": with_token, "workspace": root})
+                "url_with_token": with_token, "plan_url": root.as_ref().map(|_| &plan),
+                "workspace": root})
         );
     } else {
         println!("facetwin: serving the page on {with_token}");
@@ -121,6 +129,7 @@ fn announce(config: &Config, port: u16, token: &str, workspace: Option<&Workspac
         }
         if let Some(root) = &root {
             println!("  workspace: {root} (API under http://127.0.0.1:{port}/api/)");
+            println!("  planning page: {plan}");
         }
         println!("  (loopback only; stop with Ctrl-C)");
     }

@@ -1,0 +1,151 @@
+// End-to-end test of the planning page (www/plan.html) in headless Chromium: starts
+// `facetwin serve --workspace` on a free loopback port, opens the page with the printed token,
+// creates a case, uploads a small synthetic CT (NIfTI-1, int16 HU), checks that the three slices
+// are drawn and follow the window/level, places a landmark and saves it as .mrk.json (checked on
+// disk: LPS, the clicked position), places a thread, and starts a solve, which the server refuses
+// with its reason when the case has no model (shown on the page).
+//
+//   node tests/e2e/plan.mjs --bin target/debug/facetwin [--chromium /usr/bin/chromium]
+
+import { spawn } from 'node:child_process';
+import { mkdtempSync, readFileSync, writeFileSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { dirname, join, resolve } from 'node:path';
+import { fileURLToPath } from 'node:url';
+import { chromium } from 'playwright-core';
+
+const root = resolve(dirname(fileURLToPath(import.meta.url)), '../..');
+const args = Object.fromEntries(process.argv.slice(2).reduce((pairs, v, i, all) => (i % 2 ? pairs : [...pairs, [v.replace(/^--/, ''), all[i + 1]]]), []));
+const bin = resolve(args.bin ?? join(root, 'target/debug/facetwin'));
+
+function check(condition, message) {
+  if (!condition) throw new Error(`check failed: ${message}`);
+  console.log(`ok: ${message}`);
+}
+
+/// A 48 x 40 x 24 CT of 2 mm voxels: air, a soft-tissue ellipsoid (40 HU) in a bone shell (700 HU).
+function syntheticCt(path) {
+  const dims = [48, 40, 24];
+  const header = Buffer.alloc(352);
+  header.writeInt32LE(348, 0);
+  [3, ...dims, 1, 1, 1, 1].forEach((d, i) => header.writeInt16LE(d, 40 + 2 * i));
+  header.writeInt16LE(4, 70); // int16
+  header.writeInt16LE(16, 72);
+  [1, 2, 2, 2, 1, 1, 1, 1].forEach((p, i) => header.writeFloatLE(p, 76 + 4 * i));
+  header.writeFloatLE(352, 108);
+  header.writeFloatLE(1, 112);
+  header.writeUInt8(2, 123); // mm
+  header.writeInt16LE(1, 254); // sform
+  [[2, 0, 0, -48], [0, 2, 0, -40], [0, 0, 2, -24]].forEach((row, r) => row.forEach((v, c) => header.writeFloatLE(v, 280 + 16 * r + 4 * c)));
+  header.write('n+1\0', 344, 'latin1');
+  const data = Buffer.alloc(2 * dims[0] * dims[1] * dims[2]);
+  let n = 0;
+  for (let k = 0; k < dims[2]; k += 1) for (let j = 0; j < dims[1]; j += 1) for (let i = 0; i < dims[0]; i += 1) {
+    const r = Math.hypot((i - 24) / 20, (j - 20) / 16, (k - 12) / 10);
+    data.writeInt16LE(r < 0.8 ? 40 : r < 1 ? 700 : -1000, 2 * n);
+    n += 1;
+  }
+  writeFileSync(path, Buffer.concat([header, data]));
+}
+
+function startServer(workspace) {
+  const server = spawn(bin, ['serve', '--port', '0', '--json', '--workspace', workspace, '--www', join(root, 'www'), '--pkg', join(root, 'www')], {
+    stdio: ['ignore', 'pipe', 'inherit'],
+  });
+  const announced = new Promise((resolveUrl, reject) => {
+    let buffered = '';
+    server.stdout.on('data', (chunk) => {
+      buffered += chunk;
+      if (buffered.includes('\n')) {
+        try { resolveUrl(JSON.parse(buffered.split('\n')[0])); } catch (error) { reject(error); }
+      }
+    });
+    server.on('exit', (code) => reject(new Error(`facetwin serve exited with ${code}`)));
+    setTimeout(() => reject(new Error('facetwin serve did not announce itself within 20 s')), 20000);
+  });
+  return { server, announced };
+}
+
+async function main() {
+  const scratch = mkdtempSync(join(tmpdir(), 'facetwin-plan-'));
+  const workspace = join(scratch, 'workspace');
+  const ct = join(scratch, 'ct.nii');
+  syntheticCt(ct);
+  const { server, announced } = startServer(workspace);
+  let browser;
+  try {
+    const { plan_url: planUrl, port } = await announced;
+    check(planUrl.startsWith(`http://127.0.0.1:${port}/plan.html#token=`), `the plan URL carries the token: ${planUrl}`);
+    browser = await chromium.launch({ executablePath: args.chromium ?? '/usr/bin/chromium', headless: true, args: ['--no-sandbox', '--disable-dev-shm-usage', '--no-first-run'] });
+    const page = await browser.newPage({ viewport: { width: 1400, height: 900 } });
+    const errors = [];
+    page.on('console', (m) => { if (m.type() === 'error') errors.push(m.text()); });
+    page.on('pageerror', (e) => errors.push(String(e)));
+    await page.goto(planUrl);
+    await page.evaluate(() => window.facetwinPlan.ready);
+    await page.fill('#new-case', 'patient-01');
+    await page.click('#create-case');
+    await page.waitForFunction(() => document.querySelector('#case').value === 'patient-01');
+    await page.setInputFiles('#upload', ct);
+    await page.waitForFunction(() => document.querySelector('#ct').value === 'ct.nii' && document.querySelector('#status').textContent.includes('voxels'));
+    const pixels = (plane) => page.evaluate((p) => {
+      const c = document.querySelector(`figure[data-plane=${p}] canvas`);
+      const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+      let sum = 0;
+      for (let i = 0; i < d.length; i += 4) sum += d[i];
+      return { width: c.width, height: c.height, mean: sum / (d.length / 4), centre: d[4 * (Math.floor(c.height / 2) * c.width + Math.floor(c.width / 2))] };
+    }, plane);
+    const axial = await pixels('axial');
+    check(axial.width === 48 && axial.height === 40, `axial slice is 48 x 40 voxels (${axial.width} x ${axial.height})`);
+    const coronal = await pixels('coronal');
+    const sagittal = await pixels('sagittal');
+    check(coronal.width === 48 && coronal.height === 24 && sagittal.width === 40 && sagittal.height === 24, 'coronal and sagittal slices have the volume\'s other extents');
+    // Soft-tissue window 400/40: 40 HU is mid grey, air black.
+    check(Math.abs(axial.centre - 128) < 3, `soft tissue at the centre is mid grey (${axial.centre})`);
+    await page.click('[data-preset="2000,400"]');
+    await page.waitForFunction(() => true);
+    await page.waitForTimeout(300);
+    const bone = await pixels('axial');
+    check(bone.centre < axial.centre - 20, `the bone window darkens soft tissue (${axial.centre} -> ${bone.centre})`);
+
+    // A landmark at the centre of the axial slice: voxel (24, 20 or 19, 12) -> RAS about (0, 0, 0).
+    await page.fill('#landmark-name', 'ibug_31');
+    const canvas = page.locator('figure[data-plane=axial] canvas');
+    const box = await canvas.boundingBox();
+    await page.mouse.click(box.x + box.width / 2, box.y + box.height / 2);
+    check(await page.locator('#landmarks li').count() === 1, 'a click places the landmark');
+    await page.click('#save-landmarks');
+    const saved = join(workspace, 'patient-01', 'landmarks.mrk.json');
+    await page.waitForFunction(() => document.querySelector('#status').textContent.includes('saved'));
+    const markups = JSON.parse(readFileSync(saved, 'utf8'));
+    const point = markups.markups[0].controlPoints[0];
+    check(markups.markups[0].coordinateSystem === 'LPS' && point.label === 'ibug_31', 'saved as Slicer markups (LPS) with its name');
+    check(point.position.every((v) => Math.abs(v) < 2.5), `at the clicked place, the volume centre (${point.position})`);
+    // Load it back after forgetting it.
+    await page.click('#landmarks li button');
+    check(await page.locator('#landmarks li').count() === 0, 'removed');
+    await page.click('#load-landmarks');
+    await page.waitForFunction(() => document.querySelectorAll('#landmarks li').length === 1);
+    check(true, 'loaded back from the case');
+
+    // A thread: first cone, then its direction.
+    await page.check('input[name=mode][value=thread]');
+    await page.mouse.click(box.x + box.width * 0.4, box.y + box.height * 0.6);
+    check((await page.textContent('#thread-hint')).includes('direction'), 'after the first cone the page asks for the direction');
+    await page.mouse.click(box.x + box.width * 0.7, box.y + box.height * 0.3);
+    const threads = await page.evaluate(() => window.facetwinPlan.state.threads);
+    check(threads.length === 1 && threads[0].toward && threads[0].first_cone[0] < threads[0].toward[0], 'one thread with its first cone and direction');
+
+    // Without a model the solve is refused before any job runs, and the page says why.
+    await page.click('#solve');
+    await page.waitForFunction(() => !document.querySelector('#error').hidden);
+    check((await page.textContent('#error')).includes('model'), `the missing model is reported: ${await page.textContent('#error')}`);
+    check(errors.length === 0, `no page errors (${errors.join('; ')})`);
+    console.log('plan e2e: passed');
+  } finally {
+    await browser?.close();
+    server.kill();
+  }
+}
+
+main().catch((error) => { console.error(error); process.exit(1); });

@@ -1,0 +1,398 @@
+// The planning page: CT slices with window/level from the local server, landmarks saved as 3D
+// Slicer .mrk.json in the case, threads placed by two clicks and solved as a background job with
+// its progress streamed. Talks only to the server that served it, with the token from the URL
+// fragment (#token=...), which the browser never sends anywhere.
+
+const token = new URLSearchParams(location.hash.slice(1)).get('token') ?? '';
+const $ = (selector) => document.querySelector(selector);
+const PLANES = { axial: [0, 1, 2], coronal: [0, 2, 1], sagittal: [1, 2, 0] };
+
+const state = {
+  caseName: null,
+  files: [],
+  volume: null, // {path, dims, spacing, affine, inverse}
+  index: { axial: 0, coronal: 0, sagittal: 0 },
+  landmarks: [], // {label, position: [x, y, z] RAS mm}
+  threads: [], // {name, first_cone: [..], toward: [..] | null, force, length}
+  job: null,
+};
+
+function showError(error) {
+  const box = $('#error');
+  box.textContent = error ? String(error.message ?? error) : '';
+  box.hidden = !error;
+}
+
+function setStatus(text) { $('#status').textContent = text; }
+
+const encodePath = (path) => path.split('/').map(encodeURIComponent).join('/');
+
+async function api(path, options = {}) {
+  const response = await fetch(path, {
+    ...options,
+    headers: { ...(options.headers ?? {}), Authorization: `Bearer ${token}` },
+  });
+  if (!response.ok) {
+    let message = response.statusText;
+    try { message = (await response.json()).error; } catch { /* not JSON */ }
+    throw new Error(`${response.status}: ${message}`);
+  }
+  return response;
+}
+
+const json = async (path, options) => (await api(path, options)).json();
+
+// ---- cases and files --------------------------------------------------------------------------
+
+async function loadCases(select) {
+  const cases = await json('/api/cases');
+  const picker = $('#case');
+  picker.replaceChildren(...cases.map((c) => new Option(c.name, c.name)));
+  const chosen = select ?? state.caseName ?? cases[0]?.name;
+  if (chosen) {
+    picker.value = chosen;
+    await openCase(chosen);
+  }
+  setStatus(cases.length ? `${cases.length} case(s)` : 'no case yet: create one');
+}
+
+async function openCase(name) {
+  state.caseName = name;
+  const info = await json(`/api/cases/${encodeURIComponent(name)}`);
+  state.files = info.files.map((f) => f.name);
+  const fill = (select, test) => {
+    const current = select.value;
+    select.replaceChildren(...state.files.filter(test).map((f) => new Option(f, f)));
+    if (state.files.includes(current)) select.value = current;
+  };
+  fill($('#ct'), (f) => /\.nii(\.gz)?$/i.test(f));
+  fill($('#model'), (f) => /\.json$/i.test(f) && !/(mrk|scenario)\.json$/i.test(f) && f !== 'plan-scenario.json');
+  const ct = $('#ct').value;
+  if (ct && (state.volume?.path !== ct || state.volume?.caseName !== name)) await openVolume(ct);
+  await loadJobs();
+}
+
+async function createCase() {
+  const name = $('#new-case').value.trim();
+  await json('/api/cases', {
+    method: 'POST',
+    headers: { 'Content-Type': 'application/json' },
+    body: JSON.stringify({ name }),
+  });
+  $('#new-case').value = '';
+  await loadCases(name);
+}
+
+async function upload(files) {
+  if (!state.caseName) throw new Error('create or choose a case first');
+  for (const file of files) {
+    setStatus(`uploading ${file.name}…`);
+    await putFile(file.name, file);
+  }
+  setStatus(`uploaded ${files.length} file(s)`);
+  await openCase(state.caseName);
+}
+
+function putFile(name, body) {
+  return api(`/api/cases/${encodeURIComponent(state.caseName)}/files/${encodeURIComponent(name)}`, {
+    method: 'PUT',
+    body,
+  });
+}
+
+// ---- CT slices ----------------------------------------------------------------------------------
+
+function invert(affine) {
+  const m = affine.map((row) => row.slice(0, 3));
+  const t = affine.map((row) => row[3]);
+  const [a, b, c] = m;
+  const det = a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0]) + a[2] * (b[0] * c[1] - b[1] * c[0]);
+  const inv = [
+    [(b[1] * c[2] - b[2] * c[1]) / det, (a[2] * c[1] - a[1] * c[2]) / det, (a[1] * b[2] - a[2] * b[1]) / det],
+    [(b[2] * c[0] - b[0] * c[2]) / det, (a[0] * c[2] - a[2] * c[0]) / det, (a[2] * b[0] - a[0] * b[2]) / det],
+    [(b[0] * c[1] - b[1] * c[0]) / det, (a[1] * c[0] - a[0] * c[1]) / det, (a[0] * b[1] - a[1] * b[0]) / det],
+  ];
+  return { inv, t };
+}
+
+function toWorld(ijk) {
+  const a = state.volume.affine;
+  return [0, 1, 2].map((r) => a[r][0] * ijk[0] + a[r][1] * ijk[1] + a[r][2] * ijk[2] + a[r][3]);
+}
+
+function toVoxel(xyz) {
+  const { inv, t } = state.volume.inverse;
+  const d = xyz.map((v, i) => v - t[i]);
+  return inv.map((row) => row[0] * d[0] + row[1] * d[1] + row[2] * d[2]);
+}
+
+async function openVolume(path) {
+  setStatus(`reading ${path}…`);
+  const info = await json(`/api/volumes/${encodePath(`${state.caseName}/${path}`)}`);
+  state.volume = { path, caseName: state.caseName, ...info, inverse: invert(info.affine) };
+  for (const [plane, [across, up, normal]] of Object.entries(PLANES)) {
+    const figure = document.querySelector(`figure[data-plane=${plane}]`);
+    const range = figure.querySelector('input');
+    range.max = String(info.dims[normal] - 1);
+    state.index[plane] = Math.floor(info.dims[normal] / 2);
+    range.value = String(state.index[plane]);
+    const canvas = figure.querySelector('canvas');
+    canvas.width = info.dims[across];
+    canvas.height = info.dims[up];
+    canvas.style.aspectRatio = `${info.dims[across] * info.spacing[across]} / ${info.dims[up] * info.spacing[up]}`;
+  }
+  await drawAll();
+  setStatus(`${path}: ${info.dims.join(' × ')} voxels of ${info.spacing.map((s) => s.toFixed(2)).join(' × ')} mm`);
+}
+
+const slices = {}; // plane -> ImageData of the current slice
+
+async function drawSlice(plane) {
+  if (!state.volume) return;
+  const query = new URLSearchParams({ plane, index: state.index[plane], window: $('#window').value, level: $('#level').value });
+  const response = await api(`/api/slices/${encodePath(`${state.caseName}/${state.volume.path}`)}?${query}`);
+  const width = Number(response.headers.get('x-slice-width'));
+  const height = Number(response.headers.get('x-slice-height'));
+  const grey = new Uint8Array(await response.arrayBuffer());
+  const image = new ImageData(width, height);
+  for (let p = 0; p < grey.length; p += 1) {
+    image.data.set([grey[p], grey[p], grey[p], 255], 4 * p);
+  }
+  slices[plane] = image;
+  document.querySelector(`figure[data-plane=${plane}] .index`).textContent = `${state.index[plane]}`;
+  paint(plane);
+}
+
+/// The slice and, over it, the landmarks and thread points near its plane.
+function paint(plane) {
+  const canvas = document.querySelector(`figure[data-plane=${plane}] canvas`);
+  const context = canvas.getContext('2d');
+  if (slices[plane]) context.putImageData(slices[plane], 0, 0);
+  const [across, up, normal] = PLANES[plane];
+  const radius = Math.max(2, canvas.width / 100);
+  const mark = (xyz, colour) => {
+    const v = toVoxel(xyz);
+    if (Math.abs(v[normal] - state.index[plane]) > 2) return;
+    context.fillStyle = colour;
+    context.beginPath();
+    context.arc(v[across], canvas.height - 1 - v[up], radius, 0, 2 * Math.PI);
+    context.fill();
+  };
+  state.landmarks.forEach((l) => mark(l.position, '#ffcc00'));
+  state.threads.forEach((t) => { mark(t.first_cone, '#00ccff'); if (t.toward) mark(t.toward, '#0066ff'); });
+}
+
+async function drawAll() {
+  await Promise.all(Object.keys(PLANES).map(drawSlice));
+}
+
+function clickedWorld(plane, canvas, event) {
+  const box = canvas.getBoundingClientRect();
+  const u = ((event.clientX - box.left) / box.width) * canvas.width;
+  const row = ((event.clientY - box.top) / box.height) * canvas.height;
+  const [across, up, normal] = PLANES[plane];
+  const ijk = [0, 0, 0];
+  ijk[across] = u;
+  ijk[up] = canvas.height - 1 - row;
+  ijk[normal] = state.index[plane];
+  return toWorld(ijk);
+}
+
+function place(xyz) {
+  const mode = document.querySelector('input[name=mode]:checked').value;
+  if (mode === 'landmark') {
+    const label = $('#landmark-name').value.trim() || `point_${state.landmarks.length + 1}`;
+    state.landmarks = state.landmarks.filter((l) => l.label !== label);
+    state.landmarks.push({ label, position: xyz });
+  } else {
+    const open = state.threads.find((t) => !t.toward);
+    if (open) open.toward = xyz;
+    else state.threads.push({ name: `thread${state.threads.length + 1}`, first_cone: xyz, toward: null, force: 2, length: 60 });
+  }
+  renderLists();
+  Object.keys(PLANES).forEach(paint);
+}
+
+// ---- landmarks and threads ----------------------------------------------------------------------
+
+const format = (p) => p.map((v) => v.toFixed(1)).join(', ');
+
+function renderLists() {
+  $('#landmarks').replaceChildren(...state.landmarks.map((l, i) => {
+    const item = document.createElement('li');
+    item.textContent = `${l.label}: ${format(l.position)} mm`;
+    item.append(removeButton(() => state.landmarks.splice(i, 1)));
+    return item;
+  }));
+  $('#threads').replaceChildren(...state.threads.map((t, i) => {
+    const item = document.createElement('li');
+    item.textContent = `${t.name}: cone ${format(t.first_cone)}${t.toward ? ` → ${format(t.toward)}` : ' (click its direction)'} `;
+    for (const [key, unit, max] of [['force', 'N', 20], ['length', 'mm', 120]]) {
+      const input = document.createElement('input');
+      Object.assign(input, { type: 'number', min: 0, max, step: key === 'force' ? 0.5 : 5, value: t[key], title: `${key} (${unit})` });
+      input.dataset.thread = String(i);
+      input.dataset.key = key;
+      input.addEventListener('change', () => { t[key] = Number(input.value); });
+      item.append(input, ` ${unit} `);
+    }
+    item.append(removeButton(() => state.threads.splice(i, 1)));
+    return item;
+  }));
+  const open = state.threads.some((t) => !t.toward);
+  $('#thread-hint').textContent = open ? 'click the direction the thread runs toward (its anchor side)' : '';
+}
+
+function removeButton(remove) {
+  const button = document.createElement('button');
+  button.type = 'button';
+  button.textContent = '×';
+  button.title = 'remove';
+  button.addEventListener('click', () => { remove(); renderLists(); Object.keys(PLANES).forEach(paint); });
+  return button;
+}
+
+/// 3D Slicer markups (LPS), as facetwin's own reader and writer expect.
+function markupsJson() {
+  return {
+    '@schema': 'https://raw.githubusercontent.com/slicer/slicer/master/Modules/Loadable/Markups/Resources/Schema/markups-schema-v1.0.3.json#',
+    markups: [{
+      type: 'Fiducial',
+      coordinateSystem: 'LPS',
+      coordinateUnits: 'mm',
+      locked: false,
+      labelFormat: '%N-%d',
+      controlPoints: state.landmarks.map((l, i) => ({
+        id: String(i + 1),
+        label: l.label,
+        description: '',
+        associatedNodeID: '',
+        position: [-l.position[0], -l.position[1], l.position[2]],
+        orientation: [-1, 0, 0, 0, -1, 0, 0, 0, 1],
+        selected: true,
+        locked: false,
+        visibility: true,
+        positionStatus: 'defined',
+      })),
+    }],
+  };
+}
+
+async function saveLandmarks() {
+  await putFile('landmarks.mrk.json', JSON.stringify(markupsJson(), null, 2));
+  await openCase(state.caseName);
+  setStatus(`saved ${state.landmarks.length} landmark(s) to ${state.caseName}/landmarks.mrk.json`);
+}
+
+async function loadLandmarks() {
+  const markups = await json(`/api/files/${encodePath(`${state.caseName}/landmarks.mrk.json`)}`);
+  const markup = markups.markups?.[0];
+  const lps = (markup?.coordinateSystem ?? 'LPS').toUpperCase() === 'LPS';
+  state.landmarks = (markup?.controlPoints ?? []).map((p) => ({
+    label: p.label,
+    position: lps ? [-p.position[0], -p.position[1], p.position[2]] : p.position,
+  }));
+  renderLists();
+  Object.keys(PLANES).forEach(paint);
+}
+
+// ---- jobs ---------------------------------------------------------------------------------------
+
+async function solve() {
+  const model = $('#model').value;
+  if (!model) throw new Error('upload a face model (.json, from `facetwin model fit`) into the case first');
+  const threads = state.threads.filter((t) => t.toward);
+  if (!threads.length) throw new Error('place a thread first: click its first cone, then its direction');
+  const scenario = {
+    model,
+    threads: threads.map((t) => ({ name: t.name, first_cone: { point: t.first_cone }, toward: { point: t.toward }, force: t.force, length: t.length })),
+  };
+  await putFile('plan-scenario.json', JSON.stringify(scenario, null, 2));
+  const job = await json('/api/jobs', {
+    method: 'POST',
+    headers: { 'Content-Type': 'application/json' },
+    body: JSON.stringify({ kind: 'solve', case: state.caseName, scenario: 'plan-scenario.json' }),
+  });
+  follow(job.id);
+}
+
+/// Follows a job's server-sent events (read with fetch: EventSource cannot send the token).
+async function follow(id) {
+  state.job = id;
+  $('#cancel').disabled = false;
+  const response = await api(`/api/jobs/${encodeURIComponent(id)}/events`);
+  const reader = response.body.pipeThrough(new TextDecoderStream()).getReader();
+  let text = '';
+  for (;;) {
+    const { value, done } = await reader.read();
+    if (done) break;
+    text += value;
+    let end;
+    while ((end = text.indexOf('\n\n')) >= 0) {
+      const event = text.slice(0, end);
+      text = text.slice(end + 2);
+      const data = event.split('\n').filter((l) => l.startsWith('data:')).map((l) => l.slice(5).trim()).join('');
+      if (data) showJob(JSON.parse(data));
+    }
+  }
+  if (state.job === id) $('#cancel').disabled = true;
+  await loadJobs();
+}
+
+function showJob(job) {
+  $('#progress').value = job.progress;
+  const result = job.result?.max_displacement_mm;
+  $('#job-message').textContent = `${job.id}: ${job.state}, ${job.message}`
+    + (job.error ? ` — ${job.error}` : '')
+    + (result !== undefined ? ` — max displacement ${result.toFixed(3)} mm` : '');
+  window.facetwinPlan.lastJob = job;
+}
+
+async function loadJobs() {
+  const jobs = (await json('/api/jobs')).filter((j) => j.spec.case === state.caseName);
+  $('#jobs').replaceChildren(...jobs.map((j) => {
+    const item = document.createElement('li');
+    item.textContent = `${j.spec.kind} ${j.id}: ${j.state}${j.error ? ` (${j.error})` : ''}`;
+    return item;
+  }));
+  // After a page reload: pick up the job still running.
+  const running = jobs.find((j) => j.state === 'running' || j.state === 'queued');
+  if (running && state.job !== running.id) follow(running.id).catch(showError);
+}
+
+// ---- wiring -------------------------------------------------------------------------------------
+
+const guarded = (f) => async (...args) => {
+  try { showError(null); await f(...args); } catch (error) { showError(error); }
+};
+
+function wire() {
+  $('#case').addEventListener('change', guarded((e) => openCase(e.target.value)));
+  $('#create-case').addEventListener('click', guarded(createCase));
+  $('#upload').addEventListener('change', guarded((e) => upload([...e.target.files])));
+  $('#ct').addEventListener('change', guarded((e) => openVolume(e.target.value)));
+  for (const id of ['#window', '#level']) $(id).addEventListener('change', guarded(drawAll));
+  document.querySelectorAll('[data-preset]').forEach((button) => button.addEventListener('click', guarded(async () => {
+    const [w, l] = button.dataset.preset.split(',');
+    $('#window').value = w;
+    $('#level').value = l;
+    await drawAll();
+  })));
+  for (const plane of Object.keys(PLANES)) {
+    const figure = document.querySelector(`figure[data-plane=${plane}]`);
+    figure.querySelector('input').addEventListener('input', guarded(async (e) => {
+      state.index[plane] = Number(e.target.value);
+      await drawSlice(plane);
+    }));
+    const canvas = figure.querySelector('canvas');
+    canvas.addEventListener('click', (event) => { if (state.volume) place(clickedWorld(plane, canvas, event)); });
+  }
+  $('#save-landmarks').addEventListener('click', guarded(saveLandmarks));
+  $('#load-landmarks').addEventListener('click', guarded(loadLandmarks));
+  $('#solve').addEventListener('click', guarded(solve));
+  $('#cancel').addEventListener('click', guarded(() => api(`/api/jobs/${encodeURIComponent(state.job)}/cancel`, { method: 'POST' })));
+}
+
+window.facetwinPlan = { state, lastJob: null, ready: null };
+wire();
+window.facetwinPlan.ready = (token ? loadCases() : Promise.reject(new Error('open this page with the URL `facetwin serve --workspace` printed (it carries the token)')))
+  .catch((error) => { showError(error); setStatus('not connected'); });
