@@ -727,3 +727,21 @@ fn ct_slices_come_windowed_from_an_uploaded_volume() {
     );
     assert_eq!(no_token.status, 401);
 }
+
+/// The planning page's end-to-end test (`tests/e2e/plan.mjs`) solves a thread over this block;
+/// the committed copy must be what `block_model` makes (`FACETWIN_UPDATE_FIXTURES=1` rewrites it).
+#[test]
+fn the_planning_e2e_block_model_is_current() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/server/block.json");
+    let current = block_model([6, 6, 6]).to_json().unwrap();
+    if std::env::var_os("FACETWIN_UPDATE_FIXTURES").is_some() {
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(&path, &current).unwrap();
+    }
+    let committed = std::fs::read_to_string(&path).unwrap_or_default();
+    assert!(
+        committed == current,
+        "{} is out of date: run FACETWIN_UPDATE_FIXTURES=1 cargo test --test server",
+        path.display()
+    );
+}

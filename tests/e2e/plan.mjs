@@ -2,8 +2,10 @@
 // `facetwin serve --workspace` on a free loopback port, opens the page with the printed token,
 // creates a case, uploads a small synthetic CT (NIfTI-1, int16 HU), checks that the three slices
 // are drawn and follow the window/level, places a landmark and saves it as .mrk.json (checked on
-// disk: LPS, the clicked position), places a thread, and starts a solve, which the server refuses
-// with its reason when the case has no model (shown on the page).
+// disk: LPS, the clicked position), places a thread, starts a solve, which is refused with its
+// reason while the case has no model, then uploads a small layered block model
+// (tests/data/server/block.json), places a thread over it, solves it as a background job with its
+// progress streamed and sees the result, and after a reload finds the finished job listed.
 //
 //   node tests/e2e/plan.mjs --bin target/debug/facetwin [--chromium /usr/bin/chromium]
 
@@ -140,6 +142,38 @@ async function main() {
     await page.click('#solve');
     await page.waitForFunction(() => !document.querySelector('#error').hidden);
     check((await page.textContent('#error')).includes('model'), `the missing model is reported: ${await page.textContent('#error')}`);
+
+    // With a model: the block of tests/data/server/block.json (x -20..20, y 0..40, skin at z = 12
+    // mm). The CT's world is x = 2i - 48, y = 2j - 40, z = 2k - 24, so z = 12 is axial slice 18.
+    await page.setInputFiles('#upload', join(root, 'tests/data/server/block.json'));
+    await page.waitForFunction(() => document.querySelector('#model').value === 'block.json');
+    await page.locator('#threads li button').click();
+    await page.locator('figure[data-plane=axial] input').fill('18');
+    await page.waitForFunction(() => document.querySelector('figure[data-plane=axial] .index').textContent === '18');
+    const at = (x, y) => {
+      const i = (x + 48) / 2;
+      const j = (y + 40) / 2;
+      return [box.x + (i / 48) * box.width, box.y + ((39 - j) / 40) * box.height];
+    };
+    await page.mouse.click(...at(-10, 10));
+    await page.mouse.click(...at(10, 30));
+    await page.locator('#threads input[data-key=length]').fill('30');
+    await page.locator('#threads input[data-key=length]').dispatchEvent('change');
+    await page.locator('#threads input[data-key=force]').fill('1');
+    await page.locator('#threads input[data-key=force]').dispatchEvent('change');
+    const placed = await page.evaluate(() => window.facetwinPlan.state.threads[0]);
+    check(Math.abs(placed.first_cone[0] + 10) < 1 && Math.abs(placed.toward[1] - 30) < 1 && Math.abs(placed.first_cone[2] - 12) < 0.01, `thread placed at the clicked points (${placed.first_cone} -> ${placed.toward})`);
+    await page.click('#solve');
+    await page.waitForFunction(() => ['done', 'failed', 'cancelled'].includes(window.facetwinPlan.lastJob?.state), null, { timeout: 120000 });
+    const job = await page.evaluate(() => window.facetwinPlan.lastJob);
+    check(job.state === 'done', `the solve job finished: ${job.state} ${job.error ?? ''}`);
+    check(job.result.max_displacement_mm > 1e-3, `the tissue moved: ${job.result.max_displacement_mm} mm`);
+    check((await page.textContent('#job-message')).includes('max displacement'), 'the page shows the result');
+    check(await page.evaluate(() => document.querySelector('#progress').value) === 1, 'the progress bar is full');
+    await page.reload();
+    await page.evaluate(() => window.facetwinPlan.ready);
+    await page.waitForFunction(() => [...document.querySelectorAll('#jobs li')].some((li) => li.textContent.includes('done')));
+    check(true, 'after a reload the finished job is listed');
     check(errors.length === 0, `no page errors (${errors.join('; ')})`);
     console.log('plan e2e: passed');
   } finally {
