@@ -48,6 +48,7 @@ fn start(workspace: &Path, extra: &[&str]) -> Server {
         "<!doctype html><title>t</title>",
     )
     .unwrap();
+    std::fs::write(site.join("pkg/facetwin_bg.wasm"), b"\0asm").unwrap();
     let mut child = Command::new(env!("CARGO_BIN_EXE_facetwin"))
         .args(["serve", "--port", "0", "--json", "--workspace"])
         .arg(workspace)
@@ -425,6 +426,20 @@ fn every_api_request_needs_the_token_the_right_host_and_no_foreign_origin() {
         .headers
         .to_ascii_lowercase()
         .contains("content-security-policy: default-src 'self'"));
+    // The package with the MIME type streaming compilation needs.
+    let wasm = server.send(
+        "GET",
+        "/pkg/facetwin_bg.wasm",
+        &[("authorization", "")],
+        b"",
+    );
+    assert_eq!(wasm.status, 200);
+    assert!(wasm
+        .headers
+        .to_ascii_lowercase()
+        .contains("content-type: application/wasm"));
+    assert_eq!(wasm.body, b"\0asm");
+    assert_eq!(server.send("POST", "/index.html", &[], b"").status, 405);
 }
 
 #[test]

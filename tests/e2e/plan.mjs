@@ -10,7 +10,7 @@
 //   node tests/e2e/plan.mjs --bin target/debug/facetwin [--chromium /usr/bin/chromium]
 
 import { spawn } from 'node:child_process';
-import { mkdtempSync, readFileSync, writeFileSync } from 'node:fs';
+import { mkdtempSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { dirname, join, resolve } from 'node:path';
 import { fileURLToPath } from 'node:url';
@@ -179,6 +179,7 @@ async function main() {
   } finally {
     await browser?.close();
     server.kill();
+    rmSync(scratch, { recursive: true, force: true });
   }
 }
 
