@@ -48,6 +48,7 @@ fn start(workspace: &Path, extra: &[&str]) -> Server {
         "<!doctype html><title>t</title>",
     )
     .unwrap();
+    std::fs::write(site.join("pkg/facetwin_bg.wasm"), b"\0asm").unwrap();
     let mut child = Command::new(env!("CARGO_BIN_EXE_facetwin"))
         .args(["serve", "--port", "0", "--json", "--workspace"])
         .arg(workspace)
@@ -425,6 +426,20 @@ fn every_api_request_needs_the_token_the_right_host_and_no_foreign_origin() {
         .headers
         .to_ascii_lowercase()
         .contains("content-security-policy: default-src 'self'"));
+    // The package with the MIME type streaming compilation needs.
+    let wasm = server.send(
+        "GET",
+        "/pkg/facetwin_bg.wasm",
+        &[("authorization", "")],
+        b"",
+    );
+    assert_eq!(wasm.status, 200);
+    assert!(wasm
+        .headers
+        .to_ascii_lowercase()
+        .contains("content-type: application/wasm"));
+    assert_eq!(wasm.body, b"\0asm");
+    assert_eq!(server.send("POST", "/index.html", &[], b"").status, 405);
 }
 
 #[test]
@@ -726,4 +741,22 @@ fn ct_slices_come_windowed_from_an_uploaded_volume() {
         b"",
     );
     assert_eq!(no_token.status, 401);
+}
+
+/// The planning page's end-to-end test (`tests/e2e/plan.mjs`) solves a thread over this block;
+/// the committed copy must be what `block_model` makes (`FACETWIN_UPDATE_FIXTURES=1` rewrites it).
+#[test]
+fn the_planning_e2e_block_model_is_current() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/server/block.json");
+    let current = block_model([6, 6, 6]).to_json().unwrap();
+    if std::env::var_os("FACETWIN_UPDATE_FIXTURES").is_some() {
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(&path, &current).unwrap();
+    }
+    let committed = std::fs::read_to_string(&path).unwrap_or_default();
+    assert!(
+        committed == current,
+        "{} is out of date: run FACETWIN_UPDATE_FIXTURES=1 cargo test --test server",
+        path.display()
+    );
 }
