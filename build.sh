@@ -89,6 +89,8 @@ run_e2e() {
   # WebGL2: the page on WebGPU (SwiftShader, headless) loses buffer creation after a read-back
   # (see the report of the web branch); the browser tests above cover WebGPU rendering.
   node tests/e2e/e2e.mjs --bin target/debug/facetwin --rom tests/data/web/fixture.ftr --out out --backend webgl2
+  log "end-to-end test of the planning page (tests/e2e/plan.mjs: case, landmarks, thread, solve job)"
+  node tests/e2e/plan.mjs --bin target/debug/facetwin
 }
 
 run_lints() {
