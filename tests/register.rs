@@ -141,3 +141,66 @@ fn register_image_command_writes_the_field() {
     assert_eq!(again.dims, pair.fixed.dims);
     let _ = field_volume(&again, &read).unwrap();
 }
+
+/// A sample file (../shared/data, ./data or $FACETWIN_DATA); the test fails when it is absent.
+fn sample_data(file: &str) -> PathBuf {
+    facetwin::imaging::samples::require(file).unwrap()
+}
+
+/// The whole fit on the real 3D scan with its 68 landmarks, with a coarse generic model (6 mm
+/// grid) so that it stays fast: the targets of issue 3 (p95 <= 1 mm, Hausdorff <= 2 mm, every
+/// element valid) and the landmarks where the scan has them.
+#[test]
+fn fits_the_coarse_generic_model_to_the_james_scan() {
+    use facetwin::imaging::{read_landmarks, read_surface, samples};
+    use facetwin::model::generic::{build, GenericOptions};
+    use facetwin::register::fit::{fit, FitModel, FitParams, Patient};
+
+    let (model, _) = build(
+        &sample_data(samples::MEDIAPIPE_OBJ),
+        &GenericOptions { resolution: 0.5 },
+    )
+    .unwrap();
+    let scan = read_surface(sample_data(samples::JAMES_OBJ)).unwrap();
+    let scan_landmarks = read_landmarks(sample_data(samples::JAMES_LJSON)).unwrap();
+    let model_landmarks = model.landmark_set();
+    let skin = model.mesh.node_set("skin_surface").unwrap().to_vec();
+    let bone = model.mesh.node_set("bone_attached").unwrap().to_vec();
+    let fitted = fit(
+        &FitModel {
+            mesh: &model.mesh,
+            skin_nodes: &skin,
+            bone_nodes: &bone,
+            landmarks: Some(&model_landmarks),
+        },
+        &Patient {
+            skin: &scan,
+            bone: None,
+            landmarks: Some(&scan_landmarks),
+            scanned_region: None,
+        },
+        &FitParams::default(),
+    )
+    .unwrap();
+    let r = &fitted.report;
+    assert_eq!(r.start, "landmarks_tps");
+    assert_eq!(r.skin_nodes_measured, skin.len());
+    assert!(r.skin_distance_mm.p95 <= 1.0, "{r:?}");
+    assert!(r.skin_distance_mm.max <= 2.0, "{r:?}");
+    assert!(r.within_2mm_percent >= 99.9, "{r:?}");
+    assert_eq!(r.jacobian_after_repair.non_positive, 0, "{r:?}");
+    assert_eq!(r.jacobian_after_repair.below_threshold, 0, "{r:?}");
+    assert!(r.min_scaled_jacobian >= 0.05, "{r:?}");
+    // The landmarks follow: the model's nose tip and mouth corners end near the scan's (the
+    // scan's landmarks lie a little off its surface, and the elastic step moves on from the TPS).
+    for name in ["ibug_31", "ibug_49", "ibug_55", "ibug_37", "ibug_46"] {
+        let node = model.landmarks[name].node as usize;
+        let got = fitted.mesh.positions[node];
+        let want = scan_landmarks.get(name).unwrap();
+        let d = (0..3)
+            .map(|a| (got[a] - want[a]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        assert!(d < 4.0, "{name}: {d:.2} mm from the scan's landmark");
+    }
+}

@@ -1,6 +1,10 @@
-//! Closest points on a triangulated surface: exact point-to-triangle distances with a uniform
-//! acceleration grid of triangle boxes, searched in growing shells until no closer triangle can
-//! exist. Used by ICP, the elastic surface registration and the QA distances. Units: mm.
+//! Closest points on a triangulated surface: exact point-to-triangle distances with a bounding
+//! volume hierarchy (a binary tree of axis-aligned boxes over the triangles, split at the median
+//! of the longest axis), searched nearer child first and pruned by the distance to each box.
+//! The cost per query grows with the logarithm of the triangle count and barely with the
+//! query's distance from the surface (a uniform grid searched in growing shells costs the cube
+//! of that distance, which made far queries, e.g. the lower face below a CT's last slice, take
+//! minutes). Used by ICP, the elastic surface registration and the QA distances. Units: mm.
 
 use crate::mesh::{TriSurface, Vec3};
 
@@ -17,21 +21,33 @@ pub struct Hit {
     pub triangle: u32,
 }
 
-/// A surface with a uniform grid over its triangles' bounding boxes.
+/// Triangles per leaf of the hierarchy.
+const LEAF_SIZE: usize = 4;
+
+/// One box of the hierarchy.
+#[derive(Clone, Copy, Debug)]
+struct Node {
+    lo: Vec3,
+    hi: Vec3,
+    /// Leaf: the range `start..start + count` of `order`; inner: `count == 0` and `start` is the
+    /// index of the left child (the right one follows the left subtree, at `right`).
+    start: u32,
+    count: u32,
+    right: u32,
+}
+
+/// A surface with a bounding volume hierarchy over its triangles.
 pub struct SurfaceIndex {
     positions: Vec<Vec3>,
     triangles: Vec<[u32; 3]>,
     normals: Vec<Vec3>,
-    origin: Vec3,
-    cell: f64,
-    dims: [usize; 3],
-    /// Triangle indices per cell, as offsets into `items` (CSR).
-    starts: Vec<u32>,
-    items: Vec<u32>,
+    nodes: Vec<Node>,
+    /// Triangle indices in leaf order.
+    order: Vec<u32>,
 }
 
 impl SurfaceIndex {
-    /// Builds the grid; cells are about twice the mean edge length.
+    /// Builds the hierarchy.
     pub fn new(surface: &TriSurface) -> crate::Result<Self> {
         if surface.triangles.is_empty() {
             return Err(crate::Error::Invalid(
@@ -61,72 +77,74 @@ impl SurfaceIndex {
                 }
             })
             .collect();
-        let (lo, hi) = bounds(&positions);
-        let mean_edge = triangles
-            .iter()
-            .map(|t| norm(sub(positions[t[0] as usize], positions[t[1] as usize])))
-            .sum::<f64>()
-            / triangles.len() as f64;
-        let extent = sub(hi, lo);
-        let volume_cell = (extent[0] * extent[1] * extent[2] / triangles.len() as f64).cbrt();
-        let cell = (2.0 * mean_edge).max(volume_cell).max(1e-6);
-        let dims = [0, 1, 2].map(|a| ((extent[a] / cell).floor() as usize + 1).min(512));
         let mut index = SurfaceIndex {
             positions,
             triangles,
             normals,
-            origin: lo,
-            cell,
-            dims,
-            starts: Vec::new(),
-            items: Vec::new(),
+            nodes: Vec::new(),
+            order: Vec::new(),
         };
-        index.fill_cells();
+        index.build();
         Ok(index)
     }
 
-    fn fill_cells(&mut self) {
-        let cell_count = self.dims[0] * self.dims[1] * self.dims[2];
-        let mut counts = vec![0u32; cell_count + 1];
-        let ranges: Vec<[[usize; 2]; 3]> = self
+    fn build(&mut self) {
+        let centroids: Vec<Vec3> = self
             .triangles
             .iter()
             .map(|t| {
-                let pts = t.map(|v| self.positions[v as usize]);
-                let (lo, hi) = bounds(&pts);
-                let a = self.cell_of(lo);
-                let b = self.cell_of(hi);
-                [[a[0], b[0]], [a[1], b[1]], [a[2], b[2]]]
+                let [a, b, c] = t.map(|v| self.positions[v as usize]);
+                [0, 1, 2].map(|k| (a[k] + b[k] + c[k]) / 3.0)
             })
             .collect();
-        for r in &ranges {
-            for_cells(r, |c| counts[self.flat(c) + 1] += 1);
-        }
-        for i in 0..cell_count {
-            counts[i + 1] += counts[i];
-        }
-        let mut fill = counts.clone();
-        let mut items = vec![0u32; counts[cell_count] as usize];
-        for (t, r) in ranges.iter().enumerate() {
-            for_cells(r, |c| {
-                let f = self.flat(c);
-                items[fill[f] as usize] = t as u32;
-                fill[f] += 1;
-            });
-        }
-        self.starts = counts;
-        self.items = items;
+        let mut order: Vec<u32> = (0..self.triangles.len() as u32).collect();
+        let mut nodes = Vec::with_capacity(2 * self.triangles.len() / LEAF_SIZE + 1);
+        self.build_node(&mut order, 0, &centroids, &mut nodes);
+        self.nodes = nodes;
+        self.order = order;
     }
 
-    fn cell_of(&self, p: Vec3) -> [usize; 3] {
-        [0, 1, 2].map(|a| {
-            let c = ((p[a] - self.origin[a]) / self.cell).floor();
-            (c.max(0.0) as usize).min(self.dims[a] - 1)
-        })
-    }
-
-    fn flat(&self, c: [usize; 3]) -> usize {
-        c[0] + self.dims[0] * (c[1] + self.dims[1] * c[2])
+    /// Builds the subtree over `order[..]` (which starts at `offset` in the whole order);
+    /// returns its node index.
+    fn build_node(
+        &self,
+        order: &mut [u32],
+        offset: usize,
+        centroids: &[Vec3],
+        nodes: &mut Vec<Node>,
+    ) -> usize {
+        let (lo, hi) = bounds(
+            &order
+                .iter()
+                .flat_map(|&t| self.triangles[t as usize].map(|v| self.positions[v as usize]))
+                .collect::<Vec<_>>(),
+        );
+        let me = nodes.len();
+        nodes.push(Node {
+            lo,
+            hi,
+            start: offset as u32,
+            count: order.len() as u32,
+            right: 0,
+        });
+        if order.len() <= LEAF_SIZE {
+            return me;
+        }
+        let extent = sub(hi, lo);
+        let axis = (0..3)
+            .max_by(|&a, &b| extent[a].total_cmp(&extent[b]))
+            .unwrap_or(0);
+        let mid = order.len() / 2;
+        order.select_nth_unstable_by(mid, |&a, &b| {
+            centroids[a as usize][axis].total_cmp(&centroids[b as usize][axis])
+        });
+        let (left, right) = order.split_at_mut(mid);
+        let l = self.build_node(left, offset, centroids, nodes);
+        let r = self.build_node(right, offset + mid, centroids, nodes);
+        nodes[me].start = l as u32;
+        nodes[me].count = 0;
+        nodes[me].right = r as u32;
+        me
     }
 
     /// The unit normal of a triangle (zero for a degenerate one).
@@ -144,62 +162,63 @@ impl SurfaceIndex {
 
     /// The closest point on the surface to `p`.
     pub fn closest(&self, p: Vec3) -> Hit {
-        let center = self.cell_of(p);
         let mut best = Hit {
             point: p,
             distance: f64::INFINITY,
             triangle: 0,
         };
-        let max_ring = self.dims.iter().copied().max().unwrap_or(1);
-        for ring in 0..=max_ring {
-            let lo = center.map(|c| c.saturating_sub(ring));
-            let hi = [0, 1, 2].map(|a| (center[a] + ring).min(self.dims[a] - 1));
-            for k in lo[2]..=hi[2] {
-                for j in lo[1]..=hi[1] {
-                    for i in lo[0]..=hi[0] {
-                        let on_shell = [i, j, k]
-                            .iter()
-                            .zip(center.iter())
-                            .any(|(&x, &c)| x.abs_diff(c) == ring);
-                        if !on_shell {
-                            continue;
-                        }
-                        let f = self.flat([i, j, k]);
-                        for &t in &self.items[self.starts[f] as usize..self.starts[f + 1] as usize]
-                        {
-                            let tri =
-                                self.triangles[t as usize].map(|v| self.positions[v as usize]);
-                            let q = closest_on_triangle(p, tri);
-                            let d = norm(sub(p, q));
-                            if d < best.distance {
-                                best = Hit {
-                                    point: q,
-                                    distance: d,
-                                    triangle: t,
-                                };
-                            }
-                        }
+        let mut best_sq = f64::INFINITY;
+        let mut stack: Vec<(usize, f64)> = Vec::with_capacity(64);
+        stack.push((0, box_distance_sq(&self.nodes[0], p)));
+        while let Some((n, d)) = stack.pop() {
+            if d >= best_sq {
+                continue;
+            }
+            let node = &self.nodes[n];
+            if node.count > 0 {
+                let range = node.start as usize..(node.start + node.count) as usize;
+                for &t in &self.order[range] {
+                    let tri = self.triangles[t as usize].map(|v| self.positions[v as usize]);
+                    let q = closest_on_triangle(p, tri);
+                    let e = sub(p, q);
+                    let dq = dot(e, e);
+                    if dq < best_sq {
+                        best_sq = dq;
+                        best = Hit {
+                            point: q,
+                            distance: dq.sqrt(),
+                            triangle: t,
+                        };
                     }
                 }
+                continue;
             }
-            // Every cell beyond this ring is at least `ring * cell` from p, also for a p outside
-            // the grid (its clamped cell has no cells on p's side).
-            if best.distance <= ring as f64 * self.cell {
-                break;
+            let (a, b) = (node.start as usize, node.right as usize);
+            let (da, db) = (
+                box_distance_sq(&self.nodes[a], p),
+                box_distance_sq(&self.nodes[b], p),
+            );
+            // Push the farther child first so that the nearer one is searched first.
+            if da <= db {
+                stack.push((b, db));
+                stack.push((a, da));
+            } else {
+                stack.push((a, da));
+                stack.push((b, db));
             }
         }
         best
     }
 }
 
-fn for_cells(r: &[[usize; 2]; 3], mut f: impl FnMut([usize; 3])) {
-    for k in r[2][0]..=r[2][1] {
-        for j in r[1][0]..=r[1][1] {
-            for i in r[0][0]..=r[0][1] {
-                f([i, j, k]);
-            }
-        }
-    }
+/// Squared distance from `p` to a node's box (0 inside).
+fn box_distance_sq(node: &Node, p: Vec3) -> f64 {
+    (0..3)
+        .map(|a| {
+            let d = (node.lo[a] - p[a]).max(p[a] - node.hi[a]).max(0.0);
+            d * d
+        })
+        .sum()
 }
 
 /// The axis-aligned bounds of a point set.

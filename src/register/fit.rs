@@ -157,7 +157,7 @@ pub fn fit_with_progress(
         ));
     }
     let mut known = skin_flag.clone();
-    let mut bone_stats = None;
+    let mut bone_fit = None;
     stages.elastic_skin = laps.lap();
     if let Some(bone) = patient.bone {
         progress("elastic registration of the bone-attached nodes");
@@ -179,11 +179,7 @@ pub fn fit_with_progress(
         for &v in &covered {
             known[v as usize] = true;
         }
-        let points: Vec<Vec3> = covered
-            .iter()
-            .map(|&v| mesh.positions[v as usize])
-            .collect();
-        bone_stats = Some(summarize(&distances(&points, &bone_index)));
+        bone_fit = Some((bone_index, covered));
     }
     stages.elastic_bone = laps.lap();
     progress("extension to the inner nodes (along the columns)");
@@ -194,13 +190,22 @@ pub fn fit_with_progress(
         .zip(&known)
         .map(|((p, q), k)| if *k { sub(*p, *q) } else { [0.0; 3] })
         .collect();
-    column_extension(
+    let columns = column_extension(
         &mesh,
         &after_start,
         model.skin_nodes,
         &known,
         &mut displacement,
     );
+    for &v in &columns.rejected_bottoms {
+        known[v as usize] = false;
+    }
+    if !columns.rejected_bottoms.is_empty() {
+        warnings.push(format!(
+            "{} bone-attached nodes found no plausible bone match (it would have left under 30% of the model's tissue depth, or crossed the skin); they keep the model's tissue depth below the fitted skin",
+            columns.rejected_bottoms.len()
+        ));
+    }
     for (p, (q, d)) in mesh
         .positions
         .iter_mut()
@@ -255,6 +260,14 @@ pub fn fit_with_progress(
     for (&v, &dv) in measured.iter().zip(&d) {
         node_distance[v as usize] = dv;
     }
+    // Measured after the repair, over every covered bone-attached node (dropped matches too).
+    let bone_stats = bone_fit.map(|(index, covered)| {
+        let points: Vec<Vec3> = covered
+            .iter()
+            .map(|&v| mesh.positions[v as usize])
+            .collect();
+        summarize(&distances(&points, &index))
+    });
     stages.distances = laps.lap();
     let report = QaReport {
         start,
@@ -262,6 +275,7 @@ pub fn fit_with_progress(
         skin_distance_mm: summarize(&d),
         within_2mm_percent: within_percent(&d, 2.0),
         bone_distance_mm: bone_stats,
+        bone_matches_dropped: columns.rejected_bottoms.len(),
         min_scaled_jacobian: after.min_scaled_jacobian,
         jacobian_after_start,
         jacobian_before_repair: before,
@@ -330,6 +344,10 @@ fn global_start(
         .iter()
         .map(|&v| mesh.positions[v as usize])
         .collect();
+    // ICP pairs every point each iteration: about 1,000 skin nodes spread over the model are
+    // enough to place it and keep the start cheap on a CT's million-triangle skin.
+    let stride = skin.len().div_ceil(1000).max(1);
+    let skin: Vec<Vec3> = skin.into_iter().step_by(stride).collect();
     let start = principal_axes_start(&skin, &patient.skin.positions, skin_index)?;
     let refined = icp(&skin, skin_index, start.transform, 40, true, 0.7)?;
     for p in &mut mesh.positions {

@@ -55,6 +55,8 @@ pub struct QaReport {
     pub within_2mm_percent: f64,
     /// Bone-attached nodes to the bone surface, when a CT gave one.
     pub bone_distance_mm: Option<DistanceStats>,
+    /// Bone-attached nodes whose bone match was dropped as implausible (see the warnings).
+    pub bone_matches_dropped: usize,
     /// After the global start (TPS or ICP), before the elastic registration.
     pub jacobian_after_start: JacobianStats,
     /// After the elastic registration and the harmonic extension.

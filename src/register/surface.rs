@@ -326,14 +326,14 @@ fn column_edges(mesh: &VolumeMesh) -> Vec<Vec<u32>> {
 /// alone (the tissue depths of the model are kept). A graph-Laplacian blur cannot do this on
 /// thin layers: the generic model's skin layer is 0.3 mm thick under 3 mm wide elements, so a
 /// blurred displacement of the nodes below the skin inverts it. Nodes on no column fall back
-/// to the harmonic extension. Returns the nodes placed by columns.
+/// to the harmonic extension.
 pub fn column_extension(
     mesh: &VolumeMesh,
     positions: &[Vec3],
     skin: &[u32],
     known: &[bool],
     displacement: &mut [Vec3],
-) -> usize {
+) -> ColumnOutcome {
     let adj = column_edges(mesh);
     let n = mesh.node_count();
     let mut depth = vec![usize::MAX; n];
@@ -357,6 +357,7 @@ pub fn column_extension(
         columns.push(column);
     }
     let mut placed = vec![false; n];
+    let mut rejected = Vec::new();
     for column in &columns {
         let top = displacement[column[0] as usize];
         let arc: Vec<f64> = std::iter::once(0.0)
@@ -367,10 +368,25 @@ pub fn column_extension(
             .collect();
         let last = *column.last().unwrap_or(&column[0]) as usize;
         let length = arc.last().copied().unwrap_or(0.0);
-        let bottom =
+        let mut bottom =
             (known[last] && column.len() > 1 && length > 0.0).then_some(displacement[last]);
+        let mut dropped = false;
+        if let Some(b) = bottom {
+            // The column's skin-to-bone vector before and after: a bone match that brings the
+            // bone within 30% of the model's tissue depth of the skin, or through it, is not
+            // plausible (another bone structure, or a thin-bone gap): drop it.
+            let top_node = column[0] as usize;
+            let before = sub(positions[top_node], positions[last]);
+            let after = sub(add(positions[top_node], top), add(positions[last], b));
+            if dot(after, before) < 0.3 * dot(before, before) {
+                bottom = None;
+                dropped = true;
+                rejected.push(last as u32);
+            }
+        }
         for (&v, &a) in column.iter().zip(&arc) {
-            if known[v as usize] {
+            let is_dropped = dropped && v as usize == last;
+            if known[v as usize] && !is_dropped {
                 placed[v as usize] = true;
                 continue;
             }
@@ -389,7 +405,20 @@ pub fn column_extension(
         let fixed: Vec<bool> = (0..n).map(|v| placed[v] || known[v]).collect();
         harmonic_extension(mesh, &fixed, displacement);
     }
-    count
+    ColumnOutcome {
+        placed: count,
+        rejected_bottoms: rejected,
+    }
+}
+
+/// What the column extension did.
+#[derive(Clone, Debug)]
+pub struct ColumnOutcome {
+    /// Nodes placed along columns (the others by the harmonic extension).
+    pub placed: usize,
+    /// Known deepest nodes whose displacement was dropped as implausible (they now follow
+    /// their column's skin node).
+    pub rejected_bottoms: Vec<u32>,
 }
 
 fn edge_graph(mesh: &VolumeMesh) -> Vec<Vec<u32>> {
@@ -524,14 +553,13 @@ mod tests {
         }
         // Without bone: every column moves with its skin node.
         let mut free = d.clone();
-        let placed = column_extension(&mesh, &mesh.positions, &skin, &known, &mut free);
-        assert_eq!(placed, mesh.node_count());
+        let outcome = column_extension(&mesh, &mesh.positions, &skin, &known, &mut free);
+        assert_eq!(outcome.placed, mesh.node_count());
+        assert!(outcome.rejected_bottoms.is_empty());
         assert!(free.iter().all(|v| *v == [1.0, 0.0, -2.0]));
         // With the bone known and still: linear in depth.
-        for v in 0..mesh.node_count() {
-            if bone(v) {
-                known[v] = true;
-            }
+        for (v, k) in known.iter_mut().enumerate() {
+            *k |= bone(v);
         }
         column_extension(&mesh, &mesh.positions, &skin, &known, &mut d);
         for (p, v) in mesh.positions.iter().zip(&d) {
@@ -541,6 +569,13 @@ mod tests {
                 "{p:?} {v:?}"
             );
         }
+        // A bone match above the skin is dropped: that column moves with its skin node.
+        let (v0, top) = (0usize, skin[0] as usize);
+        assert!(bone(v0) && (mesh.positions[top][0] - mesh.positions[v0][0]).abs() < 1e-12);
+        d[v0] = [0.0, 0.0, 5.0];
+        let outcome = column_extension(&mesh, &mesh.positions, &skin, &known, &mut d);
+        assert_eq!(outcome.rejected_bottoms, vec![0]);
+        assert_eq!(d[v0], [1.0, 0.0, -2.0]);
     }
 
     #[test]
