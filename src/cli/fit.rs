@@ -12,8 +12,10 @@ use crate::register::closest::bounds;
 use crate::register::fit::{fit_with_progress, FitModel, FitParams, Patient};
 use crate::register::qa::{write_atomic, write_vtu};
 
-/// Fit the generic model to a patient: landmark TPS (or principal axes + ICP), elastic skin
-/// registration, harmonic extension inside, element repair, quality report.
+/// Fit the generic model to a patient: landmark TPS (or principal axes + ICP), elastic skin (and
+/// CT bone) registration, inner nodes along their columns, element repair, quality report (mm).
+/// `--json` prints the report: `skin_distance_mm` {mean, p95, max}, `within_2mm_percent`,
+/// `repaired_elements`, `min_scaled_jacobian`, `stage_seconds`, `seconds`.
 #[derive(Args, Debug)]
 pub struct FitArgs {
     /// The generic face model (facetwin JSON, from `facetwin model build`).

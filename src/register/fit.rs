@@ -1,8 +1,8 @@
 //! The patient fit, end to end: a global start (landmark similarity + thin-plate spline when both
 //! sides have at least 4 common named landmarks, else principal axes + trimmed ICP with scaling),
 //! the elastic surface registration of the skin nodes (and of the bone-attached nodes when a bone
-//! surface is given), the harmonic extension to the inner nodes, the repair of bad elements and
-//! the quality report. Units: mm.
+//! surface is given), the column extension to the inner nodes (harmonic where a node is on no
+//! column), the repair of bad elements and the quality report. Units: mm.
 
 use std::time::Instant;
 

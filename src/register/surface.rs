@@ -7,9 +7,10 @@
 //! Gaussian-weighted mean of the kept displacements (splatted on a lattice, blurred, read back),
 //! with the Gaussian's width decreasing over levels (stiff to soft).
 //!
-//! Volume: the inner nodes follow by a harmonic extension over the mesh (graph Laplacian with the
-//! registered nodes as Dirichlet values, conjugate gradients), which is smooth and keeps the
-//! layers' order. Units: mm.
+//! Volume: the inner nodes follow their column (the through-thickness edges below each skin node,
+//! see [`column_extension`]), blended by depth to the bone when the bone was registered, which
+//! keeps the thin layers' thickness; nodes on no column take a harmonic extension (graph
+//! Laplacian with the placed nodes as Dirichlet values, conjugate gradients). Units: mm.
 
 use std::collections::BTreeMap;
 
