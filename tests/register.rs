@@ -9,8 +9,7 @@ use facetwin::imaging::{read_nifti_volume, write_nifti};
 use facetwin::register::bspline::field_error;
 
 fn ct() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/data/invesalius_cranium_ct_0051.nii.gz")
+    sample_data(facetwin::imaging::samples::CRANIUM_CT)
 }
 
 fn scratch(name: &str) -> PathBuf {
