@@ -52,7 +52,7 @@ pub fn solve_scenario(scenario: &Path, sets: &[String], out: &Path) -> Result<se
 }
 
 /// The solver statistics with the scenario's report merged in.
-fn state_json(state: &SolvedState) -> Result<serde_json::Value> {
+pub fn state_json(state: &SolvedState) -> Result<serde_json::Value> {
     let mut value = serde_json::to_value(&state.solution.stats)
         .map_err(|e| Error::Invalid(format!("statistics: {e}")))?;
     let report =

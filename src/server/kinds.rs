@@ -56,7 +56,7 @@ pub fn solve(
     let state = case.solve(&options, None)?;
     context.report(0.96, "writing the results");
     write_state(out, &state)?;
-    let mut summary = state_summary(&state)?;
+    let mut summary = crate::cli::scenario::state_json(&state)?;
     summary["scenario"] = scenario.into();
     summary["wall_seconds"] = start.elapsed().as_secs_f64().into();
     write_json(&out.join("stats.json"), &summary)?;
@@ -79,21 +79,6 @@ fn write_state(dir: &Path, state: &SolvedState) -> Result<()> {
         &state.solution.displacement[..n],
     );
     write_atomically(&dir.join("displacements.csv"), csv.as_bytes())
-}
-
-/// The solver statistics with the scenario's report merged in.
-fn state_summary(state: &SolvedState) -> Result<serde_json::Value> {
-    let mut value = serde_json::to_value(&state.solution.stats)
-        .map_err(|e| Error::Invalid(format!("statistics: {e}")))?;
-    let report =
-        serde_json::to_value(&state.report).map_err(|e| Error::Invalid(format!("report: {e}")))?;
-    for (key, v) in report.as_object().into_iter().flatten() {
-        value[key] = v.clone();
-    }
-    if let Some(w) = value["warnings"].as_array_mut() {
-        w.extend(state.built.warnings.iter().map(|s| serde_json::json!(s)));
-    }
-    Ok(value)
 }
 
 /// The files of a fit, relative to the case folder.
