@@ -381,7 +381,11 @@ fn errors(m: &Measures, reference: &Measures) -> serde_json::Value {
     })
 }
 
-fn with_measures(mut json: serde_json::Value, m: &Measures, reference: Option<&Measures>) -> serde_json::Value {
+fn with_measures(
+    mut json: serde_json::Value,
+    m: &Measures,
+    reference: Option<&Measures>,
+) -> serde_json::Value {
     merge(&mut json, serde_json::to_value(m).unwrap_or_default());
     if let Some(r) = reference {
         merge(&mut json, errors(m, r));
@@ -646,12 +650,17 @@ mod tests {
     fn load_work_of_a_uniform_sink_is_force_times_depth() {
         for (cells, quadratic) in [([4, 4, 2], false), ([6, 6, 2], true)] {
             let field: Field = (0..=2 * cells[0])
-                .flat_map(|i| (0..=2 * cells[1]).map(move |j| ([i, j, 2 * cells[2]], [0.0, 0.0, -0.5])))
+                .flat_map(|i| {
+                    (0..=2 * cells[1]).map(move |j| ([i, j, 2 * cells[2]], [0.0, 0.0, -0.5]))
+                })
                 .collect();
             let m = measures(&field, cells, quadratic);
             assert!((m.load_work_nmm - 0.5 * TOTAL_FORCE).abs() < 1e-12, "{m:?}");
             assert_eq!(m.centre_uz_mm, -0.5);
-            let worse = Measures { load_work_nmm: 1.1 * m.load_work_nmm, ..m };
+            let worse = Measures {
+                load_work_nmm: 1.1 * m.load_work_nmm,
+                ..m
+            };
             let e = errors(&worse, &m);
             assert!((e["error_load_work"].as_f64().unwrap() - 0.1).abs() < 1e-12);
         }
