@@ -117,7 +117,8 @@ async function main() {
 
     // Move the first slider to its maximum with the keyboard (controls are keyboard reachable).
     const first = inputs[0];
-    const slider = page.locator(`#input-${first.name}`);
+    // Attribute selector: real input names carry dots (thread1.force), which `#id` would misread.
+    const slider = page.locator(`[id="input-${first.name}"]`);
     await slider.focus();
     await page.keyboard.press('End');
     const moved = await page.evaluate(() => window.facetwin.inputs());
