@@ -10,13 +10,17 @@
 //! [`ScenarioSnapshots::surface`] gives the skin the ROM file carries: the skin nodes' rest
 //! positions, the outer boundary faces of the mesh over them, the model's landmarks that lie on
 //! the skin and the threads' rest paths.
+//!
+//! Every vector leaves here in the ROM's frame, patient RAS (x toward the patient's right, y
+//! anterior, z superior; what the page's camera assumes): the model's own axes are read from its
+//! `frame` description (the generic model's are x left, y up, z out of the face).
 
 use std::time::Instant;
 
 use super::format::{InputSpec, Provenance, Skin};
 use super::train::SurfaceInfo;
 use crate::fem::{Solution, SolverOptions};
-use crate::mesh::face_model::FaceModel;
+use crate::mesh::face_model::{FaceModel, ModelFrame};
 use crate::register::surface::boundary_surface;
 use crate::scenario::{build, Case, Scenario};
 use crate::{Error, Result};
@@ -27,6 +31,8 @@ pub struct ScenarioSnapshots {
     inputs: Vec<InputSpec>,
     options: SolverOptions,
     skin_nodes: Vec<u32>,
+    /// For each model axis, the RAS axis it points along and the sign.
+    to_ras: [(usize, f64); 3],
     /// Inputs scaled to [0, 1] and the state solved there.
     solved: Vec<(Vec<f64>, Solution)>,
     /// Wall time of each solve done here (s).
@@ -52,11 +58,21 @@ impl ScenarioSnapshots {
                 case.model_path.display()
             )));
         }
+        let to_ras = ras_axes(&case.model.frame).ok_or_else(|| {
+            Error::Invalid(format!(
+                "{}: the model's frame (x: {}, y: {}, z: {}) does not say which way each axis points (left/right, anterior/posterior, superior/inferior), so the ROM cannot be written in patient RAS",
+                case.model_path.display(),
+                case.model.frame.x,
+                case.model.frame.y,
+                case.model.frame.z
+            ))
+        })?;
         Ok(ScenarioSnapshots {
             case,
             inputs,
             options,
             skin_nodes,
+            to_ras,
             solved: Vec::new(),
             solve_seconds: Vec::new(),
         })
@@ -104,7 +120,7 @@ impl ScenarioSnapshots {
             positions: self
                 .skin_nodes
                 .iter()
-                .map(|&n| model.mesh.positions[n as usize].map(|c| c as f32))
+                .map(|&n| self.ras(model.mesh.positions[n as usize]).map(|c| c as f32))
                 .collect(),
             triangles,
             region_labels: vec![0; self.skin_nodes.len()],
@@ -114,7 +130,12 @@ impl ScenarioSnapshots {
             thread_paths: built
                 .threads
                 .iter()
-                .map(|t| t.path.iter().map(|p| p.map(|c| c as f32)).collect())
+                .map(|t| {
+                    t.path
+                        .iter()
+                        .map(|&p| self.ras(p).map(|c| c as f32))
+                        .collect()
+                })
                 .collect(),
         };
         Ok(SurfaceInfo {
@@ -142,10 +163,19 @@ impl ScenarioSnapshots {
         let values = self
             .skin_nodes
             .iter()
-            .flat_map(|&n| u[n as usize])
+            .flat_map(|&n| self.ras(u[n as usize]))
             .collect();
         self.solved.push((unit, state.solution));
         Ok(values)
+    }
+
+    /// A model-frame vector in patient RAS.
+    fn ras(&self, v: [f64; 3]) -> [f64; 3] {
+        let mut out = [0.0; 3];
+        for (k, &(axis, sign)) in self.to_ras.iter().enumerate() {
+            out[axis] = sign * v[k];
+        }
+        out
     }
 
     /// `thread1.force = 5 N, ...` for messages.
@@ -256,4 +286,65 @@ fn model_label(case: &Case) -> String {
         model.mesh.node_count(),
         model.mesh.elements.len()
     )
+}
+
+/// For each model axis, the patient-RAS axis it points along and the sign, read from the frame's
+/// words; `None` unless the three axes are named and distinct.
+fn ras_axes(frame: &ModelFrame) -> Option<[(usize, f64); 3]> {
+    let axes = [&frame.x, &frame.y, &frame.z].map(|d| ras_axis(d));
+    let [a, b, c] = axes;
+    let [a, b, c] = [a?, b?, c?];
+    (a.0 != b.0 && b.0 != c.0 && a.0 != c.0).then_some([a, b, c])
+}
+
+fn ras_axis(description: &str) -> Option<(usize, f64)> {
+    let d = description.to_lowercase();
+    let has = |w: &str| d.contains(w);
+    if has("left") {
+        Some((0, -1.0))
+    } else if has("right") {
+        Some((0, 1.0))
+    } else if has("anterior") || has("out of the face") {
+        Some((1, 1.0))
+    } else if has("posterior") {
+        Some((1, -1.0))
+    } else if has("superior") || has("up") {
+        Some((2, 1.0))
+    } else if has("inferior") || has("down") {
+        Some((2, -1.0))
+    } else {
+        None
+    }
+}
+
+#[cfg(test)]
+mod frame_tests {
+    use super::*;
+
+    #[test]
+    fn the_generic_model_frame_maps_to_ras_as_a_rotation() {
+        let frame = ModelFrame {
+            units: "mm".into(),
+            x: "toward the subject's left".into(),
+            y: "up (superior)".into(),
+            z: "out of the face (anterior)".into(),
+            origin: String::new(),
+        };
+        let axes = ras_axes(&frame).expect("named axes");
+        assert_eq!(axes, [(0, -1.0), (2, 1.0), (1, 1.0)]);
+        // x left -> -R, y up -> S, z out -> A: determinant +1 (no mirror image).
+        let mut m = [[0.0; 3]; 3];
+        for (k, &(axis, sign)) in axes.iter().enumerate() {
+            m[axis][k] = sign;
+        }
+        let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+        assert_eq!(det, 1.0);
+        let unnamed = ModelFrame {
+            x: "first".into(),
+            ..frame
+        };
+        assert!(ras_axes(&unnamed).is_none());
+    }
 }
