@@ -67,15 +67,9 @@ pub fn state_json(state: &SolvedState) -> Result<serde_json::Value> {
 }
 
 /// `displacements.csv` over the model's nodes (the thread cone nodes are left out) and
-/// `result.vtu`.
-fn write_state(dir: &Path, state: &SolvedState) -> Result<()> {
+/// `result.vtu`, for `facetwin solve`, sweeps and the server's solve jobs.
+pub fn write_state(dir: &Path, state: &SolvedState) -> Result<()> {
     let problem = &state.built.problem;
-    let n = state.built.model_nodes;
-    let csv = displacement_csv(
-        &problem.mesh.node_ids[..n],
-        &state.solution.displacement[..n],
-    );
-    write_atomically(&dir.join("displacements.csv"), csv.as_bytes())?;
     write_results(
         dir,
         problem,
@@ -84,6 +78,11 @@ fn write_state(dir: &Path, state: &SolvedState) -> Result<()> {
         &state.min_jacobians,
     )?;
     // write_results wrote every node; keep the model nodes only in the CSV.
+    let n = state.built.model_nodes;
+    let csv = displacement_csv(
+        &problem.mesh.node_ids[..n],
+        &state.solution.displacement[..n],
+    );
     write_atomically(&dir.join("displacements.csv"), csv.as_bytes())
 }
 

@@ -9,7 +9,6 @@ use std::time::Instant;
 
 use super::jobs::JobContext;
 use super::security::resolve_under;
-use crate::cli::solve::{displacement_csv, write_results};
 use crate::fem::SolverOptions;
 use crate::files::write_atomically;
 use crate::imaging::components::largest_component;
@@ -17,7 +16,7 @@ use crate::imaging::{extract_isosurface, read_landmarks, read_nifti_volume, read
 use crate::mesh::{FaceModel, TriSurface};
 use crate::register::closest::bounds;
 use crate::register::fit::{fit as fit_model, FitModel, FitParams, Patient};
-use crate::scenario::{Case, SolvedState};
+use crate::scenario::Case;
 use crate::{Error, Result};
 
 /// A file of the case named by the client.
@@ -55,30 +54,12 @@ pub fn solve(
     };
     let state = case.solve(&options, None)?;
     context.report(0.96, "writing the results");
-    write_state(out, &state)?;
+    crate::cli::scenario::write_state(out, &state)?;
     let mut summary = crate::cli::scenario::state_json(&state)?;
     summary["scenario"] = scenario.into();
     summary["wall_seconds"] = start.elapsed().as_secs_f64().into();
     write_json(&out.join("stats.json"), &summary)?;
     Ok(summary)
-}
-
-/// `displacements.csv` over the model's nodes (thread cone nodes left out) and `result.vtu`.
-fn write_state(dir: &Path, state: &SolvedState) -> Result<()> {
-    let problem = &state.built.problem;
-    write_results(
-        dir,
-        problem,
-        &state.solution,
-        &state.von_mises,
-        &state.min_jacobians,
-    )?;
-    let n = state.built.model_nodes;
-    let csv = displacement_csv(
-        &problem.mesh.node_ids[..n],
-        &state.solution.displacement[..n],
-    );
-    write_atomically(&dir.join("displacements.csv"), csv.as_bytes())
 }
 
 /// The files of a fit, relative to the case folder.
