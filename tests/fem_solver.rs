@@ -16,7 +16,7 @@ use facetwin::fem::material::{Hyperelastic, MaterialModel, MaterialPoint, Tangen
 use facetwin::fem::problem::{
     BodyLoad, Boundary, DofTerm, LinearConstraint, NamedMaterial, NodalForce, Section, Step, Truss,
 };
-use facetwin::fem::{LinearStrategy, Problem, SolveError, Solver, SolverOptions};
+use facetwin::fem::{LinearStrategy, Problem, SolveError, Solver, SolverOptions, TangentTreatment};
 use facetwin::mesh::{Element, VolumeMesh};
 use nalgebra::Matrix3;
 
@@ -381,9 +381,11 @@ fn newton_converges_quadratically() {
             });
         }
     }
+    // Quadratic convergence is the exact tangent's property.
     let options = SolverOptions {
         residual_tolerance: 1e-13,
         line_search: false,
+        tangent: TangentTreatment::Exact,
         ..direct()
     };
     let solution = Solver::with_materials(&problem, material(1.0, 20.0), &options)
@@ -697,6 +699,33 @@ fn pcg_with_a_reused_factorization_matches_the_direct_solve() {
             }
         }
     }
+}
+
+#[test]
+fn projected_and_exact_tangents_reach_the_same_large_deflection() {
+    // Bending a third of the length compresses one side: indefinite element tangents there.
+    let problem = cantilever(2, 100.0, true, 0.05);
+    let solve = |tangent| {
+        let options = SolverOptions {
+            tangent,
+            ..direct()
+        };
+        Solver::with_materials(&problem, material(1.0, 100.0), &options)
+            .unwrap()
+            .solve()
+            .unwrap()
+    };
+    let exact = solve(TangentTreatment::Exact);
+    let projected = solve(TangentTreatment::Projected);
+    let scale = tip_deflection(&problem, &exact.displacement);
+    assert!(scale > 0.5, "tip deflection {scale}");
+    // Only the Newton path differs: the residual, hence the equilibrium, is the same.
+    for (a, b) in projected.displacement.iter().zip(&exact.displacement) {
+        for i in 0..3 {
+            assert!((a[i] - b[i]).abs() < 1e-6 * scale, "{a:?} vs {b:?}");
+        }
+    }
+    assert_eq!(projected.stats.indefinite_factorizations, 0);
 }
 
 #[test]

@@ -7,12 +7,11 @@
 use std::collections::BTreeMap;
 
 use facetwin::fem::material::MaterialModel;
-use facetwin::fem::SolverOptions;
 use facetwin::mesh::face_model::{
     FaceModel, LayerMaterial, ModelFrame, ModelLandmark, MuscleInfo, MuscleShape, Provenance,
 };
 use facetwin::mesh::VolumeMesh;
-use facetwin::scenario::{build, Case, Scenario};
+use facetwin::scenario::{self, build, Case, Scenario};
 
 const SIZE: [f64; 3] = [40.0, 40.0, 12.0];
 const CELLS: [usize; 3] = [10, 10, 6];
@@ -182,7 +181,7 @@ fn thread_cones_sit_in_the_hypodermis_and_the_pull_reaches_the_bone() {
         // centroids lie between 3 and 8), so the middle is at 5 mm.
         assert!((c[2] - 5.0).abs() < 0.15, "cone at {c:?}");
     }
-    let state = case.solve(&SolverOptions::default(), None).unwrap();
+    let state = case.solve(&scenario::solver_options(), None).unwrap();
     let d = thread.pull_direction;
     let moved = state.report.threads[0].cone_displacement_mm.clone();
     assert!(moved.iter().all(|&m| m > 1e-3), "cones move: {moved:?}");
@@ -199,10 +198,10 @@ fn thread_cones_sit_in_the_hypodermis_and_the_pull_reaches_the_bone() {
 #[test]
 fn twice_the_pull_moves_the_tissue_about_twice_as_far_by_continuation() {
     let mut case = case(THREAD);
-    let one = case.solve(&SolverOptions::default(), None).unwrap();
+    let one = case.solve(&scenario::solver_options(), None).unwrap();
     case.scenario.set("thread1.force", 2.0).unwrap();
     let two = case
-        .solve(&SolverOptions::default(), Some(&one.solution))
+        .solve(&scenario::solver_options(), Some(&one.solution))
         .unwrap();
     let (a, b) = (
         one.report.threads[0].cone_displacement_mm[3],
@@ -210,6 +209,39 @@ fn twice_the_pull_moves_the_tissue_about_twice_as_far_by_continuation() {
     );
     // Nearly linear at these small strains: twice the force, about twice the displacement.
     assert!((b / a - 2.0).abs() < 0.15, "1 N: {a} mm, 2 N: {b} mm");
+}
+
+#[test]
+fn a_wider_engagement_spreads_the_pull_and_moves_the_cone_less() {
+    let with_radius = |r: f64| {
+        let json = THREAD.replace(
+            "\"length\": 30",
+            &format!("\"length\": 30, \"cone\": {{\"height\": 2.54, \"base_diameter\": 1.27, \"top_diameter\": 0.53, \"engagement_radius\": {r}}}"),
+        );
+        let state = case(&json)
+            .solve(&scenario::solver_options(), None)
+            .unwrap();
+        state.report.threads[0].cone_displacement_mm[3]
+    };
+    // A pull spread over a wider cylinder of fat meets more tissue: a smaller displacement, but
+    // of the same order (the tie is a mean, not a new stiffness).
+    let (narrow, wide) = (with_radius(0.7), with_radius(3.0));
+    assert!(
+        wide < narrow && wide > 0.3 * narrow,
+        "0.7 mm: {narrow}, 3 mm: {wide}"
+    );
+    let bad = THREAD.replace(
+        "\"length\": 30",
+        "\"length\": 30, \"cone\": {\"height\": 2.54, \"base_diameter\": 1.27, \"top_diameter\": 0.53, \"engagement_radius\": 0.3}",
+    );
+    let err = Scenario::parse(&bad, "test.json")
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(
+        err.contains("engagement_radius") && err.contains("thread1"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -248,7 +280,7 @@ fn a_rigid_bone_move_of_the_whole_base_moves_the_block_rigidly() {
         .mesh
         .node_sets
         .insert("mandible_attached".into(), bottom);
-    let state = c.solve(&SolverOptions::default(), None).unwrap();
+    let state = c.solve(&scenario::solver_options(), None).unwrap();
     // The solver stops at a residual of 1e-8 of the reference force (2-norm); with K/mu = 200
     // that leaves displacement errors of order 1e-8 mm, far below 1e-6 mm.
     for u in &state.solution.displacement {
@@ -263,7 +295,7 @@ fn a_rigid_bone_move_of_the_whole_base_moves_the_block_rigidly() {
 fn gravity_with_left_paralysis_sags_the_left_commissure_more() {
     let json = r#"{ "model": "block", "gravity": {"direction": [0, -1, 0], "g": 9810},
                     "paralysis": {"side": "left", "tone": 0.0, "healthy_tone": 1.0} }"#;
-    let state = case(json).solve(&SolverOptions::default(), None).unwrap();
+    let state = case(json).solve(&scenario::solver_options(), None).unwrap();
     let left = state.report.landmarks["cheilion_left"].displacement;
     let right = state.report.landmarks["cheilion_right"].displacement;
     assert!(
@@ -300,8 +332,8 @@ fn a_thread_scenario_exported_as_a_deck_solves_to_the_same_displacements() {
             m.model = MaterialModel::NeoHookean { c10, d1 };
         }
     }
-    let direct = facetwin::fem::solve(&expected, &SolverOptions::default()).unwrap();
-    let from_deck = facetwin::fem::solve(&reread, &SolverOptions::default()).unwrap();
+    let direct = facetwin::fem::solve(&expected, &scenario::solver_options()).unwrap();
+    let from_deck = facetwin::fem::solve(&reread, &scenario::solver_options()).unwrap();
     let scale = direct.stats.max_displacement_mm;
     assert!(scale > 1e-3, "the pull moves the tissue: {scale} mm");
     for (a, b) in direct.displacement.iter().zip(&from_deck.displacement) {

@@ -6,8 +6,8 @@ use std::time::Instant;
 
 use clap::Args;
 
-use super::solve::{displacement_csv, write_results};
-use crate::fem::SolverOptions;
+use super::solve::{displacement_csv, parse_tangent, write_results};
+use crate::fem::{SolverOptions, TangentTreatment};
 use crate::files::write_atomically;
 use crate::scenario::{parse_range, Case, SolvedState};
 use crate::{Error, Result};
@@ -31,12 +31,17 @@ pub fn parse_sets(sets: &[String]) -> Result<Vec<(String, f64)>> {
 }
 
 /// Solves a scenario and writes its results like `solve MODEL.inp` does, plus the landmarks.
-pub fn solve_scenario(scenario: &Path, sets: &[String], out: &Path) -> Result<serde_json::Value> {
+pub fn solve_scenario(
+    scenario: &Path,
+    sets: &[String],
+    out: &Path,
+    options: &SolverOptions,
+) -> Result<serde_json::Value> {
     let start = Instant::now();
     let mut case = Case::open(scenario)?;
     case.set_all(&parse_sets(sets)?)?;
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
-    let state = case.solve(&SolverOptions::default(), None)?;
+    let state = case.solve(options, None)?;
     write_state(out, &state)?;
     let mut report = state_json(&state)?;
     report["scenario"] = scenario.display().to_string().into();
@@ -103,6 +108,10 @@ pub struct SweepArgs {
     /// Print the summary as one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// The element tangent: `projected` (the default for scenarios) or `exact` (see
+    /// `facetwin solve --help`).
+    #[arg(long, value_parser = parse_tangent)]
+    pub tangent: Option<TangentTreatment>,
 }
 
 /// Solves the sweep by continuation; every state is written as soon as it is solved, so a
@@ -126,7 +135,10 @@ pub fn run_sweep(args: &SweepArgs) -> Result<()> {
     case.sweep(
         name,
         &values,
-        &SolverOptions::default(),
+        &SolverOptions {
+            tangent: args.tangent.unwrap_or(TangentTreatment::Projected),
+            ..crate::scenario::solver_options()
+        },
         |i, value, state| {
             let dir = args.out.join(format!("state_{i:03}"));
             std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;

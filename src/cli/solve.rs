@@ -11,7 +11,7 @@ use clap::Args;
 
 use crate::fem::inp::read_inp;
 use crate::fem::vtu::{write_atomically, write_vtu, CellField};
-use crate::fem::{self, Problem, Solution, SolverOptions};
+use crate::fem::{self, Problem, Solution, SolverOptions, TangentTreatment};
 use crate::{Error, Result};
 
 #[derive(Args, Debug)]
@@ -31,6 +31,21 @@ pub struct SolveArgs {
     /// Print one JSON object (the solver's statistics, or the error) on stdout instead of text.
     #[arg(long)]
     pub json: bool,
+    /// The element tangent Newton uses: `exact` (the default for .inp decks) or `projected`
+    /// (the default for scenarios: each indefinite element tangent clamped to positive
+    /// semi-definite, robust on soft tissue pulled by threads). The answer is the same either
+    /// way (the residual is exact); only the iterations differ.
+    #[arg(long, value_parser = parse_tangent)]
+    pub tangent: Option<TangentTreatment>,
+}
+
+/// `--tangent exact|projected`.
+pub fn parse_tangent(text: &str) -> std::result::Result<TangentTreatment, String> {
+    match text {
+        "exact" => Ok(TangentTreatment::Exact),
+        "projected" => Ok(TangentTreatment::Projected),
+        _ => Err(format!("'{text}': expected exact or projected")),
+    }
 }
 
 pub fn run(args: &SolveArgs) -> Result<()> {
@@ -44,7 +59,9 @@ pub fn run(args: &SolveArgs) -> Result<()> {
         ));
     }
     let outcome = if is_scenario {
-        super::scenario::solve_scenario(&args.model, &args.set, &args.out)
+        let mut options = crate::scenario::solver_options();
+        options.tangent = args.tangent.unwrap_or(options.tangent);
+        super::scenario::solve_scenario(&args.model, &args.set, &args.out, &options)
     } else {
         solve_and_write(args)
     };
@@ -116,6 +133,7 @@ fn solve_and_write(args: &SolveArgs) -> Result<serde_json::Value> {
     let show_progress = !args.json && std::io::stderr().is_terminal();
     let bar = show_progress.then(progress_bar);
     let mut options = SolverOptions::default();
+    options.tangent = args.tangent.unwrap_or(options.tangent);
     if let Some(bar) = &bar {
         let bar = bar.clone();
         options.progress = Some(Arc::new(move |p: &fem::Progress| {

@@ -10,7 +10,8 @@ use rayon::prelude::*;
 
 use super::constraints::DofMap;
 use super::element::{
-    self, truss, Constitutive, ElementGeometry, ElementOutput, VolumetricTreatment, Want, MAX_DOFS,
+    self, truss, Constitutive, ElementGeometry, ElementOutput, TangentTreatment,
+    VolumetricTreatment, Want, MAX_DOFS,
 };
 use super::linear::SparsePattern;
 use super::material::{Hyperelastic, MaterialPoint};
@@ -41,6 +42,7 @@ pub struct Model {
     pub external: Vec<f64>,
     pub nlgeom: bool,
     pub treatment: VolumetricTreatment,
+    pub tangent: TangentTreatment,
     pub element_ids: Vec<u64>,
 }
 
@@ -128,6 +130,7 @@ impl Model {
             external,
             nlgeom: problem.step.nlgeom,
             treatment,
+            tangent: TangentTreatment::Exact,
             element_ids: mesh.element_ids.clone(),
         })
     }
@@ -156,6 +159,7 @@ impl Model {
         &self,
         u: &[[f64; 3]],
         want: Want,
+        treatment: TangentTreatment,
         residual: &mut [f64],
         mut tangent: Option<&mut [f64]>,
     ) -> Result<f64, Inversion> {
@@ -191,6 +195,9 @@ impl Model {
                         element: e as usize,
                         jacobian: inv.jacobian,
                     })?;
+                    if want == Want::ForceTangent && treatment == TangentTreatment::Projected {
+                        element::definite::project_semidefinite(&mut out.stiffness, 3 * n);
+                    }
                     // SAFETY: elements of one colour share no reduced unknown, so these writes
                     // never alias between threads; all indices come from the DOF map.
                     unsafe { self.scatter_solid(s, out, want, res, tan) };

@@ -22,7 +22,7 @@ pub mod post;
 pub mod problem;
 pub mod vtu;
 
-pub use element::VolumetricTreatment;
+pub use element::{TangentTreatment, VolumetricTreatment};
 pub use linear::{OrderingChoice, Precision};
 pub use problem::Problem;
 
@@ -161,6 +161,8 @@ pub struct SolverOptions {
     /// machine (BENCHMARKS.md), the parallel ones are for an idle multi-core workstation.
     pub parallel_factorization: bool,
     pub volumetric: VolumetricTreatment,
+    /// Exact or element-wise positive semi-definite tangent (see [`TangentTreatment`]).
+    pub tangent: TangentTreatment,
     /// Test the rigid-body modes against the constraints before solving.
     pub check_rigid_modes: bool,
     pub progress: Option<ProgressFn>,
@@ -176,6 +178,7 @@ impl Default for SolverOptions {
             ordering: OrderingChoice::NestedDissection,
             parallel_factorization: false,
             volumetric: VolumetricTreatment::MeanDilatation,
+            tangent: TangentTreatment::Exact,
             check_rigid_modes: true,
             progress: None,
         }
@@ -192,6 +195,7 @@ impl std::fmt::Debug for SolverOptions {
             .field("ordering", &self.ordering)
             .field("parallel_factorization", &self.parallel_factorization)
             .field("volumetric", &self.volumetric)
+            .field("tangent", &self.tangent)
             .field("check_rigid_modes", &self.check_rigid_modes)
             .field("progress", &self.progress.is_some())
             .finish()
@@ -235,6 +239,9 @@ pub struct SolveStats {
     pub newton_iterations: usize,
     pub factorizations: usize,
     pub indefinite_factorizations: usize,
+    /// Assemblies of the residual alone (line-search trials) and with the tangent.
+    pub residual_assemblies: usize,
+    pub tangent_assemblies: usize,
     pub cg_iterations: usize,
     pub seconds: Seconds,
     pub max_displacement_mm: f64,
@@ -303,7 +310,8 @@ impl<'p> Solver<'p> {
             )));
         }
         validate_step(&problem.step)?;
-        let model = Model::new(problem, materials, options.volumetric)?;
+        let mut model = Model::new(problem, materials, options.volumetric)?;
+        model.tangent = options.tangent;
         let mut warnings = Vec::new();
         if !model.map.unused_nodes.is_empty() {
             warnings.push(format!(

@@ -9,7 +9,7 @@
 use std::time::Instant;
 
 use super::assembly::{Inversion, Model};
-use super::element::Want;
+use super::element::{TangentTreatment, Want};
 use super::linear::{self, Cholesky, Precision};
 use super::{LinearStrategy, Progress, SolveStats, SolverOptions};
 
@@ -34,7 +34,19 @@ pub struct Newton {
     /// Set when a fresh single-precision factor solved its own tangent too inaccurately (a
     /// tangent too ill-conditioned for f32): every later factorization is in double precision.
     single_precision_failed: bool,
+    /// Whether the next tangent is assembled exact although the model asks for a projected one
+    /// (near convergence, see [`EXACT_BELOW`]).
+    exact_now: bool,
+    /// Set when an exact tangent of this increment came out indefinite: projected from then on.
+    exact_failed: bool,
+    /// Whether the factorization held is of a projected tangent.
+    factor_projected: bool,
 }
+
+/// With a projected tangent, the relative residual below which the exact tangent is used: near
+/// a stable equilibrium the exact tangent is positive definite and converges quadratically,
+/// where the projected one, missing the clamped curvature, converges only linearly.
+const EXACT_BELOW: f64 = 1e-3;
 
 /// The pairs `s = u_{k+1} - u_k`, `y = r_{k+1} - r_k` of the BFGS inverse update, oldest first.
 #[derive(Default)]
@@ -107,6 +119,18 @@ impl Newton {
             factor_age: usize::MAX,
             bfgs: BfgsMemory::default(),
             single_precision_failed: false,
+            exact_now: false,
+            exact_failed: false,
+            factor_projected: false,
+        }
+    }
+
+    /// The element tangent the next assembly uses.
+    fn treatment(&self, model: &Model) -> TangentTreatment {
+        if self.exact_now {
+            TangentTreatment::Exact
+        } else {
+            model.tangent
         }
     }
 
@@ -126,13 +150,19 @@ impl Newton {
         } else {
             Want::Force
         };
+        let treatment = self.treatment(model);
         let values = if tangent {
             Some(&mut self.values[..])
         } else {
             None
         };
-        let energy = model.assemble(&self.full, want, &mut self.residual, values);
+        let energy = model.assemble(&self.full, want, treatment, &mut self.residual, values);
         stats.seconds.assemble += start.elapsed().as_secs_f64();
+        if tangent {
+            stats.tangent_assemblies += 1;
+        } else {
+            stats.residual_assemblies += 1;
+        }
         let energy = energy?;
         for (r, f) in self.residual.iter_mut().zip(&model.external) {
             *r -= lambda * f;
@@ -286,8 +316,12 @@ impl Newton {
         stats.seconds.factor += start.elapsed().as_secs_f64();
         stats.factorizations += 1;
         self.factor_age = 0;
+        self.factor_projected = self.treatment(model) == TangentTreatment::Projected;
         if self.cholesky.indefinite {
             stats.indefinite_factorizations += 1;
+            if self.exact_now {
+                self.exact_failed = true;
+            }
         }
         result.map_err(|z| {
             self.factor_age = usize::MAX;
@@ -333,6 +367,8 @@ impl Newton {
         stats: &mut SolveStats,
     ) -> Result<IncrementReport, IncrementFailure> {
         let start_u = u.clone();
+        self.exact_now = false;
+        self.exact_failed = false;
         let reuse = self.reuses_factor(options);
         self.evaluate(model, u, lambda, !reuse, stats)
             .map_err(IncrementFailure::Inverted)?;
@@ -390,6 +426,13 @@ impl Newton {
             let target = options.residual_tolerance * reference / r_norm;
             let cg_tolerance = (0.1 * target).clamp(1e-12, 1e-2);
             let fresh = quasi.is_none() || self.factor_age == usize::MAX;
+            let exact = model.tangent == TangentTreatment::Projected
+                && !self.exact_failed
+                && r_norm <= EXACT_BELOW * reference;
+            if fresh && exact != self.exact_now {
+                self.exact_now = exact;
+                tangent_current = false;
+            }
             if fresh && !tangent_current {
                 self.evaluate(model, u, lambda, true, stats)
                     .map_err(IncrementFailure::Inverted)?;
@@ -406,7 +449,14 @@ impl Newton {
             let r_new = linear::norm(&self.residual);
             if let (Some((updates, ratio)), Some(r_old)) = (quasi, r_old) {
                 let poor = r_new > ratio * r_norm;
-                if updates > 0 && !poor {
+                // With a projected tangent, a poor step from a factor built at this very state
+                // says the clamped curvature is missing, not that the state moved: factorizing
+                // again nearby would not help, the secant pairs will, so only aged factors are
+                // refreshed. With the exact tangent a poor fresh step means strong
+                // nonlinearity or a single-precision factor too coarse for its tangent: refresh.
+                let fresh_factor = self.factor_age == 1 && self.factor_projected;
+                let refresh = poor && !fresh_factor;
+                if updates > 0 && (!poor || fresh_factor) {
                     let s: Vec<f64> = du.iter().map(|d| step * d).collect();
                     let y: Vec<f64> = self
                         .residual
@@ -416,7 +466,7 @@ impl Newton {
                         .collect();
                     self.bfgs.push(s, y);
                 }
-                if poor || (updates > 0 && self.bfgs.len() >= updates) {
+                if refresh || (updates > 0 && self.bfgs.len() >= updates) {
                     self.factor_age = usize::MAX;
                 }
             }
@@ -486,6 +536,8 @@ impl Newton {
         // Illinois-style secant on g(s) = du . r(u + s du) between 0 and s.
         let (mut a, mut ga, mut b, mut gb) = (0.0, g0, s, g1);
         let mut best = s;
+        // Whether the residual held now is the one at `best` (then it need not be recomputed).
+        let mut holds_best = true;
         for _ in 0..6 {
             let next = if !gb.is_finite() {
                 0.5 * (a + b)
@@ -501,11 +553,13 @@ impl Newton {
                 Err(_) => {
                     b = next;
                     gb = f64::INFINITY;
+                    holds_best = false;
                     continue;
                 }
             }
             let g = linear::dot(du, &self.residual);
             best = next;
+            holds_best = true;
             if g.abs() <= 0.5 * g0.abs() {
                 break;
             }
@@ -517,8 +571,10 @@ impl Newton {
                 gb = g;
             }
         }
-        self.evaluate(model, &trial(best), lambda, tangent, stats)
-            .map_err(IncrementFailure::Inverted)?;
+        if tangent || !holds_best {
+            self.evaluate(model, &trial(best), lambda, tangent, stats)
+                .map_err(IncrementFailure::Inverted)?;
+        }
         Ok(best)
     }
 }

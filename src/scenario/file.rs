@@ -214,6 +214,18 @@ pub struct Cone {
     pub base_diameter: f64,
     /// Top diameter (mm).
     pub top_diameter: f64,
+    /// Radius (mm) around the cone's axis of the tissue its barb holds. The tie averages the
+    /// tissue displacement over this cylinder (as long as the cone), so the pull is spread over
+    /// the fat and septa the barb engages instead of the few nodes of the element the 1.27 mm
+    /// cone happens to sit in; being set in mm, not in elements, it makes the answer converge
+    /// as the mesh is refined (a pull tied to one element is a point load, whose displacement
+    /// grows without bound under refinement). At least the base radius.
+    #[serde(default = "default_engagement_radius")]
+    pub engagement_radius: f64,
+}
+
+fn default_engagement_radius() -> f64 {
+    3.0
 }
 
 impl Default for Cone {
@@ -222,6 +234,7 @@ impl Default for Cone {
             height: 2.54,
             base_diameter: 1.27,
             top_diameter: 0.53,
+            engagement_radius: default_engagement_radius(),
         }
     }
 }
@@ -457,6 +470,19 @@ fn validate_thread(t: &Thread) -> std::result::Result<(), String> {
     if !(is_positive(t.wire.diameter) && is_positive(t.wire.modulus)) {
         return Err(format!(
             "thread {name}: wire diameter (mm) and modulus (MPa) must be > 0"
+        ));
+    }
+    let c = &t.cone;
+    if !(is_positive(c.height) && is_positive(c.base_diameter) && is_positive(c.top_diameter)) {
+        return Err(format!(
+            "thread {name}: cone height and diameters must be > 0 mm"
+        ));
+    }
+    if !(c.engagement_radius.is_finite() && c.engagement_radius >= 0.5 * c.base_diameter) {
+        return Err(format!(
+            "thread {name}: cone.engagement_radius {} mm must be at least the cone's base radius ({} mm)",
+            c.engagement_radius,
+            0.5 * c.base_diameter
         ));
     }
     if let Some(d) = t.depth {

@@ -117,14 +117,55 @@ impl Case {
         options: &SolverOptions,
         mut on_state: impl FnMut(usize, f64, &SolvedState) -> Result<()>,
     ) -> Result<()> {
-        let mut previous: Option<Solution> = None;
+        // The last two solved states and their values: the start of each solve is their
+        // secant extrapolation (a predictor), which on a smooth response lands close to the
+        // answer, so Newton only corrects it.
+        let mut history: Vec<(f64, Solution)> = Vec::new();
         for (i, &value) in values.iter().enumerate() {
             self.scenario.set(name, value)?;
-            let state = self.solve(options, previous.as_ref())?;
+            let start = predict(&history, value);
+            let state = self.solve(options, start.as_ref())?;
             on_state(i, value, &state)?;
-            previous = Some(state.solution);
+            if history.len() == 2 {
+                history.remove(0);
+            }
+            history.push((value, state.solution));
         }
         Ok(())
+    }
+}
+
+/// The start of a continuation solve at `value`: the last state, moved along the secant of the
+/// last two states to `value` (only the displacement matters to the solver).
+fn predict(history: &[(f64, Solution)], value: f64) -> Option<Solution> {
+    let (last_value, last) = history.last()?;
+    let mut start = last.clone();
+    if let [(first_value, first), _] = history {
+        let span = last_value - first_value;
+        if span.abs() > 0.0 && first.displacement.len() == last.displacement.len() {
+            let t = (value - last_value) / span;
+            for (u, (a, b)) in start
+                .displacement
+                .iter_mut()
+                .zip(first.displacement.iter().zip(&last.displacement))
+            {
+                for k in 0..3 {
+                    u[k] = b[k] + t * (b[k] - a[k]);
+                }
+            }
+        }
+    }
+    Some(start)
+}
+
+/// The solver settings for scenarios: the defaults, with element tangents projected to positive
+/// semi-definite ([`fem::TangentTreatment::Projected`]). A thread's cones pull soft fat hard
+/// enough to make the exact tangent indefinite far from the thread; the projected one solves
+/// the default cheek thread in one load step instead of twelve (BENCHMARKS.md, issue 4).
+pub fn solver_options() -> SolverOptions {
+    SolverOptions {
+        tangent: fem::TangentTreatment::Projected,
+        ..SolverOptions::default()
     }
 }
 

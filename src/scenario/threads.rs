@@ -2,8 +2,10 @@
 //! and how the wire pulls them.
 //!
 //! Each cone is a rigid barb: a new node tied to the tissue by a multi-point constraint, its
-//! displacement the mean of the displacements of sample points of the cone (apex, base and top
-//! rings), each interpolated by the shape functions of the element that contains it. The wire is a
+//! displacement the mean displacement of the tissue the barb engages (a cylinder of the cone's
+//! `engagement_radius` around it, sampled finely and each point interpolated by the shape
+//! functions of the element that contains it): a distributing coupling, which spreads the pull
+//! over that tissue as the constraint's transpose. The wire is a
 //! chain of tension-only trusses from cone to cone; the pull acts on the uppermost cone, along the
 //! wire towards the anchor, because the wire beyond it runs freely to the anchor.
 
@@ -194,8 +196,9 @@ fn cone_axis(cones: &[DVec3], i: usize, fallback: DVec3) -> DVec3 {
     (b - a).try_normalize().unwrap_or(fallback)
 }
 
-/// The averaged shape-function weights of the cone's sample points: the cone moves with the
-/// tissue that surrounds it.
+/// The weights that tie cone `i` to the tissue: the cone itself must lie in the hypodermis, and
+/// its node moves with the mean displacement of the tissue it engages (see
+/// [`engagement_points`]), each point interpolated by the shape functions of its element.
 fn cone_weights(
     thread: &Thread,
     i: usize,
@@ -203,33 +206,86 @@ fn cone_weights(
     axis: DVec3,
     tissue: &Tissue,
 ) -> Result<Vec<(u32, f64)>> {
-    let points = cone_points(centre, axis, &thread.cone);
-    let mut weights: Vec<(u32, f64)> = Vec::new();
-    let share = 1.0 / points.len() as f64;
-    for (k, &p) in points.iter().enumerate() {
+    for (k, &p) in cone_points(centre, axis, &thread.cone).iter().enumerate() {
         let what = format!("thread {} cone {} (point {})", thread.name, i + 1, k + 1);
-        let (location, layer) = tissue.layer_at(p).ok_or_else(|| {
-            Error::Invalid(format!(
-                "{what} at {} lies outside the mesh; move the thread",
-                fmt_point(p)
-            ))
-        })?;
-        if layer != "hypodermis" {
-            return Err(Error::Invalid(format!(
-                "{what} at {} lies in element {} of the {layer}, not in the hypodermis; move the thread or set its depth",
-                fmt_point(p),
-                location.element + 1
-            )));
-        }
+        check_in_hypodermis(p, &what, tissue)?;
+    }
+    let samples = engagement_points(centre, axis, &thread.cone);
+    let total: f64 = samples.iter().map(|(_, v)| v).sum();
+    let mut weights: Vec<(u32, f64)> = Vec::new();
+    let mut held = 0.0;
+    for &(p, volume) in &samples {
+        // Points outside the mesh (past the skin) or in no soft-tissue layer hold nothing.
+        let Some((location, _)) = tissue.layer_at(p) else {
+            continue;
+        };
+        held += volume;
         for (node, w) in location.weights {
             match weights.iter_mut().find(|(n, _)| *n == node) {
-                Some(entry) => entry.1 += share * w,
-                None => weights.push((node, share * w)),
+                Some(entry) => entry.1 += volume * w,
+                None => weights.push((node, volume * w)),
             }
         }
     }
+    if held < 0.5 * total {
+        return Err(Error::Invalid(format!(
+            "thread {} cone {} at {}: less than half of the tissue its barb engages ({} mm around it) lies inside the mesh; move the thread deeper or away from the edge",
+            thread.name,
+            i + 1,
+            fmt_point(centre),
+            thread.cone.engagement_radius
+        )));
+    }
+    weights.iter_mut().for_each(|(_, w)| *w /= held);
     weights.retain(|(_, w)| w.abs() > 1e-14);
     Ok(weights)
+}
+
+fn check_in_hypodermis(p: DVec3, what: &str, tissue: &Tissue) -> Result<()> {
+    let (location, layer) = tissue.layer_at(p).ok_or_else(|| {
+        Error::Invalid(format!(
+            "{what} at {} lies outside the mesh; move the thread",
+            fmt_point(p)
+        ))
+    })?;
+    if layer != "hypodermis" {
+        return Err(Error::Invalid(format!(
+            "{what} at {} lies in element {} of the {layer}, not in the hypodermis; move the thread or set its depth",
+            fmt_point(p),
+            location.element + 1
+        )));
+    }
+    Ok(())
+}
+
+/// Largest spacing (mm) of the points that sample the engaged tissue: well below the element
+/// size, so that the tie is a property of the tissue volume, not of the mesh.
+const ENGAGEMENT_SAMPLE_SPACING: f64 = 0.4;
+
+/// Points and their volumes (mm³) filling the cylinder of the cone's engagement radius and the
+/// cone's height, coaxial with it: a midpoint rule in (r, angle, z), so the volumes add up to
+/// the cylinder's volume.
+fn engagement_points(centre: DVec3, axis: DVec3, cone: &Cone) -> Vec<(DVec3, f64)> {
+    let (e1, e2) = perpendicular_pair(axis);
+    let radius = cone.engagement_radius.max(0.5 * cone.base_diameter);
+    let rings = (radius / ENGAGEMENT_SAMPLE_SPACING).ceil().max(1.0) as usize;
+    let levels = (cone.height / ENGAGEMENT_SAMPLE_SPACING).ceil().max(1.0) as usize;
+    let (dr, dz) = (radius / rings as f64, cone.height / levels as f64);
+    let mut points = Vec::new();
+    for j in 0..rings {
+        let r = (j as f64 + 0.5) * dr;
+        let sectors = ((2.0 * PI * r / ENGAGEMENT_SAMPLE_SPACING).ceil() as usize).max(3);
+        let dt = 2.0 * PI / sectors as f64;
+        for k in 0..sectors {
+            let t = (k as f64 + 0.5) * dt;
+            let radial = (e1 * t.cos() + e2 * t.sin()) * r;
+            for l in 0..levels {
+                let z = -0.5 * cone.height + (l as f64 + 0.5) * dz;
+                points.push((centre + radial + axis * z, r * dr * dt * dz));
+            }
+        }
+    }
+    points
 }
 
 /// Sample points of a cone centred at `centre` with its axis along `axis`: the centre, the

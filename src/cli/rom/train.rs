@@ -7,7 +7,6 @@ use std::time::Instant;
 use clap::Args;
 
 use crate::cli::scenario::parse_sets;
-use crate::fem::SolverOptions;
 use crate::files::write_atomically as write_atomic;
 use crate::rom::fe_source::{self, ScenarioSnapshots};
 use crate::rom::gltf::{gltf_parts, to_glb};
@@ -243,8 +242,11 @@ pub fn run_train(args: &TrainArgs) -> Result<()> {
     let store = SnapshotStore::open(&work, &prepared.inputs, &prepared.provenance)?;
     let config = prepared.config;
     let provenance = prepared.provenance;
-    let mut source =
-        ScenarioSnapshots::new(prepared.case, prepared.inputs, SolverOptions::default())?;
+    let mut source = ScenarioSnapshots::new(
+        prepared.case,
+        prepared.inputs,
+        crate::scenario::solver_options(),
+    )?;
     if let Some(shard) = &args.shard {
         let shard: Shard = shard.parse()?;
         let report = solve_shard(&config, &store, shard, |x| source.solve(x))?;
@@ -307,7 +309,11 @@ pub fn run_merge(args: &MergeArgs) -> Result<()> {
         SnapshotStore::open(shard, &prepared.inputs, &prepared.provenance)?;
     }
     let copied = merge_stores(&store, &args.shards)?;
-    let source = ScenarioSnapshots::new(prepared.case, prepared.inputs, SolverOptions::default())?;
+    let source = ScenarioSnapshots::new(
+        prepared.case,
+        prepared.inputs,
+        crate::scenario::solver_options(),
+    )?;
     let surface = source.surface()?;
     let outcome = train_from_store(&prepared.config, &surface, &prepared.provenance, &store)?;
     let size = write_rom(&args.out, &outcome)?;
@@ -414,7 +420,8 @@ pub fn run_validate(args: &ValidateArgs) -> Result<()> {
     let mut case = Case::open(&args.scenario)?;
     case.set_all(&parse_sets(&args.set)?)?;
     let inputs = rom.header.inputs.clone();
-    let mut source = ScenarioSnapshots::new(case, inputs.clone(), SolverOptions::default())?;
+    let mut source =
+        ScenarioSnapshots::new(case, inputs.clone(), crate::scenario::solver_options())?;
     let skin_nodes = source.case().model.mesh.node_set("skin_surface")?.len();
     if skin_nodes != rom.vertex_count() {
         return Err(Error::Invalid(format!(

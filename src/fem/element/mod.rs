@@ -13,6 +13,7 @@
 //! kept to show it). Small strain (no NLGEOM) uses the same structure with `F - I` replaced by the
 //! infinitesimal strain, `W_iso = mu |dev eps|^2`, `theta = 1 + (1/V) int div u` (B-bar).
 
+pub mod definite;
 pub mod kinematics;
 pub mod quadrature;
 pub mod truss;
@@ -170,6 +171,24 @@ fn small_strain_deviatoric_tangent(shear: f64) -> Tangent {
         }
     }
     a
+}
+
+/// Which element tangent the solver assembles.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TangentTreatment {
+    /// The exact tangent (quadratic Newton convergence near the answer; indefinite where
+    /// elements are compressed, and then Newton steps may overshoot). The default for decks.
+    #[default]
+    Exact,
+    /// Each element's tangent projected onto the positive semi-definite matrices
+    /// ([`definite::project_semidefinite`]) where it is indefinite, exact elsewhere: descent
+    /// directions on soft tissue under concentrated loads; the residual, hence the answer, is
+    /// unchanged. The default for scenarios: on the face with a 2 N thread it needs 1 load step
+    /// instead of 12 and a tenth of the CPU time (BENCHMARKS.md, issue 4). Not for nearly
+    /// incompressible decks (bulk / shear of 1e5): there the clamp removes the pressure's
+    /// curvature, which the quasi-Newton updates do not recover (`tests/fem_solver.rs`).
+    Projected,
 }
 
 /// What an element evaluation computes.
