@@ -203,3 +203,249 @@ fn fits_the_coarse_generic_model_to_the_james_scan() {
         assert!(d < 4.0, "{name}: {d:.2} mm from the scan's landmark");
     }
 }
+
+/// The whole fit on the real CT (`../shared/data/invesalius_cranium_ct_0051.nii.gz`, or the
+/// fetched cache), halved to 128 x 128 x 54 voxels of 1.9 x 1.9 x 3 mm, without landmarks, with
+/// a coarse generic model (6 mm grid) so that it stays fast: the start must put the face on the
+/// front of the head at a plausible size (the old principal-axes start put it on the side of
+/// the skull, 1.5 times too large, with a perfect skin distance), every element valid, the skin
+/// within the bounds inside the scan, the bone-attached nodes on the bone where their
+/// column meets it, and the lower face below the last slice reported as extrapolated.
+#[test]
+fn fits_the_coarse_generic_model_to_the_halved_ct_without_landmarks() {
+    use facetwin::cli::fit::ct_patient_of;
+    use facetwin::imaging::samples;
+    use facetwin::model::generic::{build, GenericOptions};
+    use facetwin::register::fit::{fit, FitModel, FitParams, Patient};
+
+    let (model, _) = build(
+        &sample_data(samples::MEDIAPIPE_OBJ),
+        &GenericOptions { resolution: 0.5 },
+    )
+    .unwrap();
+    let full = to_image(&read_nifti_volume(ct()).unwrap(), &ct()).unwrap();
+    let half = full.downsample2();
+    let volume = facetwin::mesh::ImageVolume::new(
+        half.dims,
+        [
+            half.affine[0],
+            half.affine[1],
+            half.affine[2],
+            [0.0, 0.0, 0.0, 1.0],
+        ],
+        facetwin::mesh::VoxelData::F32(half.data.clone()),
+    )
+    .unwrap();
+    let ct = ct_patient_of(&volume).unwrap();
+    let (skin_surface, bone_surface, region) = (ct.skin, ct.bone, ct.region);
+    let skin = model.mesh.node_set("skin_surface").unwrap().to_vec();
+    let bone = model.mesh.node_set("bone_attached").unwrap().to_vec();
+    let fitted = fit(
+        &FitModel {
+            mesh: &model.mesh,
+            skin_nodes: &skin,
+            bone_nodes: &bone,
+            landmarks: None,
+        },
+        &Patient {
+            skin: &skin_surface,
+            bone: Some(&bone_surface),
+            landmarks: None,
+            scanned_region: Some(region),
+        },
+        &FitParams::default(),
+    )
+    .unwrap();
+    let r = &fitted.report;
+    assert_eq!(r.start, "anatomical_axes_icp");
+    let scale = r.start_transform.as_ref().unwrap().transform.scale;
+    assert!((0.85..=1.15).contains(&scale), "start scale {scale}");
+    // Where the face went (RAS): nose tip in front, at the front of the CT's skin; nasion above
+    // subnasale; outer eye corners a face's width apart, level.
+    let at = |name: &str| fitted.mesh.positions[model.landmarks[name].node as usize];
+    let (nose, nasion, subnasale) = (at("ibug_31"), at("ibug_28"), at("ibug_34"));
+    let front = skin_surface
+        .positions
+        .iter()
+        .map(|p| p[1])
+        .fold(f64::NEG_INFINITY, f64::max);
+    assert!(
+        front - nose[1] < 5.0,
+        "nose tip y {} vs front {front}",
+        nose[1]
+    );
+    assert!(nasion[2] - subnasale[2] > 20.0, "{nasion:?} {subnasale:?}");
+    let (right, left) = (at("ibug_37"), at("ibug_46"));
+    let width = (0..3)
+        .map(|a| (right[a] - left[a]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(
+        (75.0..=110.0).contains(&width),
+        "eye corners {width:.1} mm apart"
+    );
+    assert!((right[2] - left[2]).abs() < 10.0, "{right:?} {left:?}");
+    // Every element valid.
+    assert_eq!(r.jacobian_after_repair.non_positive, 0, "{r:?}");
+    assert_eq!(r.jacobian_after_repair.below_threshold, 0, "{r:?}");
+    assert!(r.min_scaled_jacobian >= 0.05, "{r:?}");
+    // Skin inside the scan; the lower face outside it is extrapolated and said so.
+    assert!(r.skin_nodes_measured > skin.len() / 2, "{r:?}");
+    assert!(r.skin_distance_mm.p95 <= 1.0, "{r:?}");
+    assert!(r.skin_distance_mm.max <= 2.0, "{r:?}");
+    assert!(r.skin_nodes_excluded > 0, "{r:?}");
+    assert!(
+        r.warnings.iter().any(|w| w.contains("extrapolated")),
+        "{:?}",
+        r.warnings
+    );
+    // Bone: most covered columns meet the bone, and their nodes end on it.
+    let pairing = r.bone_pairing.as_ref().unwrap();
+    assert!(pairing.paired * 10 >= pairing.columns * 6, "{pairing:?}");
+    let paired = r.bone_distance_paired_mm.as_ref().unwrap();
+    assert!(paired.p95 <= 2.0, "{paired:?}");
+}
+
+/// Radius (mm) of a point from the origin.
+fn radius(p: [f64; 3]) -> f64 {
+    (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt()
+}
+
+/// A synthetic CT with a known answer, 2 mm voxels, cut below y = -20 mm (its "last slice"):
+/// skin (-300 HU) a sphere of radius 62, the skull a shell of bone between r = 45 (inner
+/// table) and r = 52 (outer table), and a 2.5 mm speck of bone in the soft tissue at
+/// (0, 0, 56). Values are linear in r near each iso-surface, so marching cubes puts them
+/// within a few hundredths of a mm of the true radii.
+fn synthetic_skull_ct() -> facetwin::mesh::ImageVolume {
+    let (spacing, origin) = (2.0, [-70.0, -20.0, -70.0]);
+    let dims = [71, 46, 71];
+    let hu = |p: [f64; 3]| {
+        let r = radius(p);
+        let soft = (-300.0 - 80.0 * (r - 62.0)).clamp(-1000.0, 40.0);
+        let bone = (300.0 + 70.0 * (3.5 - (r - 48.5).abs())).clamp(-1000.0, 1000.0);
+        let speck = 300.0 + 100.0 * (2.5 - radius([p[0], p[1], p[2] - 56.0]));
+        soft.max(bone).max(speck) as f32
+    };
+    let mut data = Vec::with_capacity(dims[0] * dims[1] * dims[2]);
+    for k in 0..dims[2] {
+        for j in 0..dims[1] {
+            for i in 0..dims[0] {
+                let at = |n: usize, a: usize| origin[a] + spacing * n as f64;
+                data.push(hu([at(i, 0), at(j, 1), at(k, 2)]));
+            }
+        }
+    }
+    let affine = facetwin::mesh::ImageVolume::axis_aligned_affine([spacing; 3], origin);
+    facetwin::mesh::ImageVolume::new(dims, affine, facetwin::mesh::VoxelData::F32(data)).unwrap()
+}
+
+/// A layered model with radial columns: 16 x 12 x 3 hexahedra bent onto a cap of the sphere
+/// (theta +-0.8 rad about z, phi +-0.6 rad), skin at r = 60, bone-attached nodes at r = 48.
+fn layered_cap() -> (facetwin::mesh::VolumeMesh, Vec<u32>, Vec<u32>) {
+    let (nx, ny, nz) = (16, 12, 3);
+    let mut mesh = facetwin::mesh::VolumeMesh::block([1.0, 1.0, 1.0], [nx, ny, nz]);
+    for p in &mut mesh.positions {
+        let (theta, phi, r) = ((p[0] - 0.5) * 1.6, (p[1] - 0.5) * 1.2, 48.0 + 12.0 * p[2]);
+        *p = [
+            r * theta.sin() * phi.cos(),
+            r * phi.sin(),
+            r * theta.cos() * phi.cos(),
+        ];
+    }
+    let layer = (nx + 1) * (ny + 1);
+    let skin = (0..mesh.node_count() as u32)
+        .filter(|&v| v as usize / layer == nz)
+        .collect();
+    let bone = (0..layer as u32).collect();
+    (mesh, skin, bone)
+}
+
+/// The CT path of the fit on a known answer: the model's skin must end on the r = 62 skin, each
+/// covered bone-attached node on the outer table (r = 52) along its own column, although the
+/// inner table (r = 45, 3 mm away) is nearer to it than the outer one (4 mm), so closest-point
+/// matching would put it on the wrong wall; the speck must be dropped from the bone surface
+/// (else the central column would stop on it at r = 58.5); the inner nodes must lie on their
+/// column in proportion (layer k at 52 + 10 k / 3 mm); the nodes below the cut are reported as
+/// extrapolated. The landmarks are the model's own skin nodes, so the start is the identity
+/// and the moves are left to the skin registration and the bone pairing.
+#[test]
+fn ct_fit_pairs_the_bone_along_the_columns_on_a_synthetic_skull() {
+    use facetwin::cli::fit::ct_patient_of;
+    use facetwin::imaging::components::triangle_components;
+    use facetwin::mesh::Landmarks;
+    use facetwin::register::closest::SurfaceIndex;
+    use facetwin::register::fit::{fit, FitModel, FitParams, Patient};
+
+    let ct = ct_patient_of(&synthetic_skull_ct()).unwrap();
+    let (_, pieces) = triangle_components(&ct.bone);
+    assert_eq!(pieces.len(), 2, "outer and inner table only: {pieces:?}");
+    assert_eq!(ct.region.0, [-68.0, -18.0, -68.0]);
+    assert_eq!(ct.region.1, [68.0, 68.0, 68.0]);
+    let (mesh, skin, bone) = layered_cap();
+    let bone_index = SurfaceIndex::new(&ct.bone).unwrap();
+    for &v in bone.iter().filter(|&&v| mesh.positions[v as usize][1] >= -18.0) {
+        let nearest = bone_index.closest(mesh.positions[v as usize]);
+        assert!((radius(nearest.point) - 45.0).abs() < 0.1, "{nearest:?}");
+    }
+    let landmarks = Landmarks {
+        names: (0..6).map(|i| format!("lm{i}")).collect(),
+        positions: [20, 60, 100, 140, 180, 200]
+            .map(|i| mesh.positions[skin[i] as usize])
+            .to_vec(),
+    };
+    let fitted = fit(
+        &FitModel {
+            mesh: &mesh,
+            skin_nodes: &skin,
+            bone_nodes: &bone,
+            landmarks: Some(&landmarks),
+        },
+        &Patient {
+            skin: &ct.skin,
+            bone: Some(&ct.bone),
+            landmarks: Some(&landmarks),
+            scanned_region: Some(ct.region),
+        },
+        &FitParams::default(),
+    )
+    .unwrap();
+    let r = &fitted.report;
+    assert_eq!(r.start, "landmarks_tps");
+    // The three rows of nodes with y below -18 mm are outside the scan; the fourth leaves it as
+    // its skin moves out, and is carried by its neighbours' displacement.
+    let well_inside = |p: [f64; 3]| p[1] >= -16.0;
+    assert!(r.skin_nodes_excluded >= 3 * 17, "{r:?}");
+    assert!(
+        r.warnings.iter().any(|w| w.contains("extrapolated")),
+        "{:?}",
+        r.warnings
+    );
+    assert!(r.skin_distance_mm.p95 <= 0.3, "{r:?}");
+    assert!(r.skin_distance_mm.max <= 0.6, "{r:?}");
+    let pairing = r.bone_pairing.as_ref().unwrap();
+    assert_eq!(pairing.columns, 10 * 17, "{pairing:?}");
+    assert_eq!(pairing.paired, pairing.columns, "{pairing:?}");
+    let ratio = pairing.depth_ratio_p05_p50_p95;
+    assert!((ratio[1] - 10.0 / 12.0).abs() < 0.03, "{pairing:?}");
+    let paired = r.bone_distance_paired_mm.as_ref().unwrap();
+    assert!(paired.max <= 0.3, "{paired:?}");
+    // Every node of a covered column at its known radius, the central one too.
+    let layer = 17 * 13;
+    let mut checked = 0;
+    for (v, p) in fitted.mesh.positions.iter().enumerate() {
+        let column_bottom = mesh.positions[v % layer];
+        if !well_inside(column_bottom) || !well_inside(mesh.positions[v % layer + 3 * layer]) {
+            continue;
+        }
+        let want = 52.0 + 10.0 * (v / layer) as f64 / 3.0;
+        assert!(
+            (radius(*p) - want).abs() < 0.35,
+            "node {v}: r = {:.2}, want {want:.2}",
+            radius(*p)
+        );
+        checked += 1;
+    }
+    assert!(checked >= 4 * 17 * 9, "{checked}");
+    assert_eq!(r.jacobian_after_repair.non_positive, 0, "{r:?}");
+    assert!(r.min_scaled_jacobian >= 0.05, "{r:?}");
+}

@@ -5,9 +5,9 @@ use std::time::Instant;
 
 use clap::Args;
 
-use crate::imaging::components::largest_component;
+use crate::imaging::components::{largest_component, subset, triangle_components};
 use crate::imaging::{extract_isosurface, read_landmarks, read_nifti_volume, read_surface};
-use crate::mesh::{FaceModel, Landmarks, TriSurface, Vec3};
+use crate::mesh::{FaceModel, ImageVolume, Landmarks, TriSurface, Vec3};
 use crate::register::closest::bounds;
 use crate::register::fit::{fit_with_progress, FitModel, FitParams, Patient};
 use crate::register::qa::{write_atomic, write_vtu};
@@ -64,29 +64,69 @@ fn patient_data(args: &FitArgs) -> crate::Result<PatientData> {
     let path = args.ct.as_ref().ok_or_else(|| {
         crate::Error::Invalid("give the patient as --skin SURFACE or --ct VOLUME".into())
     })?;
-    let (skin, bone) = ct_surfaces(path)?;
-    let (lo, hi) = bounds(&skin.positions);
-    // The CT's scanned box: a small margin inside so that the cut planes do not count as skin.
-    let region = Some((lo.map(|v| v + 2.0), hi.map(|v| v - 2.0)));
+    let ct = ct_patient(path)?;
     Ok(PatientData {
-        skin,
-        bone: Some(bone),
-        region,
+        skin: ct.skin,
+        bone: Some(ct.bone),
+        region: Some(ct.region),
     })
 }
 
-/// Skin at -300 HU and bone at +300 HU, each the largest connected piece (drops the head-rest).
-fn ct_surfaces(path: &std::path::Path) -> crate::Result<(TriSurface, TriSurface)> {
-    let volume = read_nifti_volume(path)?;
-    let skin = largest_component(&extract_isosurface(&volume, -300.0)?).0;
-    let bone = largest_component(&extract_isosurface(&volume, 300.0)?).0;
+/// A CT's surfaces (RAS mm) and the box it scanned.
+pub struct CtPatient {
+    pub skin: TriSurface,
+    pub bone: TriSurface,
+    pub region: (Vec3, Vec3),
+}
+
+/// Reads a CT (NIfTI, HU): see [`ct_patient_of`].
+pub fn ct_patient(path: &std::path::Path) -> crate::Result<CtPatient> {
+    ct_patient_of(&read_nifti_volume(path)?)
+        .map_err(|e| crate::Error::Invalid(format!("{}: {e}", path.display())))
+}
+
+/// Skin at -300 HU, the largest connected piece (drops the head-rest), and bone at +300 HU, every
+/// piece of at least 2% of the largest one's triangles: the maxilla's alveolar bone and the
+/// teeth are often joined to the skull only through bone thinner than the threshold shows, and
+/// the bone pairing needs them; specks (calcifications, noise) are dropped, since a column's ray
+/// would stop on one. The region is the volume's [`scanned_region`].
+pub fn ct_patient_of(volume: &ImageVolume) -> crate::Result<CtPatient> {
+    let skin = largest_component(&extract_isosurface(volume, -300.0)?).0;
+    let bone = major_components(&extract_isosurface(volume, 300.0)?, 0.02);
     if skin.triangles.is_empty() || bone.triangles.is_empty() {
-        return Err(crate::Error::Invalid(format!(
-            "{}: no skin (-300 HU) or bone (+300 HU) surface found; is it a CT in HU?",
-            path.display()
-        )));
+        return Err(crate::Error::Invalid(
+            "no skin (-300 HU) or bone (+300 HU) surface found; is it a CT in HU?".into(),
+        ));
     }
-    Ok((skin, bone))
+    Ok(CtPatient {
+        skin,
+        bone,
+        region: scanned_region(volume),
+    })
+}
+
+/// The box a volume scanned (RAS mm): the bounding box of its voxel centres, 2 mm inside so that
+/// the cut planes (the iso-surface's caps, half a voxel outside the last slice) do not count as
+/// skin. Taken from the volume, not from the skin's bounds: those would also trim 2 mm off
+/// where the skin closes inside the field of view (the nose tip, the vertex), leaving the most
+/// anterior skin unmeasured. For an oblique affine the box is that of the rotated grid.
+pub fn scanned_region(volume: &ImageVolume) -> (Vec3, Vec3) {
+    let last = volume.dims.map(|d| d.saturating_sub(1) as f64);
+    let corners: Vec<Vec3> = (0..8)
+        .map(|c| {
+            let ijk: Vec3 = std::array::from_fn(|a| if (c >> a) & 1 == 1 { last[a] } else { 0.0 });
+            volume.voxel_to_world(ijk)
+        })
+        .collect();
+    let (lo, hi) = bounds(&corners);
+    (lo.map(|v| v + 2.0), hi.map(|v| v - 2.0))
+}
+
+/// The connected pieces of `surface` with at least `fraction` of the largest one's triangles.
+fn major_components(surface: &TriSurface, fraction: f64) -> TriSurface {
+    let (component, sizes) = triangle_components(surface);
+    let least = fraction * sizes.first().copied().unwrap_or(0) as f64;
+    subset(surface, |t| sizes[component[t] as usize] as f64 >= least)
 }
 
 /// A spinner on stderr naming the fit's current stage (hidden when stderr is not a terminal).

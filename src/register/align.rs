@@ -9,7 +9,7 @@ use rayon::prelude::*;
 use crate::mesh::Vec3;
 
 use super::closest::SurfaceIndex;
-use super::vec::{centroid, sub};
+use super::vec::{centroid, dot, mat_vec, sub};
 
 /// `x -> scale * rotation * x + translation`.
 #[derive(Clone, Copy, Debug, serde::Serialize)]
@@ -162,6 +162,70 @@ pub fn principal_axes_start(
         }
     }
     best.ok_or_else(|| crate::Error::Invalid("principal axes: no start".into()))
+}
+
+/// The generic model's frame (x toward the subject's left, y up, z out of the face; see
+/// `model::generic`) in a volume's patient frame (RAS: x toward the subject's right, y anterior,
+/// z superior), as rows.
+pub const MODEL_TO_RAS: [[f64; 3]; 3] = [[-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]];
+
+/// Anatomical start for patient data in a known patient frame (a CT: RAS): the model turned by
+/// `rotation` (model frame to patient frame), its most anterior skin point (the nose tip) put on
+/// the patient's most anterior skin point inside `region`, then trimmed ICP with scaling on the
+/// model points that land inside `region` (twice, re-selecting them after the first pass).
+///
+/// Why not principal axes: a CT's skin covers the whole skull, the model only the face, so the
+/// two point clouds' axes have nothing in common and ICP from them settles on any part of the
+/// head (the sample CT's fit put the face on the side of the skull, 1.5 times too large, with a
+/// skin distance of 0.1 mm). `anterior` is the model frame's anterior axis.
+pub fn anatomical_start(
+    model: &[Vec3],
+    anterior: Vec3,
+    rotation: [[f64; 3]; 3],
+    patient: &[Vec3],
+    surface: &SurfaceIndex,
+    region: (Vec3, Vec3),
+) -> crate::Result<IcpOutcome> {
+    let inside = |p: &Vec3| (0..3).all(|a| p[a] >= region.0[a] && p[a] <= region.1[a]);
+    let front = |points: &mut dyn Iterator<Item = Vec3>, axis: Vec3| {
+        points.max_by(|a, b| dot(*a, axis).total_cmp(&dot(*b, axis)))
+    };
+    let patient_anterior = mat_vec(&rotation, anterior);
+    let (Some(model_tip), Some(patient_tip)) = (
+        front(&mut model.iter().copied(), anterior),
+        front(
+            &mut patient.iter().copied().filter(inside),
+            patient_anterior,
+        ),
+    ) else {
+        return Err(crate::Error::Invalid(
+            "anatomical start: no model skin or no patient skin inside the scanned region".into(),
+        ));
+    };
+    let turned = mat_vec(&rotation, model_tip);
+    let mut transform = Similarity {
+        rotation,
+        scale: 1.0,
+        translation: sub(patient_tip, turned),
+    };
+    let mut outcome = None;
+    for iterations in [40, 20] {
+        let covered: Vec<Vec3> = model
+            .iter()
+            .copied()
+            .filter(|p| inside(&transform.apply(*p)))
+            .collect();
+        if covered.len() < 10 {
+            return Err(crate::Error::Invalid(format!(
+                "anatomical start: only {} model skin points land inside the scanned region; is the volume's orientation right (RAS)?",
+                covered.len()
+            )));
+        }
+        let result = icp(&covered, surface, transform, iterations, true, 0.8)?;
+        transform = result.transform;
+        outcome = Some(result);
+    }
+    outcome.ok_or_else(|| crate::Error::Invalid("anatomical start: no ICP".into()))
 }
 
 /// Trimmed ICP: each iteration pairs every transformed model point with its closest surface

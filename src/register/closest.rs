@@ -1,4 +1,4 @@
-//! Closest points on a triangulated surface: exact point-to-triangle distances with a bounding
+//! Closest points on a triangulated surface (and first ray crossings): exact point-to-triangle distances with a bounding
 //! volume hierarchy (a binary tree of axis-aligned boxes over the triangles, split at the median
 //! of the longest axis), searched nearer child first and pruned by the distance to each box.
 //! The cost per query grows with the logarithm of the triangle count and barely with the
@@ -209,6 +209,91 @@ impl SurfaceIndex {
         }
         best
     }
+
+    /// The first crossing of the surface by the ray `origin + t * direction` with `t` in
+    /// `t_min..=t_max` (`direction` need not be unit; `t` is in its lengths): the smallest such
+    /// `t` and the triangle, or `None`. Boxes are tested by slabs, triangles by Moller-Trumbore.
+    pub fn first_hit(
+        &self,
+        origin: Vec3,
+        direction: Vec3,
+        t_min: f64,
+        t_max: f64,
+    ) -> Option<(f64, u32)> {
+        let inverse = direction.map(|d| if d == 0.0 { f64::INFINITY } else { 1.0 / d });
+        let mut best: Option<(f64, u32)> = None;
+        let mut limit = t_max;
+        let mut stack: Vec<usize> = Vec::with_capacity(64);
+        stack.push(0);
+        while let Some(n) = stack.pop() {
+            let node = &self.nodes[n];
+            if !ray_meets_box(node, origin, inverse, t_min, limit) {
+                continue;
+            }
+            if node.count == 0 {
+                stack.push(node.right as usize);
+                stack.push(node.start as usize);
+                continue;
+            }
+            let range = node.start as usize..(node.start + node.count) as usize;
+            for &t in &self.order[range] {
+                let tri = self.triangles[t as usize].map(|v| self.positions[v as usize]);
+                if let Some(at) = ray_triangle(origin, direction, tri) {
+                    if at >= t_min && at <= limit {
+                        limit = at;
+                        best = Some((at, t));
+                    }
+                }
+            }
+        }
+        best
+    }
+}
+
+/// Whether the ray meets the node's box for some `t` in `t_min..=t_max` (slab test).
+fn ray_meets_box(node: &Node, origin: Vec3, inverse: Vec3, t_min: f64, t_max: f64) -> bool {
+    let (mut lo, mut hi) = (t_min, t_max);
+    for a in 0..3 {
+        let t0 = (node.lo[a] - origin[a]) * inverse[a];
+        let t1 = (node.hi[a] - origin[a]) * inverse[a];
+        let (near, far) = if t0 <= t1 { (t0, t1) } else { (t1, t0) };
+        // NaN (origin on a slab plane of a zero direction component) keeps the ray in.
+        if near > lo {
+            lo = near;
+        }
+        if far < hi {
+            hi = far;
+        }
+        if lo > hi {
+            return false;
+        }
+    }
+    true
+}
+
+/// The ray parameter where `origin + t * direction` crosses the triangle, either side
+/// (Moller and Trumbore 1997), or `None` when it misses or runs parallel.
+fn ray_triangle(origin: Vec3, direction: Vec3, t: [Vec3; 3]) -> Option<f64> {
+    let [a, b, c] = t;
+    let e1 = sub(b, a);
+    let e2 = sub(c, a);
+    let p = cross(direction, e2);
+    let det = dot(e1, p);
+    if det.abs() < 1e-14 * (norm(e1) * norm(e2) * norm(direction)).max(1e-300) {
+        return None;
+    }
+    let inv = 1.0 / det;
+    let s = sub(origin, a);
+    let u = dot(s, p) * inv;
+    if !(0.0..=1.0).contains(&u) {
+        return None;
+    }
+    let q = cross(s, e1);
+    let v = dot(direction, q) * inv;
+    if v < 0.0 || u + v > 1.0 {
+        return None;
+    }
+    Some(dot(e2, q) * inv)
 }
 
 /// Squared distance from `p` to a node's box (0 inside).
@@ -324,6 +409,26 @@ mod tests {
             let p = [0, 1, 2].map(|_| rng.uniform(-45.0, 45.0));
             let hit = index.closest(p);
             assert!((hit.distance - brute(&surface, p)).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn first_hit_finds_the_nearer_wall_of_a_sphere() {
+        let surface = super::super::test_support::sphere(20.0, 24);
+        let index = SurfaceIndex::new(&surface).unwrap();
+        let mut rng = super::super::vec::Rng::new(5);
+        for _ in 0..100 {
+            // From outside, aimed through the centre: enters near t = 40 - 20, leaves near 60.
+            let d = [0, 1, 2].map(|_| rng.uniform(-1.0, 1.0));
+            let l = norm(d);
+            let dir = scale(d, -1.0 / l);
+            let origin = scale(d, 40.0 / l);
+            let (t, _) = index.first_hit(origin, dir, 0.0, 100.0).unwrap();
+            assert!((t - 20.0).abs() < 0.25, "{t}");
+            // Starting past the first wall finds the far one; a short ray finds none.
+            let (far, _) = index.first_hit(origin, dir, 25.0, 100.0).unwrap();
+            assert!((far - 60.0).abs() < 0.25, "{far}");
+            assert!(index.first_hit(origin, dir, 0.0, 15.0).is_none());
         }
     }
 

@@ -1,18 +1,25 @@
 //! The patient fit, end to end: a global start (landmark similarity + thin-plate spline when both
-//! sides have at least 4 common named landmarks, else principal axes + trimmed ICP with scaling),
-//! the elastic surface registration of the skin nodes (and of the bone-attached nodes when a bone
-//! surface is given), the column extension to the inner nodes (harmonic where a node is on no
+//! sides have at least 4 common named landmarks; else, for a volume's data in its patient frame,
+//! the model's anatomical axes + nose tip + trimmed ICP with scaling; else principal axes +
+//! trimmed ICP), the elastic surface registration of the skin nodes (matched only inside the
+//! scanned region), the bone pairing of each column along its own direction when a bone surface
+//! is given (`bone.rs`), the column extension to the inner nodes (harmonic where a node is on no
 //! column), the repair of bad elements and the quality report. Units: mm.
 
 use std::time::Instant;
 
 use crate::mesh::{Landmarks, TriSurface, Vec3, VolumeMesh};
 
-use super::align::{fit_similarity, icp, principal_axes_start};
+use super::align::{
+    anatomical_start, fit_similarity, icp, principal_axes_start, IcpOutcome, MODEL_TO_RAS,
+};
+use super::bone::{pair_columns_with_bone, BonePairingParams, Pairing};
 use super::closest::SurfaceIndex;
 use super::qa::{distances, summarize, within_percent, QaReport};
 use super::repair::{jacobian_stats, repair, RepairParams};
-use super::surface::{boundary_surface, column_extension, elastic_fit, ElasticParams};
+use super::surface::{
+    boundary_surface, column_extension, elastic_fit, skin_columns, ElasticParams,
+};
 use super::tps::ThinPlateSpline;
 use super::vec::sub;
 
@@ -33,7 +40,8 @@ pub struct Patient<'a> {
     pub bone: Option<&'a TriSurface>,
     pub landmarks: Option<&'a Landmarks>,
     /// The box the data covers (a CT's scanned region, RAS mm); skin outside is extrapolated and
-    /// left out of the distances.
+    /// left out of the distances. Given only for a volume's data, which are in the volume's
+    /// patient frame (RAS), so the start may use the model's anatomical axes.
     pub scanned_region: Option<(Vec3, Vec3)>,
 }
 
@@ -45,6 +53,7 @@ pub struct FitParams {
     pub min_scaled_jacobian: f64,
     /// Thin-plate spline smoothing (mm; 0 = exact at the landmarks).
     pub tps_regularisation: f64,
+    pub bone: BonePairingParams,
 }
 
 impl Default for FitParams {
@@ -53,6 +62,7 @@ impl Default for FitParams {
             elastic: ElasticParams::default(),
             min_scaled_jacobian: 0.05,
             tps_regularisation: 0.5,
+            bone: BonePairingParams::default(),
         }
     }
 }
@@ -88,7 +98,7 @@ pub fn fit(model: &FitModel, patient: &Patient, params: &FitParams) -> crate::Re
 pub struct StageSeconds {
     pub global_start: f64,
     pub elastic_skin: f64,
-    pub elastic_bone: f64,
+    pub bone_pairing: f64,
     pub extension: f64,
     pub repair: f64,
     pub distances: f64,
@@ -129,7 +139,7 @@ pub fn fit_with_progress(
     let mut warnings = Vec::new();
 
     progress("global start (landmarks or principal axes)");
-    let start = global_start(
+    let (start, start_transform) = global_start(
         model,
         patient,
         &skin_index,
@@ -143,12 +153,14 @@ pub fn fit_with_progress(
     stages.global_start = laps.lap();
     progress("elastic registration of the skin");
     let skin_triangles = boundary_surface(&mesh, &skin_flag);
+    let region = patient.scanned_region;
     let outcome = elastic_fit(
         &mut mesh.positions,
         model.skin_nodes,
         &skin_triangles,
         &skin_index,
         &params.elastic,
+        &|p| inside(region, p),
     );
     if outcome.matched_percent < 70.0 {
         warnings.push(format!(
@@ -158,31 +170,9 @@ pub fn fit_with_progress(
     }
     let mut known = skin_flag.clone();
     let mut bone_fit = None;
+    let mut bone_pairing = None;
     stages.elastic_skin = laps.lap();
-    if let Some(bone) = patient.bone {
-        progress("elastic registration of the bone-attached nodes");
-        let bone_index = SurfaceIndex::new(bone)?;
-        let bone_triangles = boundary_surface(&mesh, &bone_flag);
-        let covered: Vec<u32> = model
-            .bone_nodes
-            .iter()
-            .copied()
-            .filter(|&v| inside(patient.scanned_region, after_start[v as usize]))
-            .collect();
-        elastic_fit(
-            &mut mesh.positions,
-            &covered,
-            &bone_triangles,
-            &bone_index,
-            &params.elastic,
-        );
-        for &v in &covered {
-            known[v as usize] = true;
-        }
-        bone_fit = Some((bone_index, covered));
-    }
-    stages.elastic_bone = laps.lap();
-    progress("extension to the inner nodes (along the columns)");
+    let columns = skin_columns(&mesh, model.skin_nodes);
     let mut displacement: Vec<Vec3> = mesh
         .positions
         .iter()
@@ -190,19 +180,60 @@ pub fn fit_with_progress(
         .zip(&known)
         .map(|((p, q), k)| if *k { sub(*p, *q) } else { [0.0; 3] })
         .collect();
+    if let Some(bone) = patient.bone {
+        progress("bone pairing along the columns");
+        let bone_index = SurfaceIndex::new(bone)?;
+        let covered_flag: Vec<bool> = (0..n)
+            .map(|v| bone_flag[v] && inside(region, after_start[v]))
+            .collect();
+        let (targets, pairings, report) = pair_columns_with_bone(
+            &columns,
+            &after_start,
+            &mesh.positions,
+            &covered_flag,
+            &bone_index,
+            region,
+            &params.bone,
+        );
+        for t in &targets {
+            let v = t.node as usize;
+            displacement[v] = sub(t.position, after_start[v]);
+            known[v] = true;
+        }
+        // Covered: the CT shows the bone under the node (its ray did not leave the scan first).
+        let covered: Vec<u32> = pairings
+            .iter()
+            .filter(|(_, p)| *p != Pairing::LeftScan)
+            .map(|(v, _)| *v)
+            .collect();
+        if report.no_bone_within_reach > 0 {
+            warnings.push(format!(
+                "{} of {} bone-attached nodes inside the scanned region met no bone (+300 HU) along their column within {} mm beyond the model's tissue depth (orbits' openings, the nasal aperture, the nose's cartilage, thin bone below the threshold): they keep the model's tissue depth below the fitted skin",
+                report.no_bone_within_reach, report.columns, params.bone.reach_beyond_model_mm
+            ));
+        }
+        let paired: Vec<u32> = targets.iter().map(|t| t.node).collect();
+        bone_fit = Some((bone_index, covered, paired));
+        bone_pairing = Some(report);
+    }
+    stages.bone_pairing = laps.lap();
+    progress("extension to the inner nodes (along the columns)");
+    // The bone targets lie on their own column (at least `min_tissue_mm` deep): none is
+    // implausible, so nothing is dropped by depth.
     let columns = column_extension(
         &mesh,
         &after_start,
         model.skin_nodes,
         &known,
         &mut displacement,
+        0.0,
     );
     for &v in &columns.rejected_bottoms {
         known[v as usize] = false;
     }
     if !columns.rejected_bottoms.is_empty() {
         warnings.push(format!(
-            "{} bone-attached nodes found no plausible bone match (it would have left under 30% of the model's tissue depth, or crossed the skin); they keep the model's tissue depth below the fitted skin",
+            "{} bone-attached nodes found no plausible bone match (it would have crossed the skin); they keep the model's tissue depth below the fitted skin",
             columns.rejected_bottoms.len()
         ));
     }
@@ -261,13 +292,17 @@ pub fn fit_with_progress(
         node_distance[v as usize] = dv;
     }
     // Measured after the repair, over every covered bone-attached node (dropped matches too).
-    let bone_stats = bone_fit.map(|(index, covered)| {
-        let points: Vec<Vec3> = covered
-            .iter()
-            .map(|&v| mesh.positions[v as usize])
-            .collect();
-        summarize(&distances(&points, &index))
-    });
+    let bone_distance = |index: &SurfaceIndex, nodes: &[u32]| {
+        let points: Vec<Vec3> = nodes.iter().map(|&v| mesh.positions[v as usize]).collect();
+        summarize(&distances(&points, index))
+    };
+    let (bone_stats, paired_bone_stats) = match &bone_fit {
+        Some((index, covered, paired)) => (
+            Some(bone_distance(index, covered)),
+            Some(bone_distance(index, paired)),
+        ),
+        None => (None, None),
+    };
     stages.distances = laps.lap();
     let report = QaReport {
         start,
@@ -275,6 +310,9 @@ pub fn fit_with_progress(
         skin_distance_mm: summarize(&d),
         within_2mm_percent: within_percent(&d, 2.0),
         bone_distance_mm: bone_stats,
+        bone_distance_paired_mm: paired_bone_stats,
+        bone_pairing,
+        start_transform,
         bone_matches_dropped: columns.rejected_bottoms.len(),
         min_scaled_jacobian: after.min_scaled_jacobian,
         jacobian_after_start,
@@ -314,7 +352,8 @@ fn common_landmarks(model: &Landmarks, patient: &Landmarks) -> (Vec<Vec3>, Vec<V
     (src, dst)
 }
 
-/// Moves every node by the global start; returns its name.
+/// Moves every node by the global start; returns its name and, for the starts without
+/// landmarks, the similarity found (its scale and ICP residual tell whether it is plausible).
 fn global_start(
     model: &FitModel,
     patient: &Patient,
@@ -322,7 +361,7 @@ fn global_start(
     mesh: &mut VolumeMesh,
     params: &FitParams,
     warnings: &mut Vec<String>,
-) -> crate::Result<String> {
+) -> crate::Result<(String, Option<IcpOutcome>)> {
     if let (Some(ml), Some(pl)) = (model.landmarks, patient.landmarks) {
         let (src, dst) = common_landmarks(ml, pl);
         if src.len() >= 4 {
@@ -332,7 +371,7 @@ fn global_start(
             for p in &mut mesh.positions {
                 *p = tps.apply(similarity.apply(*p));
             }
-            return Ok("landmarks_tps".into());
+            return Ok(("landmarks_tps".into(), None));
         }
         warnings.push(format!(
             "only {} landmark names are common to the model and the patient (4 needed); started from principal axes instead",
@@ -348,12 +387,36 @@ fn global_start(
     // enough to place it and keep the start cheap on a CT's million-triangle skin.
     let stride = skin.len().div_ceil(1000).max(1);
     let skin: Vec<Vec3> = skin.into_iter().step_by(stride).collect();
-    let start = principal_axes_start(&skin, &patient.skin.positions, skin_index)?;
-    let refined = icp(&skin, skin_index, start.transform, 40, true, 0.7)?;
+    let (name, refined) = match patient.scanned_region {
+        Some(region) => (
+            "anatomical_axes_icp",
+            anatomical_start(
+                &skin,
+                [0.0, 0.0, 1.0],
+                MODEL_TO_RAS,
+                &patient.skin.positions,
+                skin_index,
+                region,
+            )?,
+        ),
+        None => {
+            let start = principal_axes_start(&skin, &patient.skin.positions, skin_index)?;
+            (
+                "principal_axes_icp",
+                icp(&skin, skin_index, start.transform, 40, true, 0.7)?,
+            )
+        }
+    };
+    if !(0.7..=1.4).contains(&refined.transform.scale) {
+        warnings.push(format!(
+            "the start scaled the generic model by {:.2} (ICP residual {:.1} mm): an implausible head size, the placement is probably wrong; fit with landmarks",
+            refined.transform.scale, refined.rms_mm
+        ));
+    }
     for p in &mut mesh.positions {
         *p = refined.transform.apply(*p);
     }
-    Ok("principal_axes_icp".into())
+    Ok((name.into(), Some(refined)))
 }
 
 #[cfg(test)]

@@ -4,16 +4,19 @@
 //! * [`tps`]: thin-plate spline warps from landmark pairs.
 //! * [`align`]: similarity fits, principal axes and trimmed ICP with scaling.
 //! * [`surface`]: elastic surface registration and the harmonic extension to the inner nodes.
+//! * [`bone`]: bone-attached nodes paired with the bone along their own column (ray casts).
 //! * [`bspline`]: cubic B-spline free-form image registration (mean squares or Mattes MI).
 //! * [`repair`]: Jacobians at corners and Gauss points, untangling of bad elements.
 //! * [`qa`]: the fit's quality report and its VTU.
 //! * [`reference`]: the model voxelised into HU-like values (model-to-CT image registration).
 //! * [`fit`]: the entry, `fit::fit`.
-//! * [`closest`]: closest points on triangulated surfaces (uniform grid).
+//! * [`closest`]: closest points and first ray crossings on triangulated surfaces (a bounding volume
+//!   hierarchy).
 //!
 //! Units: mm throughout.
 
 pub mod align;
+pub mod bone;
 pub mod bspline;
 pub mod closest;
 pub mod fit;

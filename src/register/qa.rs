@@ -48,15 +48,23 @@ pub fn distances(points: &[Vec3], surface: &SurfaceIndex) -> Vec<f64> {
 /// The whole report, as `--report qa.json` writes it.
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct QaReport {
-    /// "landmarks_tps" or "principal_axes_icp".
+    /// "landmarks_tps", "anatomical_axes_icp" (a volume's data, in its patient frame) or
+    /// "principal_axes_icp".
     pub start: String,
     pub skin_distance_mm: DistanceStats,
     /// Share of the measured skin nodes within 2 mm of the patient's skin (%).
     pub within_2mm_percent: f64,
     /// Bone-attached nodes to the bone surface, when a CT gave one.
     pub bone_distance_mm: Option<DistanceStats>,
+    /// The same over the nodes whose column met the bone (see `bone_pairing`).
+    pub bone_distance_paired_mm: Option<DistanceStats>,
+    /// How the bone-attached nodes were paired with the bone along their columns.
+    pub bone_pairing: Option<super::bone::BonePairingReport>,
     /// Bone-attached nodes whose bone match was dropped as implausible (see the warnings).
     pub bone_matches_dropped: usize,
+    /// The similarity of a start without landmarks (rotation rows, scale, translation in mm)
+    /// and its ICP residual.
+    pub start_transform: Option<super::align::IcpOutcome>,
     /// After the global start (TPS or ICP), before the elastic registration.
     pub jacobian_after_start: JacobianStats,
     /// After the elastic registration and the harmonic extension.

@@ -30,15 +30,19 @@ pub struct ElasticParams {
     /// Pairs farther apart than this are not used (mm).
     pub max_distance: f64,
     pub max_normal_angle_deg: f64,
+    /// The same at the last (finest) level, wider: a node over an opening the model lacks (the
+    /// nostrils) has its nearest skin on the opening's rim, whose normal turns away.
+    pub final_max_normal_angle_deg: f64,
 }
 
 impl Default for ElasticParams {
     fn default() -> Self {
         ElasticParams {
-            sigmas: vec![32.0, 16.0, 8.0, 4.0, 2.0],
+            sigmas: vec![32.0, 16.0, 8.0, 4.0, 2.0, 1.0],
             iterations_per_level: 8,
             max_distance: 15.0,
             max_normal_angle_deg: 60.0,
+            final_max_normal_angle_deg: 85.0,
         }
     }
 }
@@ -46,7 +50,8 @@ impl Default for ElasticParams {
 /// What the elastic registration did.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct ElasticOutcome {
-    /// Share of surface nodes with a consistent closest point at the last iteration (%).
+    /// Share of the surface nodes inside the data with a consistent closest point at the last
+    /// iteration (%).
     pub matched_percent: f64,
     pub iterations: usize,
 }
@@ -95,26 +100,39 @@ pub fn boundary_surface(mesh: &VolumeMesh, on_surface: &[bool]) -> Vec<[u32; 3]>
 }
 
 /// Moves `nodes` of `positions` onto `target` elastically; `triangles` (indices into
-/// `positions`) give the model surface's normals.
+/// `positions`) give the model surface's normals. Only nodes where `in_data` holds are paired
+/// (e.g. inside a CT's scanned region: below its last slice the nearest skin is the cut, and
+/// pairing with it would flatten the lower face); the others are carried by the smoothed field.
 pub fn elastic_fit(
     positions: &mut [Vec3],
     nodes: &[u32],
     triangles: &[[u32; 3]],
     target: &SurfaceIndex,
     params: &ElasticParams,
+    in_data: &(dyn Fn(Vec3) -> bool + Sync),
 ) -> ElasticOutcome {
-    let cos_limit = params.max_normal_angle_deg.to_radians().cos();
+    let levels = params.sigmas.len();
     let mut matched = 0usize;
+    let mut usable = nodes.len();
     let mut iterations = 0;
     // Patient surfaces may be wound either way: orient them by the majority.
     let orientation = target_orientation(positions, nodes, triangles, target);
-    for &sigma in &params.sigmas {
+    for (level, &sigma) in params.sigmas.iter().enumerate() {
+        let angle = if level + 1 == levels {
+            params.final_max_normal_angle_deg
+        } else {
+            params.max_normal_angle_deg
+        };
+        let cos_limit = angle.to_radians().cos();
         for _ in 0..params.iterations_per_level {
             let normals = vertex_normals(positions, triangles);
             let pairs: Vec<Option<Vec3>> = nodes
                 .par_iter()
                 .map(|&n| {
                     let p = positions[n as usize];
+                    if !in_data(p) {
+                        return None;
+                    }
                     let hit = target.closest(p);
                     let tn = target.normal(hit.triangle);
                     let consistent = orientation * dot(tn, normals[n as usize]) >= cos_limit;
@@ -122,6 +140,10 @@ pub fn elastic_fit(
                 })
                 .collect();
             matched = pairs.iter().filter(|p| p.is_some()).count();
+            usable = nodes
+                .iter()
+                .filter(|&&n| in_data(positions[n as usize]))
+                .count();
             let points: Vec<Vec3> = nodes.iter().map(|&n| positions[n as usize]).collect();
             let smooth = gaussian_smooth(&points, &pairs, sigma);
             for (&n, d) in nodes.iter().zip(smooth) {
@@ -131,7 +153,7 @@ pub fn elastic_fit(
         }
     }
     ElasticOutcome {
-        matched_percent: 100.0 * matched as f64 / nodes.len().max(1) as f64,
+        matched_percent: 100.0 * matched as f64 / usable.max(1) as f64,
         iterations,
     }
 }
@@ -320,6 +342,32 @@ fn column_edges(mesh: &VolumeMesh) -> Vec<Vec<u32>> {
     adj
 }
 
+/// The columns of a layered mesh: from each skin node down its through-thickness edges to the
+/// deepest node (skin node first). A node belongs to one column at most.
+pub fn skin_columns(mesh: &VolumeMesh, skin: &[u32]) -> Vec<Vec<u32>> {
+    let adj = column_edges(mesh);
+    let mut visited = vec![false; mesh.node_count()];
+    let mut columns: Vec<Vec<u32>> = Vec::with_capacity(skin.len());
+    for &s in skin {
+        if std::mem::replace(&mut visited[s as usize], true) {
+            continue;
+        }
+        let mut column = vec![s];
+        let mut current = s;
+        // Walk down: the unvisited column neighbour (one per node in a layered mesh).
+        while let Some(&next) = adj[current as usize]
+            .iter()
+            .find(|&&m| !visited[m as usize])
+        {
+            visited[next as usize] = true;
+            column.push(next);
+            current = next;
+        }
+        columns.push(column);
+    }
+    columns
+}
+
 /// Columns extension: every node reached from a skin node along the through-thickness edges
 /// takes the displacement of its column, blended linearly (by arc length along the column in
 /// `positions`) from the skin node's to the column's deepest known node's when the column
@@ -334,29 +382,10 @@ pub fn column_extension(
     skin: &[u32],
     known: &[bool],
     displacement: &mut [Vec3],
+    min_depth_fraction: f64,
 ) -> ColumnOutcome {
-    let adj = column_edges(mesh);
     let n = mesh.node_count();
-    let mut depth = vec![usize::MAX; n];
-    let mut columns: Vec<Vec<u32>> = Vec::with_capacity(skin.len());
-    for &s in skin {
-        if depth[s as usize] != usize::MAX {
-            continue;
-        }
-        depth[s as usize] = 0;
-        let mut column = vec![s];
-        let mut current = s;
-        // Walk down: the unvisited column neighbour (one per node in a layered mesh).
-        while let Some(&next) = adj[current as usize]
-            .iter()
-            .find(|&&m| depth[m as usize] == usize::MAX)
-        {
-            depth[next as usize] = column.len();
-            column.push(next);
-            current = next;
-        }
-        columns.push(column);
-    }
+    let columns = skin_columns(mesh, skin);
     let mut placed = vec![false; n];
     let mut rejected = Vec::new();
     for column in &columns {
@@ -374,12 +403,12 @@ pub fn column_extension(
         let mut dropped = false;
         if let Some(b) = bottom {
             // The column's skin-to-bone vector before and after: a bone match that brings the
-            // bone within 30% of the model's tissue depth of the skin, or through it, is not
-            // plausible (another bone structure, or a thin-bone gap): drop it.
+            // bone within `min_depth_fraction` of the model's tissue depth of the skin, or
+            // through it, is not plausible (another bone structure, or a thin-bone gap): drop it.
             let top_node = column[0] as usize;
             let before = sub(positions[top_node], positions[last]);
             let after = sub(add(positions[top_node], top), add(positions[last], b));
-            if dot(after, before) < 0.3 * dot(before, before) {
+            if dot(after, before) < min_depth_fraction * dot(before, before) {
                 bottom = None;
                 dropped = true;
                 rejected.push(last as u32);
@@ -554,7 +583,7 @@ mod tests {
         }
         // Without bone: every column moves with its skin node.
         let mut free = d.clone();
-        let outcome = column_extension(&mesh, &mesh.positions, &skin, &known, &mut free);
+        let outcome = column_extension(&mesh, &mesh.positions, &skin, &known, &mut free, 0.3);
         assert_eq!(outcome.placed, mesh.node_count());
         assert!(outcome.rejected_bottoms.is_empty());
         assert!(free.iter().all(|v| *v == [1.0, 0.0, -2.0]));
@@ -562,7 +591,7 @@ mod tests {
         for (v, k) in known.iter_mut().enumerate() {
             *k |= bone(v);
         }
-        column_extension(&mesh, &mesh.positions, &skin, &known, &mut d);
+        column_extension(&mesh, &mesh.positions, &skin, &known, &mut d, 0.3);
         for (p, v) in mesh.positions.iter().zip(&d) {
             let t = p[2] / 4.0;
             assert!(
@@ -574,7 +603,7 @@ mod tests {
         let (v0, top) = (0usize, skin[0] as usize);
         assert!(bone(v0) && (mesh.positions[top][0] - mesh.positions[v0][0]).abs() < 1e-12);
         d[v0] = [0.0, 0.0, 5.0];
-        let outcome = column_extension(&mesh, &mesh.positions, &skin, &known, &mut d);
+        let outcome = column_extension(&mesh, &mesh.positions, &skin, &known, &mut d, 0.3);
         assert_eq!(outcome.rejected_bottoms, vec![0]);
         assert_eq!(d[v0], [1.0, 0.0, -2.0]);
     }
