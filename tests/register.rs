@@ -313,8 +313,9 @@ fn radius(p: [f64; 3]) -> f64 {
 
 /// A synthetic CT with a known answer, 2 mm voxels, cut below y = -20 mm (its "last slice"):
 /// skin (-300 HU) a sphere of radius 62, the skull a shell of bone between r = 45 (inner
-/// table) and r = 52 (outer table), and a 2.5 mm speck of bone in the soft tissue at
-/// (0, 0, 56). Values are linear in r near each iso-surface, so marching cubes puts them
+/// table) and r = 52 (outer table), a separate ball of bone (r 15 mm, at (0, 10, -10) inside
+/// the skull, out of the columns' reach: a piece the threshold cut off, to be kept) and a
+/// 2.5 mm speck of bone in the soft tissue at (0, 0, 56) (to be dropped). Values are linear in r near each iso-surface, so marching cubes puts them
 /// within a few hundredths of a mm of the true radii.
 fn synthetic_skull_ct() -> facetwin::mesh::ImageVolume {
     let (spacing, origin) = (2.0, [-70.0, -20.0, -70.0]);
@@ -323,8 +324,10 @@ fn synthetic_skull_ct() -> facetwin::mesh::ImageVolume {
         let r = radius(p);
         let soft = (-300.0 - 80.0 * (r - 62.0)).clamp(-1000.0, 40.0);
         let bone = (300.0 + 70.0 * (3.5 - (r - 48.5).abs())).clamp(-1000.0, 1000.0);
-        let speck = 300.0 + 100.0 * (2.5 - radius([p[0], p[1], p[2] - 56.0]));
-        soft.max(bone).max(speck) as f32
+        // Steep enough to stay below the skin's values at r = 62 (no bump in the skin).
+        let speck = 300.0 + 300.0 * (2.5 - radius([p[0], p[1], p[2] - 56.0]));
+        let ball = 300.0 + 100.0 * (15.0 - radius([p[0], p[1] - 10.0, p[2] + 10.0]));
+        soft.max(bone).max(speck).max(ball.min(1000.0)) as f32
     };
     let mut data = Vec::with_capacity(dims[0] * dims[1] * dims[2]);
     for k in 0..dims[2] {
@@ -372,13 +375,20 @@ fn layered_cap() -> (facetwin::mesh::VolumeMesh, Vec<u32>, Vec<u32>) {
 fn ct_fit_pairs_the_bone_along_the_columns_on_a_synthetic_skull() {
     use facetwin::cli::fit::ct_patient_of;
     use facetwin::imaging::components::triangle_components;
+    use facetwin::imaging::extract_isosurface;
     use facetwin::mesh::Landmarks;
     use facetwin::register::closest::SurfaceIndex;
     use facetwin::register::fit::{fit, FitModel, FitParams, Patient};
 
-    let ct = ct_patient_of(&synthetic_skull_ct()).unwrap();
-    let (_, pieces) = triangle_components(&ct.bone);
-    assert_eq!(pieces.len(), 2, "outer and inner table only: {pieces:?}");
+    let volume = synthetic_skull_ct();
+    let ct = ct_patient_of(&volume).unwrap();
+    // At +300 HU: the skull (both tables, joined by the cap at the cut), the separate ball and
+    // the speck; the speck alone is dropped.
+    let (_, raw) = triangle_components(&extract_isosurface(&volume, 300.0).unwrap());
+    assert_eq!(raw.len(), 3, "{raw:?}");
+    assert!(raw[1] * 50 > raw[0] && raw[2] * 100 < raw[0], "{raw:?}");
+    let (_, kept) = triangle_components(&ct.bone);
+    assert_eq!(kept, raw[..2], "{kept:?}");
     assert_eq!(ct.region.0, [-68.0, -18.0, -68.0]);
     assert_eq!(ct.region.1, [68.0, 68.0, 68.0]);
     let (mesh, skin, bone) = layered_cap();
