@@ -205,14 +205,16 @@ fn fits_the_coarse_generic_model_to_the_james_scan() {
 }
 
 /// The whole fit on the real CT (`../shared/data/invesalius_cranium_ct_0051.nii.gz`, or the
-/// fetched cache), halved to 128 x 128 x 54 voxels of 1.9 x 1.9 x 3 mm, without landmarks, with
-/// a coarse generic model (6 mm grid) so that it stays fast: the start must put the face on the
-/// front of the head at a plausible size (the old principal-axes start put it on the side of
-/// the skull, 1.5 times too large, with a perfect skin distance), every element valid, the skin
-/// within the bounds inside the scan, the bone-attached nodes on the bone where their
-/// column meets it, and the lower face below the last slice reported as extrapolated.
+/// fetched cache; the test fails without it), at full resolution, without landmarks, with the
+/// default generic model (resolution 1), as the targets are stated (about 1 minute in
+/// the test profile): the start must put the face on the front of the head at a plausible size
+/// (the old principal-axes start put it on the side of the skull, 1.5 times too large, with a
+/// perfect skin distance), every element valid, the skin within the bounds inside the
+/// scan, the bone-attached nodes on the bone where their column meets it, and the lower face
+/// below the last slice reported as extrapolated. (With the CT halved and a resolution-0.5
+/// model, one skin node beside the nose ends 3.4 mm off: the coarse pair is not used here.)
 #[test]
-fn fits_the_coarse_generic_model_to_the_halved_ct_without_landmarks() {
+fn fits_the_generic_model_to_the_ct_without_landmarks() {
     use facetwin::cli::fit::ct_patient_of;
     use facetwin::imaging::samples;
     use facetwin::model::generic::{build, GenericOptions};
@@ -220,22 +222,10 @@ fn fits_the_coarse_generic_model_to_the_halved_ct_without_landmarks() {
 
     let (model, _) = build(
         &sample_data(samples::MEDIAPIPE_OBJ),
-        &GenericOptions { resolution: 0.5 },
+        &GenericOptions { resolution: 1.0 },
     )
     .unwrap();
-    let full = to_image(&read_nifti_volume(ct()).unwrap(), &ct()).unwrap();
-    let half = full.downsample2();
-    let volume = facetwin::mesh::ImageVolume::new(
-        half.dims,
-        [
-            half.affine[0],
-            half.affine[1],
-            half.affine[2],
-            [0.0, 0.0, 0.0, 1.0],
-        ],
-        facetwin::mesh::VoxelData::F32(half.data.clone()),
-    )
-    .unwrap();
+    let volume = read_nifti_volume(ct()).unwrap();
     let ct = ct_patient_of(&volume).unwrap();
     let (skin_surface, bone_surface, region) = (ct.skin, ct.bone, ct.region);
     let skin = model.mesh.node_set("skin_surface").unwrap().to_vec();
@@ -393,7 +383,10 @@ fn ct_fit_pairs_the_bone_along_the_columns_on_a_synthetic_skull() {
     assert_eq!(ct.region.1, [68.0, 68.0, 68.0]);
     let (mesh, skin, bone) = layered_cap();
     let bone_index = SurfaceIndex::new(&ct.bone).unwrap();
-    for &v in bone.iter().filter(|&&v| mesh.positions[v as usize][1] >= -18.0) {
+    for &v in bone
+        .iter()
+        .filter(|&&v| mesh.positions[v as usize][1] >= -18.0)
+    {
         let nearest = bone_index.closest(mesh.positions[v as usize]);
         assert!((radius(nearest.point) - 45.0).abs() < 0.1, "{nearest:?}");
     }
