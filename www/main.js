@@ -7,11 +7,24 @@ const $ = (id) => document.getElementById(id);
 const params = new URLSearchParams(location.search);
 
 let app = null;
+// The backend the URL asked for ('auto' unless ?backend=); a lost WebGPU device falls back to
+// WebGL2 when it is 'auto'.
+const requestedBackend = params.get('backend') || 'auto';
+// The ROM shown, so that the page can start over on a new canvas after a lost device.
+let shownRom = null;
+let recovering = false;
+let stopResize = () => {};
 // The app is borrowed mutably while an offscreen snapshot is read back: no frame meanwhile.
 let snapshotting = false;
 let sliders = new Map(); // input name -> { range, number }
 
 // ---------- errors and status ----------
+
+function showNotice(message) {
+  const box = $('notice');
+  box.textContent = message;
+  box.hidden = !message;
+}
 
 function showError(message) {
   const box = $('error');
@@ -35,6 +48,7 @@ async function loadBytes(bytes, name) {
     throw new Error(message);
   }
   showError('');
+  shownRom = { bytes, name };
   $('rom-name').textContent = name;
   await useTexture();
   buildSliders();
@@ -282,20 +296,95 @@ function attachResize(canvas) {
     }
     if (app) app.resize(width, height);
   };
-  new ResizeObserver(fit).observe(canvas);
+  const observer = new ResizeObserver(fit);
+  observer.observe(canvas);
   fit();
+  return () => observer.disconnect();
 }
 
 function renderLoop() {
   const frame = () => {
     try {
-      if (app && !snapshotting && app.needs_redraw()) app.render();
+      if (app && !recovering && !snapshotting) {
+        const lost = app.lost();
+        if (lost) {
+          recoverFromLostDevice(lost);
+        } else if (app.needs_redraw()) {
+          app.render();
+        }
+      }
     } catch (error) {
       showError(`drawing failed: ${errorText(error)}`);
     }
     requestAnimationFrame(frame);
   };
   requestAnimationFrame(frame);
+}
+
+const nextFrame = () => new Promise((resolve) => requestAnimationFrame(resolve));
+
+// Opens the app on `canvas`, draws and presents a first frame and checks that the device
+// survived it: headless Chromium with GL compositing, for one, loses a WebGPU device at the
+// first present of its canvas.
+async function openApp(canvas, backend) {
+  stopResize();
+  stopResize = attachResize(canvas);
+  const created = await FaceTwin.create(canvas, backend);
+  try {
+    created.resize(canvas.width, canvas.height);
+    created.render();
+    await nextFrame();
+    await nextFrame();
+    await created.check_device();
+  } catch (error) {
+    created.free();
+    throw error;
+  }
+  attachCamera(canvas);
+  $('backend').textContent = created.backend();
+  $('backend').title = `graphics backend: ${created.adapter()}`;
+  return created;
+}
+
+// A canvas that handed out a "webgpu" context never gives a "webgl2" one: a new element.
+function replaceCanvas() {
+  const old = $('view');
+  const fresh = old.cloneNode(false);
+  old.replaceWith(fresh);
+  return fresh;
+}
+
+// The device was lost while the page ran: start over on a new canvas (WebGL2 unless WebGPU was
+// asked for), with the same ROM, inputs and display options.
+async function recoverFromLostDevice(reason) {
+  recovering = true;
+  const was = app.backend();
+  const inputs = JSON.parse(app.inputs());
+  app.free();
+  app = null;
+  const backend = requestedBackend === 'auto' ? 'webgl2' : requestedBackend;
+  try {
+    app = await openApp(replaceCanvas(), backend);
+    if (shownRom) {
+      await loadBytes(shownRom.bytes, shownRom.name);
+      for (const input of inputs) setInput(input.name, input.value);
+      applyDisplayOptions();
+    }
+    showNotice(`${reason}; the page now draws with ${app.backend()} (was ${was})`);
+  } catch (error) {
+    showError(`${reason}, and the page cannot start over: ${errorText(error)}`);
+  } finally {
+    recovering = false;
+  }
+}
+
+const DISPLAY_OPTIONS = ['colormap', 'texture', 'threads', 'landmarks', 'ghost', 'before'];
+
+function applyDisplayOptions() {
+  for (const name of DISPLAY_OPTIONS) {
+    const box = $(`opt-${name}`);
+    if (!box.disabled) app.set_option(name, box.checked);
+  }
 }
 
 // ---------- controls ----------
@@ -319,7 +408,7 @@ function attachControls() {
   for (const button of document.querySelectorAll('[data-view]')) {
     button.addEventListener('click', () => app && app.reset_view(button.dataset.view));
   }
-  for (const name of ['colormap', 'texture', 'threads', 'landmarks', 'ghost', 'before']) {
+  for (const name of DISPLAY_OPTIONS) {
     const box = $(`opt-${name}`);
     box.addEventListener('change', () => app && app.set_option(name, box.checked));
   }
@@ -367,13 +456,15 @@ async function screenshot() {
 
 async function start() {
   await init();
-  const canvas = $('view');
-  attachResize(canvas);
-  app = await FaceTwin.create(canvas, params.get('backend') || 'auto');
-  app.resize(canvas.width, canvas.height);
-  $('backend').textContent = app.backend();
-  $('backend').title = `graphics backend: ${app.adapter()}`;
-  attachCamera(canvas);
+  try {
+    app = await openApp($('view'), requestedBackend);
+  } catch (error) {
+    // Forced backends fail plainly; 'auto' that got a WebGPU device the browser cannot show
+    // tries WebGL2 on a new canvas.
+    if (requestedBackend !== 'auto') throw error;
+    app = await openApp(replaceCanvas(), 'webgl2');
+    showNotice(`WebGPU does not work here (${errorText(error)}); the page draws with WebGL2`);
+  }
   attachControls();
   renderLoop();
   const rom = params.get('rom');
@@ -396,6 +487,7 @@ window.facetwin = {
   summary: () => JSON.parse(app.summary()),
   timeUpdate: (n = 100) => app.time_update(n),
   backend: () => app.backend(),
+  notice: () => ($('notice').hidden ? '' : $('notice').textContent),
   screenshot: () => screenshot(),
   option: (name, on) => app.set_option(name, on),
   view: (name) => app.reset_view(name),

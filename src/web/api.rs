@@ -99,6 +99,28 @@ impl FaceTwin {
         self.gpu.backend_name().into()
     }
 
+    /// Why the GPU device was lost, or `undefined` while it works. A lost device shows nothing
+    /// more: the page starts over on a new canvas (WebGL2 when WebGPU was lost).
+    pub fn lost(&self) -> Option<String> {
+        self.gpu.lost()
+    }
+
+    /// Resolves when the device answers (a small buffer mapped), rejects with the reason when it
+    /// was lost: the page checks this after its first frames, since some browsers lose a WebGPU
+    /// device at the first present of a canvas they cannot composite (headless Chromium with GL
+    /// compositing).
+    pub async fn check_device(&self) -> Result<(), JsError> {
+        let mapped = self.renderer.check_device().await;
+        match (self.gpu.lost(), mapped) {
+            (Some(reason), _) => Err(js_error(reason)),
+            (None, Err(error)) => Err(js_error(format!(
+                "the {} device does not answer: {error}",
+                self.gpu.backend_name()
+            ))),
+            (None, Ok(())) => Ok(()),
+        }
+    }
+
     /// The adapter's description (vendor, device, driver), for the page's "about" line.
     pub fn adapter(&self) -> String {
         let info = self.gpu.adapter.get_info();

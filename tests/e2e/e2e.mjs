@@ -5,7 +5,11 @@
 // and saves a screenshot (out/e2e.png) of the face.
 //
 //   node tests/e2e/e2e.mjs --bin target/debug/facetwin --rom ROM.ftr [--bench-rom BIG.ftr]
-//                          [--out out] [--backend auto|webgpu|webgl2]
+//                          [--out out] [--backend auto|webgpu|webgl2] [--compositor vulkan|gl]
+//
+// --compositor gl leaves Chromium's compositor on ANGLE/GL, where a WebGPU canvas cannot be
+// shown and its device is lost at the first present: with --backend auto the page must then
+// fall back to WebGL2 by itself and say so (the default, vulkan, composites WebGPU canvases).
 //
 // Exit code 0 when every check passes; each failed check is printed.
 
@@ -19,6 +23,8 @@ const root = resolve(new URL('../..', import.meta.url).pathname);
 const bin = resolve(args.bin ?? join(root, 'target/debug/facetwin'));
 const out = resolve(args.out ?? join(root, 'out'));
 const backend = args.backend ?? 'auto';
+const compositor = args.compositor ?? 'vulkan';
+if (!['vulkan', 'gl'].includes(compositor)) fail(`--compositor ${compositor}: use vulkan or gl`);
 if (!args.rom) fail('usage: e2e.mjs --rom ROM.ftr [--bin FACETWIN] [--out DIR] [--bench-rom ROM.ftr]');
 mkdirSync(out, { recursive: true });
 
@@ -75,6 +81,11 @@ const CHROMIUM_ARGS = [
   '--disable-default-apps',
   '--disable-sync',
 ];
+// The compositor on Vulkan (SwiftShader) too: with ANGLE/GL compositing the WebGPU canvas's
+// swap-chain image cannot be shared with the compositor ("Could not find
+// SharedImageBackingFactory ... WebgpuSwapChainTexture" in the GPU process), so the first present
+// loses the WebGPU device and every later buffer creation or map fails.
+const VULKAN_COMPOSITOR_ARGS = ['--enable-features=Vulkan', '--use-vulkan=swiftshader'];
 
 async function main() {
   const roms = [args.rom, ...(args.benchRom ? [args.benchRom] : [])].map((p) => resolve(p));
@@ -83,7 +94,7 @@ async function main() {
   try {
     const { url, port, roms: served } = await announced;
     console.log(`facetwin serve: ${url}`);
-    browser = await chromium.launch({ executablePath: args.chromium ?? '/usr/bin/chromium', headless: true, args: CHROMIUM_ARGS });
+    browser = await chromium.launch({ executablePath: args.chromium ?? '/usr/bin/chromium', headless: true, args: [...CHROMIUM_ARGS, ...(compositor === 'vulkan' ? VULKAN_COMPOSITOR_ARGS : [])] });
     const page = await browser.newPage({ viewport: { width: 1280, height: 800 } });
     const origin = `http://127.0.0.1:${port}`;
     const foreign = [];
@@ -106,7 +117,16 @@ async function main() {
     const usedBackend = await page.evaluate(() => window.facetwin.backend());
     console.log(`backend: ${usedBackend}`);
     check(['WebGPU', 'WebGL2'].includes(usedBackend), `the page runs on a GPU backend (${usedBackend})`);
+    const notice = await page.evaluate(() => window.facetwin.notice());
+    if (backend === 'webgpu' || backend === 'webgl2') {
+      check(usedBackend === { webgpu: 'WebGPU', webgl2: 'WebGL2' }[backend], `the page uses the backend asked for (${backend})`);
+    } else if (compositor === 'vulkan') {
+      check(usedBackend === 'WebGPU', `auto-detection picks WebGPU where the browser can show it (${usedBackend})`);
+    } else {
+      check(usedBackend === 'WebGL2' && /WebGPU/.test(notice), `a WebGPU device lost at the first frame falls back to WebGL2 and says so: ${notice}`);
+    }
     check((await page.locator('#error').isHidden()), 'no error is shown after loading the ROM');
+    check((await page.locator('#drop').isHidden()), 'the drop overlay is hidden until a file is dragged');
 
     const inputs = await page.evaluate(() => window.facetwin.inputs());
     check(inputs.length > 0, `the ROM has ${inputs.length} inputs with sliders`);
@@ -189,7 +209,9 @@ async function main() {
 
     check(foreign.length === 0, `no request beyond the page's origin (${foreign.join(', ') || 'none'})`);
     // The missing-ROM check asks for a 404 on purpose; Chromium logs it.
-    const unexpected = consoleErrors.filter((text) => !/404 \(Not Found\)/.test(text));
+    // With --compositor gl the WebGPU device is lost on purpose, and the page logs it.
+    const expected = compositor === 'gl' ? /404 \(Not Found\)|WebGPU device was lost/ : /404 \(Not Found\)/;
+    const unexpected = consoleErrors.filter((text) => !expected.test(text));
     check(unexpected.length === 0, `no console errors (${unexpected.join(' | ') || 'none'})`);
   } finally {
     if (browser) await browser.close();

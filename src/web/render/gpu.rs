@@ -1,6 +1,8 @@
 //! Getting a GPU in the browser: WebGPU where the browser offers an adapter, WebGL2 otherwise,
 //! decided at run time (or forced, for the tests).
 
+use std::sync::{Arc, Mutex};
+
 use wasm_bindgen::JsCast;
 
 /// Which browser graphics API to use.
@@ -36,6 +38,9 @@ pub struct Gpu {
     /// `Backend::BrowserWebGpu` or `Backend::Gl` (WebGL2).
     pub backend: wgpu::Backend,
     pub surface: Option<wgpu::Surface<'static>>,
+    /// Why the device was lost, once it is: a lost device fails every later call (buffers cannot
+    /// be mapped, frames are not shown), so the page checks this and says so or starts over.
+    lost: Arc<Mutex<Option<String>>>,
 }
 
 impl Gpu {
@@ -133,14 +138,47 @@ impl Gpu {
             })
             .await
             .map_err(|e| format!("{}: cannot open the device ({e})", backend_name(backend)))?;
+        let lost = watch_device(&device, backend);
         Ok(Gpu {
             device,
             queue,
             adapter,
             backend,
             surface,
+            lost,
         })
     }
+
+    /// Why the device was lost (`None` while it works).
+    pub fn lost(&self) -> Option<String> {
+        self.lost.lock().ok().and_then(|reason| reason.clone())
+    }
+}
+
+/// Records a device loss, and logs validation and out-of-memory errors to the console instead of
+/// wgpu's default of panicking (a panic would leave the page's app borrowed for good).
+fn watch_device(device: &wgpu::Device, backend: wgpu::Backend) -> Arc<Mutex<Option<String>>> {
+    let lost = Arc::new(Mutex::new(None));
+    let slot = lost.clone();
+    let name = backend_name(backend);
+    device.set_device_lost_callback(move |reason, message| {
+        let text = match reason {
+            // Dropped by the page itself (it starts over on a new canvas): nothing to report.
+            wgpu::DeviceLostReason::Destroyed => format!("the {name} device was destroyed"),
+            wgpu::DeviceLostReason::Unknown => {
+                let text = format!("the {name} device was lost: {message}");
+                web_sys::console::error_1(&format!("facetwin: {text}").into());
+                text
+            }
+        };
+        if let Ok(mut lost) = slot.lock() {
+            lost.get_or_insert(text);
+        }
+    });
+    device.on_uncaptured_error(Arc::new(move |error| {
+        web_sys::console::error_1(&format!("facetwin: {name} error: {error}").into());
+    }));
+    lost
 }
 
 /// "WebGPU", "WebGL2" or the wgpu name of another backend.

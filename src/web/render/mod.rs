@@ -433,6 +433,11 @@ impl Renderer {
         readback::read_rgba8(&self.device, &self.queue, &texture).await
     }
 
+    /// Whether the device still works: maps a small buffer (see [`readback::check_device`]).
+    pub async fn check_device(&self) -> Result<(), String> {
+        readback::check_device(&self.device, &self.queue).await
+    }
+
     fn write_uniforms(&self, scene: &Scene) {
         let [r, g, b] = scene.skin_tone;
         let main = Globals {

@@ -54,6 +54,21 @@ pub async fn read_rgba8(
     Ok(pixels)
 }
 
+/// Maps a small buffer and waits for it: a device that was lost (or that the browser cannot show
+/// frames of) fails here, where a frame drawn to the canvas would fail silently.
+pub async fn check_device(device: &wgpu::Device, queue: &wgpu::Queue) -> Result<(), String> {
+    let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("device check"),
+        size: wgpu::COPY_BUFFER_ALIGNMENT,
+        usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+        mapped_at_creation: false,
+    });
+    queue.submit([]);
+    map_for_reading(device, &buffer).await?;
+    buffer.unmap();
+    Ok(())
+}
+
 /// Maps a buffer for reading and waits for it without blocking the page: WebGPU calls back from
 /// the browser's event loop, WebGL (wgpu-core) when the device is polled, and WebGL cannot block
 /// on a fence (its client wait timeout is 0), so the device is polled between short sleeps.
