@@ -5,10 +5,13 @@ use std::path::{Path, PathBuf};
 
 use clap::{Args, Subcommand};
 
+mod texture;
 mod train;
 
 use crate::rom::{decode, encode, fixture, Evaluator, RomFile};
 use crate::{Error, Result};
+use texture::run_texture;
+pub use texture::TextureArgs;
 use train::{run_gltf, run_merge, run_train, run_validate};
 pub use train::{GltfArgs, MergeArgs, TrainArgs, ValidateArgs};
 
@@ -26,6 +29,7 @@ pub enum RomCommand {
     Merge(MergeArgs),
     Validate(ValidateArgs),
     Gltf(GltfArgs),
+    Texture(TextureArgs),
     /// Describe a ROM: inputs (name, unit, range), modes, training solves, validation errors
     /// (mm) and file size.
     Info {
@@ -72,6 +76,7 @@ pub fn run(args: RomArgs) -> Result<()> {
         RomCommand::Merge(a) => run_merge(&a),
         RomCommand::Validate(a) => run_validate(&a),
         RomCommand::Gltf(a) => run_gltf(&a),
+        RomCommand::Texture(a) => run_texture(&a),
         RomCommand::Info { file, json } => info(&file, json),
         RomCommand::Eval {
             file,
