@@ -1,10 +1,15 @@
 //! ROM evaluation speed and file size (BENCHMARKS.md, section "ROM").
 //!
-//! `cargo run --release --example rom_bench`
+//! `cargo run --release --example rom_bench [-- ROM.ftr ...]`
 //!
 //! Times `Evaluator::evaluate` (f32, modes dequantized once) against the naive peer
 //! `reconstruct_f64` (f64, dequantizing every mode value on every call, vertex after vertex)
 //! in the same run, on a synthetic skin of about 5,000 vertices with 10 modes and one input.
+//!
+//! With ROM files as arguments, also times one input change on each the way the page's
+//! `timeUpdate(n)` sweeps them (change k sets input k mod d to the point (k + 0.5) / n of its
+//! range and re-evaluates the whole skin), so the native and browser figures are of the same work
+//! on the same file (the page's figure adds the normals, colours and overlays).
 
 use std::time::Instant;
 
@@ -45,7 +50,44 @@ fn describe(rom: &RomFile, label: &str) -> usize {
     bytes
 }
 
+/// One input change on a ROM file, swept as the page's `timeUpdate(n)` does.
+fn time_input_change(path: &str) {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    let rom = facetwin::rom::decode(&bytes).unwrap_or_else(|e| panic!("{path}: {e}"));
+    let mut evaluator = Evaluator::new(&rom).expect("the ROM evaluates");
+    let inputs = rom.header.inputs.clone();
+    let mut values = evaluator.defaults();
+    let mut out = vec![0.0f32; 3 * rom.vertex_count()];
+    let n = 100;
+    let mut sink = 0.0f64;
+    let micros = time_per_call(51, n, |call| {
+        let k = call % n;
+        let spec = &inputs[k % inputs.len()];
+        let t = (k as f64 + 0.5) / n as f64;
+        values[k % inputs.len()] = spec.min + t * (spec.max - spec.min);
+        evaluator.evaluate(&values, &mut out).expect("inputs fit");
+        sink += f64::from(out[k % out.len()]);
+    });
+    println!(
+        "| `{path}` | {} | {} | {} | {micros:.1} µs ({:.3} ms) |",
+        rom.vertex_count(),
+        rom.mode_count(),
+        rom.input_count(),
+        micros / 1000.0
+    );
+    std::hint::black_box(sink);
+}
+
 fn main() {
+    let files: Vec<String> = std::env::args().skip(1).collect();
+    if !files.is_empty() {
+        println!("| ROM file | vertices | modes | inputs | one input change, median of 51 x 100 |");
+        println!("|---|---|---|---|---|");
+        for path in &files {
+            time_input_change(path);
+        }
+        println!();
+    }
     let rom = fixture::with_modes(5000, 1, 10);
     println!("| ROM | vertices | inputs | modes | encoding | quantization bound (mm) | file size (bytes) |");
     println!("|---|---|---|---|---|---|---|");

@@ -401,11 +401,9 @@ fn a_corrupted_file_is_refused_with_the_decoders_message() {
     assert!(error.contains("not a facetwin ROM"), "{error}");
 }
 
-/// A slider move through the app's API (what the page's `facetwin.set` calls) gives the native
-/// evaluator's displacement, landmarks and clamping, and redraws to a different image.
-#[wasm_bindgen_test]
-async fn a_slider_change_gives_the_evaluators_result() {
-    use facetwin::web::api::FaceTwin;
+/// The page's app on a canvas of SIZE x SIZE (never shown: frames are read back offscreen),
+/// on `backend` ("auto", "webgpu" or "webgl2").
+async fn app_on(backend: &str) -> facetwin::web::api::FaceTwin {
     use wasm_bindgen::JsCast;
     let canvas: web_sys::HtmlCanvasElement = web_sys::window()
         .unwrap()
@@ -417,9 +415,21 @@ async fn a_slider_change_gives_the_evaluators_result() {
         .unwrap();
     canvas.set_width(SIZE);
     canvas.set_height(SIZE);
-    let mut app = FaceTwin::create(canvas, "auto".into())
+    facetwin::web::api::FaceTwin::create(canvas, backend.into())
         .await
-        .unwrap_or_else(|_| panic!("the app starts"));
+        .unwrap_or_else(|e| {
+            panic!(
+                "the app starts on {backend}: {:?}",
+                wasm_bindgen::JsValue::from(e)
+            )
+        })
+}
+
+/// A slider move through the app's API (what the page's `facetwin.set` calls) gives the native
+/// evaluator's displacement, landmarks and clamping, and redraws to a different image.
+#[wasm_bindgen_test]
+async fn a_slider_change_gives_the_evaluators_result() {
+    let mut app = app_on("auto").await;
     web_sys::console::log_1(&format!("FaceTwin (auto) on {}", app.backend()).into());
     app.load(FIXTURE)
         .unwrap_or_else(|_| panic!("the fixture loads"));
@@ -469,4 +479,229 @@ async fn a_slider_change_gives_the_evaluators_result() {
         .time_update(20)
         .unwrap_or_else(|_| panic!("time_update"));
     assert!(ms > 0.0 && ms < 100.0, "{ms} ms per change");
+}
+
+/// A 64 x 32 JPEG, blue on its left half and green on its right (made with a browser's encoder).
+const TWO_TONE_JPEG: &[u8] = include_bytes!("data/web/two-tone.jpg");
+
+/// Pixels where blue, and where green, clearly dominates the other two channels.
+fn count_blue_and_green(pixels: &[u8]) -> (usize, usize) {
+    let dominant = |p: &[u8], c: usize| {
+        let [a, b] = [(c + 1) % 3, (c + 2) % 3].map(|k| u16::from(p[k]));
+        let v = u16::from(p[c]);
+        v > 60 && v > a + a / 2 + 10 && v > b + b / 2 + 10
+    };
+    pixels.chunks_exact(4).fold((0, 0), |(blue, green), p| {
+        (
+            blue + usize::from(dominant(p, 2)),
+            green + usize::from(dominant(p, 1)),
+        )
+    })
+}
+
+/// The ROM's own texture path: its UVs and JPEG (decoded by the browser, copied to the GPU as
+/// the page does) colour the skin, left half of the image on one side of the face and right half
+/// on the other, which a uniform texture or ignored UVs could not give.
+async fn check_texture(choice: BackendChoice) {
+    let rom = facetwin::rom::decode(FIXTURE).expect("the fixture decodes");
+    let uvs = rom.skin.uvs.as_deref().expect("the fixture has UVs");
+    let gpu = Gpu::new(choice, None)
+        .await
+        .unwrap_or_else(|e| panic!("no GPU for {choice:?}: {e}"));
+    let backend = gpu.backend_name();
+    let mut renderer = Renderer::new(&gpu);
+    renderer.set_mesh(&rom.skin.positions, &rom.skin.triangles, Some(uvs));
+    let (min, max) = bounds(&rom.skin.positions);
+    let mut camera = OrbitCamera::framing(min, max);
+    camera.reset(View::Front);
+    let scene = Scene {
+        view_proj: camera.view_proj(1.0),
+        eye: camera.eye(),
+        overlay: false,
+        ..Scene::default()
+    };
+    let total = (SIZE * SIZE) as usize;
+    let plain = renderer.render_to_rgba(SIZE, SIZE, &scene).await.unwrap();
+    let bitmap = facetwin::web::render::decode_jpeg(TWO_TONE_JPEG)
+        .await
+        .unwrap_or_else(|e| panic!("{backend}: {e}"));
+    renderer.set_texture_bitmap(bitmap);
+    let textured_scene = Scene {
+        use_texture: true,
+        ..scene
+    };
+    let textured = renderer
+        .render_to_rgba(SIZE, SIZE, &textured_scene)
+        .await
+        .unwrap();
+    let (plain_blue, plain_green) = count_blue_and_green(&plain);
+    let (blue, green) = count_blue_and_green(&textured);
+    web_sys::console::log_1(
+        &format!("{backend}: blue/green pixels untextured {plain_blue}/{plain_green}, textured {blue}/{green} of {total}").into(),
+    );
+    assert!(
+        plain_blue + plain_green < total / 100,
+        "{backend}: the skin tone is neither blue nor green"
+    );
+    assert!(
+        blue > total / 20 && green > total / 20,
+        "{backend}: both halves of the image show on the face (blue {blue}, green {green} of {total} px)"
+    );
+    assert!(count_differing(&textured, &plain) > total / 5);
+    // The two colours lie on the two sides of the face (u runs across it): the blue pixels'
+    // mean column differs clearly from the green ones'.
+    let mean_column = |wanted: usize| {
+        let (sum, n) = textured
+            .chunks_exact(4)
+            .enumerate()
+            .filter(|(_, p)| count_blue_and_green(p) == [(1, 0), (0, 1)][wanted])
+            .fold((0usize, 0usize), |(s, n), (i, _)| {
+                (s + i % SIZE as usize, n + 1)
+            });
+        sum as f32 / n.max(1) as f32
+    };
+    let (blue_column, green_column) = (mean_column(0), mean_column(1));
+    assert!(
+        (blue_column - green_column).abs() > SIZE as f32 / 6.0,
+        "{backend}: blue at column {blue_column}, green at {green_column}: the UVs are not used"
+    );
+    // The colour map blended over the texture fades in with the displacement: where the skin
+    // did not move, the patient's face shows as it is.
+    let n = rom.vertex_count();
+    let (mut positions, mut normals, mut vertices) = (Vec::new(), Vec::new(), Vec::new());
+    geometry::shade_skin(
+        &rom.skin.positions,
+        &vec![[0.0; 3]; n],
+        &rom.skin.triangles,
+        5.0,
+        &mut positions,
+        &mut normals,
+        &mut vertices,
+    );
+    renderer.update_skin(&vertices).unwrap();
+    let unmoved_blend = renderer
+        .render_to_rgba(
+            SIZE,
+            SIZE,
+            &Scene {
+                colormap_weight: 0.85,
+                ..textured_scene
+            },
+        )
+        .await
+        .unwrap();
+    assert_eq!(
+        count_differing(&unmoved_blend, &textured),
+        0,
+        "{backend}: at zero displacement the colour map leaves the patient's face as it is"
+    );
+}
+
+#[wasm_bindgen_test]
+async fn the_roms_texture_is_drawn_with_its_uvs_on_webgpu() {
+    check_texture(BackendChoice::WebGpu).await;
+}
+
+#[wasm_bindgen_test]
+async fn the_roms_texture_is_drawn_with_its_uvs_on_webgl2() {
+    check_texture(BackendChoice::WebGl2).await;
+}
+
+/// Through the app's API as the page does it: a ROM carrying UVs and a JPEG offers the JPEG,
+/// the decoded image is shown, and the summary says so.
+#[wasm_bindgen_test]
+async fn a_textured_rom_shows_its_texture_through_the_api() {
+    use facetwin::web::api::decode_jpeg;
+    let mut rom = facetwin::rom::decode(FIXTURE).unwrap();
+    rom.skin.texture_jpeg = Some(TWO_TONE_JPEG.to_vec());
+    let textured_rom = facetwin::rom::encode(&rom).unwrap();
+    let mut app = app_on("auto").await;
+    app.load(FIXTURE).unwrap_or_else(|_| panic!("loads"));
+    assert!(
+        app.texture_jpeg().is_none(),
+        "the plain fixture has no JPEG"
+    );
+    app.load(&textured_rom).unwrap_or_else(|_| panic!("loads"));
+    let jpeg = app.texture_jpeg().expect("the JPEG is offered");
+    assert_eq!(jpeg, TWO_TONE_JPEG, "kept unchanged");
+    app.set_option("colormap", false)
+        .unwrap_or_else(|_| panic!("option"));
+    let before = app.snapshot().await.unwrap_or_else(|_| panic!("snapshot"));
+    let bitmap = decode_jpeg(jpeg)
+        .await
+        .unwrap_or_else(|_| panic!("decodes"));
+    app.set_texture(bitmap);
+    assert!(app.has_texture());
+    let summary: serde_json::Value = serde_json::from_str(&app.summary()).unwrap();
+    assert_eq!(summary["texture"], true, "{summary}");
+    let after = app.snapshot().await.unwrap_or_else(|_| panic!("snapshot"));
+    let total = (SIZE * SIZE) as usize;
+    assert!(count_differing(&after, &before) > total / 5);
+    let (blue, green) = count_blue_and_green(&after);
+    assert!(blue > total / 20 && green > total / 20, "{blue} / {green}");
+    // The texture toggle turns it off again.
+    app.set_option("texture", false)
+        .unwrap_or_else(|_| panic!("option"));
+    let off = app.snapshot().await.unwrap_or_else(|_| panic!("snapshot"));
+    assert_eq!(count_differing(&off, &before), 0);
+}
+
+/// The fixture ROM through the app on one backend, read back from an offscreen render: the face
+/// covers part of the frame (pixels differ from the background), the frame changes when the
+/// forces change (colour map off, so only the displaced, re-lit skin can change it), and going
+/// back to the defaults gives the first frame back.
+async fn check_rom_frames(backend: &str, expected: &str) {
+    let mut app = app_on(backend).await;
+    assert_eq!(app.backend(), expected, "{backend} gave the wrong backend");
+    app.load(FIXTURE)
+        .unwrap_or_else(|_| panic!("{expected}: the fixture loads"));
+    app.set_option("colormap", false)
+        .unwrap_or_else(|_| panic!("option"));
+    app.reset_view("front").unwrap_or_else(|_| panic!("view"));
+    let total = (SIZE * SIZE) as usize;
+    let frame =
+        |pixels: Result<Vec<u8>, _>| pixels.unwrap_or_else(|_| panic!("{expected}: snapshot"));
+    let rest = frame(app.snapshot().await);
+    assert_eq!(rest.len(), total * 4);
+    let covered = count_not_background(&rest, background_rgb(&Scene::default()));
+    assert!(
+        covered > total / 10 && covered < total * 95 / 100,
+        "{expected}: the face covers {covered} of {total} pixels"
+    );
+    let inputs: serde_json::Value = serde_json::from_str(&app.inputs()).unwrap();
+    for input in inputs.as_array().unwrap() {
+        let name = input["name"].as_str().unwrap();
+        app.set(name, input["max"].as_f64().unwrap())
+            .unwrap_or_else(|_| panic!("set {name}"));
+    }
+    let largest = app
+        .displacement()
+        .iter()
+        .fold(0.0f32, |m, x| m.max(x.abs()));
+    let pushed = frame(app.snapshot().await);
+    let changed = count_differing(&pushed, &rest);
+    web_sys::console::log_1(
+        &format!("{expected}: face {covered} of {total} px, {changed} px change at the inputs' maxima (largest component {largest:.2} mm)").into(),
+    );
+    assert!(
+        changed > total / 100,
+        "{expected}: the largest force changed only {changed} of {total} pixels"
+    );
+    app.reset_inputs().unwrap_or_else(|_| panic!("reset"));
+    let back = frame(app.snapshot().await);
+    assert_eq!(
+        count_differing(&back, &rest),
+        0,
+        "{expected}: not the first frame again"
+    );
+}
+
+#[wasm_bindgen_test]
+async fn the_rom_moves_the_face_on_webgpu() {
+    check_rom_frames("webgpu", "WebGPU").await;
+}
+
+#[wasm_bindgen_test]
+async fn the_rom_moves_the_face_on_webgl2() {
+    check_rom_frames("webgl2", "WebGL2").await;
 }

@@ -1,7 +1,7 @@
 // facetwin page: DOM, input and the window.facetwin API around the WebAssembly app (pkg/).
 // Everything is fetched from this page's origin; nothing else is contacted.
 
-import init, { FaceTwin } from './pkg/facetwin.js';
+import init, { FaceTwin, decodeJpeg } from './pkg/facetwin.js';
 
 const $ = (id) => document.getElementById(id);
 const params = new URLSearchParams(location.search);
@@ -63,10 +63,12 @@ async function useTexture() {
   box.checked = false;
   if (!jpeg) return;
   try {
-    const bitmap = await createImageBitmap(new Blob([jpeg], { type: 'image/jpeg' }));
-    app.set_texture(bitmap);
+    app.set_texture(await decodeJpeg(jpeg));
     box.disabled = false;
     box.checked = true;
+    // The patient's own face first; the colour map is blended over it on demand.
+    $('opt-colormap').checked = false;
+    app.set_option('colormap', false);
   } catch (error) {
     showError(`the ROM's texture cannot be decoded (${errorText(error)}); showing the skin tone`);
   }
@@ -302,8 +304,12 @@ function attachResize(canvas) {
   return () => observer.disconnect();
 }
 
+// Animation frames seen and frames drawn (for the frame-rate figure of a scripted drag).
+const frameCounters = { animationFrames: 0, drawn: 0 };
+
 function renderLoop() {
   const frame = () => {
+    frameCounters.animationFrames++;
     try {
       if (app && !recovering && !snapshotting) {
         const lost = app.lost();
@@ -311,6 +317,7 @@ function renderLoop() {
           recoverFromLostDevice(lost);
         } else if (app.needs_redraw()) {
           app.render();
+          frameCounters.drawn++;
         }
       }
     } catch (error) {
@@ -488,6 +495,7 @@ window.facetwin = {
   timeUpdate: (n = 100) => app.time_update(n),
   backend: () => app.backend(),
   notice: () => ($('notice').hidden ? '' : $('notice').textContent),
+  frames: () => ({ ...frameCounters, at_ms: performance.now() }),
   screenshot: () => screenshot(),
   option: (name, on) => app.set_option(name, on),
   view: (name) => app.reset_view(name),

@@ -36,6 +36,15 @@ impl Default for Display {
     }
 }
 
+/// Decodes the JPEG of a ROM's texture (`FaceTwin::texture_jpeg`) for `FaceTwin::set_texture`.
+/// A free function: the app stays free for frames while the browser decodes.
+#[wasm_bindgen(js_name = decodeJpeg)]
+pub async fn decode_jpeg(bytes: Vec<u8>) -> Result<web_sys::ImageBitmap, JsError> {
+    crate::web::render::decode_jpeg(&bytes)
+        .await
+        .map_err(js_error)
+}
+
 /// The app behind the page: one canvas, one ROM at a time.
 #[wasm_bindgen]
 pub struct FaceTwin {
@@ -244,6 +253,7 @@ impl FaceTwin {
             "asymmetry": model.asymmetry(),
             "clamped": clamped,
             "full_scale_mm": model.full_scale_mm(),
+            "texture": self.has_texture,
             "last_compute_ms": self.last_compute_ms,
         }))
     }

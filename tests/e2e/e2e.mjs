@@ -169,6 +169,13 @@ async function main() {
     console.log(`timeUpdate(100): ${msPerChange.toFixed(4)} ms per change (${summary.vertices} vertices, ${summary.modes} modes, ${usedBackend})`);
     check(msPerChange > 0 && msPerChange < 50, `compute per change ${msPerChange.toFixed(3)} ms`);
 
+    await checkDisplayToggles(page, summary);
+
+    const drag = await measureDrag(page, first.name);
+    console.log(`DRAG ${JSON.stringify({ backend: usedBackend, vertices: summary.vertices, ...drag })}`);
+    check(Math.abs(drag.value_after_drag - first.max) < 0.02 * (first.max - first.min), `dragging the ${first.name} slider moves it across its range (to ${drag.value_after_drag})`);
+    check(drag.frames_drawn_per_s > 5, `the face is redrawn while the slider is dragged (${drag.frames_drawn_per_s} frames/s, animation frames ${drag.animation_frames_per_s}/s)`);
+
     // The page's own screenshot (an offscreen render read back: reliable on WebGPU headless).
     await page.evaluate(() => window.facetwin.view('front'));
     const png = await page.evaluate(async () => {
@@ -202,7 +209,9 @@ async function main() {
       const times = [];
       for (let run = 0; run < 5; run++) times.push(await page.evaluate(() => window.facetwin.timeUpdate(100)));
       times.sort((a, b) => a - b);
-      const result = { backend: usedBackend, vertices: big.vertices, modes: big.modes, inputs: (await page.evaluate(() => window.facetwin.inputs())).length, ms_per_change_median_of_5: times[2], ms_per_change_runs: times };
+      const bigFirst = (await page.evaluate(() => window.facetwin.inputs()))[0];
+      const bigDrag = await measureDrag(page, bigFirst.name);
+      const result = { backend: usedBackend, vertices: big.vertices, modes: big.modes, inputs: (await page.evaluate(() => window.facetwin.inputs())).length, ms_per_change_median_of_5: times[2], ms_per_change_runs: times, drag: bigDrag };
       console.log(`BENCH ${JSON.stringify(result)}`);
       writeFileSync(join(out, 'e2e-bench.json'), JSON.stringify(result, null, 2));
     }
@@ -222,6 +231,113 @@ async function main() {
     process.exit(1);
   }
   console.log('\nall end-to-end checks passed');
+}
+
+// Drags the first slider across its range with the mouse as a person would (120 moves, ~16 ms
+// apart) and returns the frame rate: frames drawn (each a new face) and animation frames per
+// second over the drag, and how far the slider moved.
+async function measureDrag(page, inputName) {
+  const slider = page.locator(`[id="input-${inputName}"]`);
+  await page.evaluate((name) => window.facetwin.set(name, window.facetwin.inputs().find((i) => i.name === name).min), inputName);
+  const box = await slider.boundingBox();
+  const y = box.y + box.height / 2;
+  const [left, right] = [box.x + 4, box.x + box.width - 4];
+  await page.mouse.move(left, y);
+  await page.mouse.down();
+  const start = await page.evaluate(() => window.facetwin.frames());
+  const moves = 120;
+  for (let i = 1; i <= moves; i++) {
+    await page.mouse.move(left + ((right - left) * i) / moves, y);
+    await page.waitForTimeout(16);
+  }
+  const end = await page.evaluate(() => window.facetwin.frames());
+  await page.mouse.up();
+  const seconds = (end.at_ms - start.at_ms) / 1000;
+  const value = await page.evaluate((name) => window.facetwin.inputs().find((i) => i.name === name).value, inputName);
+  // The same sweep driven from inside the page, one slider step per animation frame (the input
+  // events a drag gives, without the test driver's round trip per mouse move): the frame rate
+  // the page reaches when every frame has a new face to draw.
+  const scripted = await page.evaluate(async (name) => {
+    const range = document.getElementById(`input-${name}`);
+    const [min, max] = [Number(range.min), Number(range.max)];
+    const start = window.facetwin.frames();
+    const frames = 120;
+    for (let i = 1; i <= frames; i++) {
+      await new Promise((resolve) => requestAnimationFrame(resolve));
+      range.value = String(min + ((max - min) * i) / frames);
+      range.dispatchEvent(new Event('input', { bubbles: true }));
+    }
+    await new Promise((resolve) => requestAnimationFrame(resolve));
+    const end = window.facetwin.frames();
+    const s = (end.at_ms - start.at_ms) / 1000;
+    return { seconds: s, drawn_per_s: (end.drawn - start.drawn) / s, animation_frames_per_s: (end.animationFrames - start.animationFrames) / s };
+  }, inputName);
+  return {
+    seconds: Number(seconds.toFixed(3)),
+    moves,
+    frames_drawn_per_s: Number(((end.drawn - start.drawn) / seconds).toFixed(1)),
+    animation_frames_per_s: Number(((end.animationFrames - start.animationFrames) / seconds).toFixed(1)),
+    value_after_drag: value,
+    scripted_seconds: Number(scripted.seconds.toFixed(3)),
+    scripted_frames_drawn_per_s: Number(scripted.drawn_per_s.toFixed(1)),
+    scripted_animation_frames_per_s: Number(scripted.animation_frames_per_s.toFixed(1)),
+  };
+}
+
+// Keeps the page's own offscreen render as RGBA in the page (window.__shots[key]).
+async function shot(page, key) {
+  await page.evaluate(async (name) => {
+    const bitmap = await createImageBitmap(await window.facetwin.screenshot());
+    const canvas = new OffscreenCanvas(bitmap.width, bitmap.height);
+    const context = canvas.getContext('2d');
+    context.drawImage(bitmap, 0, 0);
+    (window.__shots ??= {})[name] = context.getImageData(0, 0, canvas.width, canvas.height).data;
+  }, key);
+}
+
+// Fraction of pixels whose colour differs clearly (summed channel difference > 24) between shots.
+function differing(page, a, b) {
+  return page.evaluate(([x, y]) => {
+    const [p, q] = [window.__shots[x], window.__shots[y]];
+    let n = 0;
+    for (let i = 0; i < p.length; i += 4) {
+      if (Math.abs(p[i] - q[i]) + Math.abs(p[i + 1] - q[i + 1]) + Math.abs(p[i + 2] - q[i + 2]) > 24) n++;
+    }
+    return n / (p.length / 4);
+  }, [a, b]);
+}
+
+// The texture and colour-map switches, clicked as a person would, change the face as they say.
+// A ROM with the patient's texture opens textured with the map off; the map is blended over the
+// texture on demand. The first input is at its maximum here, so the skin has moved.
+async function checkDisplayToggles(page, summary) {
+  const texture = page.locator('#opt-texture');
+  const colormap = page.locator('#opt-colormap');
+  await page.evaluate(() => window.facetwin.view('front'));
+  if (summary.texture) {
+    check(await texture.isChecked() && !(await colormap.isChecked()), 'a textured ROM opens showing the patient texture, colour map off');
+    await shot(page, 'texture');
+    await colormap.check();
+    await shot(page, 'texture+map');
+    const blended = await differing(page, 'texture', 'texture+map');
+    check(blended > 0.002, `the colour map toggle blends the map over the texture (${(100 * blended).toFixed(2)}% of pixels change)`);
+    await colormap.uncheck();
+    await shot(page, 'texture again');
+    check(await differing(page, 'texture', 'texture again') === 0, 'turning the colour map off gives the textured face back exactly');
+    await texture.uncheck();
+    await shot(page, 'skin tone');
+    const untextured = await differing(page, 'texture', 'skin tone');
+    check(untextured > 0.05, `the texture toggle switches to the plain skin tone (${(100 * untextured).toFixed(1)}% of pixels change)`);
+    await texture.check();
+  } else {
+    check(await texture.isDisabled(), 'a ROM without a texture leaves the texture switch disabled');
+    await shot(page, 'map');
+    await colormap.uncheck();
+    await shot(page, 'no map');
+    const mapped = await differing(page, 'map', 'no map');
+    check(mapped > 0.02, `the colour map toggle changes the face (${(100 * mapped).toFixed(1)}% of pixels change)`);
+    await colormap.check();
+  }
 }
 
 main().catch((error) => {

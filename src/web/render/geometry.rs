@@ -95,7 +95,7 @@ pub fn colormap(t: f32) -> [u8; 3] {
 }
 
 /// Fills `out` with the skin's vertices: displaced positions, their smooth normals and the colour of
-/// each displacement magnitude over `full_scale_mm`.
+/// each displacement magnitude over `full_scale_mm` (and that fraction, 0..1, in alpha).
 ///
 /// `rest` and `displacement` are per vertex in mm; `normals` is scratch space reused between calls.
 pub fn shade_skin(
@@ -126,11 +126,14 @@ pub fn shade_skin(
             .zip(normals.iter())
             .zip(displacement)
             .map(|((p, n), d)| {
-                let [r, g, b] = colormap(Vec3::from(*d).length() * scale);
+                let t = Vec3::from(*d).length() * scale;
+                let [r, g, b] = colormap(t);
                 ShadedVertex {
                     position: *p,
                     normal: *n,
-                    color: [r, g, b, 255],
+                    // Alpha: the magnitude's fraction of full scale, so that the map can fade in
+                    // over the patient's texture from zero displacement up.
+                    color: [r, g, b, (t.clamp(0.0, 1.0) * 255.0).round() as u8],
                 }
             }),
     );

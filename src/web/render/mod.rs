@@ -694,6 +694,26 @@ fn create_bind_group(
     })
 }
 
+/// Decodes the ROM's texture (the JPEG file's bytes) with the browser's image decoder.
+pub async fn decode_jpeg(bytes: &[u8]) -> Result<web_sys::ImageBitmap, String> {
+    use wasm_bindgen::JsCast;
+    let failed = |e: wasm_bindgen::JsValue| format!("the texture JPEG cannot be decoded: {e:?}");
+    let parts = js_sys::Array::of1(&js_sys::Uint8Array::from(bytes));
+    let options = web_sys::BlobPropertyBag::new();
+    options.set_type("image/jpeg");
+    let blob =
+        web_sys::Blob::new_with_u8_array_sequence_and_options(&parts, &options).map_err(failed)?;
+    let window = web_sys::window().ok_or("no window to decode the texture in")?;
+    let promise = window
+        .create_image_bitmap_with_blob(&blob)
+        .map_err(failed)?;
+    wasm_bindgen_futures::JsFuture::from(promise)
+        .await
+        .map_err(failed)?
+        .dyn_into::<web_sys::ImageBitmap>()
+        .map_err(|_| "the texture JPEG decoded to something other than an image".to_string())
+}
+
 /// A 1 x 1 white texture: bound when the ROM has no photograph.
 fn white_texture(device: &wgpu::Device, queue: &wgpu::Queue) -> wgpu::TextureView {
     device

@@ -36,6 +36,8 @@ struct VertexOut {
     @location(1) normal: vec3<f32>,
     @location(2) color: vec3<f32>,
     @location(3) uv: vec2<f32>,
+    // The displacement's fraction of the colour map's full scale (0..1).
+    @location(4) magnitude: f32,
 };
 
 fn srgb_to_linear(c: vec3<f32>) -> vec3<f32> {
@@ -54,6 +56,7 @@ fn vs_skin(v: VertexIn) -> VertexOut {
     out.normal = v.normal;
     out.color = srgb_to_linear(v.color.rgb);
     out.uv = v.uv;
+    out.magnitude = v.color.a;
     return out;
 }
 
@@ -65,6 +68,7 @@ fn vs_overlay(v: OverlayIn) -> VertexOut {
     out.normal = v.normal;
     out.color = srgb_to_linear(v.color.rgb);
     out.uv = vec2<f32>(0.0);
+    out.magnitude = 0.0;
     return out;
 }
 
@@ -88,7 +92,11 @@ fn fs_skin(v: VertexOut, @builtin(front_facing) front: bool) -> @location(0) vec
     // The texture is an sRGB image stored in a non-sRGB texture: decode here. Sampled always
     // (uniform control flow), used only when the page asks for it.
     let texel = srgb_to_linear(textureSample(skin_texture, skin_sampler, v.uv).rgb);
-    let base = mix(select(globals.skin.rgb, texel, globals.params.y > 0.5), v.color, globals.params.x);
+    let textured = globals.params.y > 0.5;
+    // Over the patient's face the map fades in with the displacement (full weight from a quarter
+    // of full scale), so the unmoved skin keeps its own colour; over the skin tone it is opaque.
+    let fade = select(1.0, clamp(4.0 * v.magnitude, 0.0, 1.0), textured);
+    let base = mix(select(globals.skin.rgb, texel, textured), v.color, globals.params.x * fade);
     return vec4<f32>(linear_to_srgb(lit(base, v.world, v.normal, front)), globals.skin.a);
 }
 
