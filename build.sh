@@ -79,16 +79,19 @@ run_browser_tests() {
 # committed fixture ROM, headless Chromium driven by playwright-core (from npm, into
 # tests/e2e/node_modules; it uses the system's Chromium, no browser download).
 run_e2e() {
-  log "end-to-end test of the page (tests/e2e/e2e.mjs, screenshot in out/e2e.png)"
+  log "end-to-end test of the page on WebGPU and WebGL2 (tests/e2e/e2e.mjs, screenshots in out/e2e-*/e2e.png)"
   wasm-pack build --target web --dev --out-dir pkg --no-typescript
   cargo build --quiet --bin facetwin
   if [[ ! -d tests/e2e/node_modules/playwright-core ]]; then
     [[ "${FACETWIN_NO_INSTALL:-0}" == 1 ]] && { echo "playwright-core missing: run npm ci in tests/e2e" >&2; return 1; }
     (cd tests/e2e && npm ci --no-audit --no-fund --silent)
   fi
-  # WebGL2: the page on WebGPU (SwiftShader, headless) loses buffer creation after a read-back
-  # (see the report of the web branch); the browser tests above cover WebGPU rendering.
-  node tests/e2e/e2e.mjs --bin target/debug/facetwin --rom tests/data/web/fixture.ftr --out out --backend webgl2
+  # The page on each backend (WebGPU composited on Vulkan SwiftShader, see e2e.mjs), and auto
+  # under GL compositing, where the WebGPU device is lost at the first frame: WebGL2 takes over.
+  for backend in webgpu webgl2; do
+    node tests/e2e/e2e.mjs --bin target/debug/facetwin --rom tests/data/web/fixture.ftr --out "out/e2e-$backend" --backend "$backend"
+  done
+  node tests/e2e/e2e.mjs --bin target/debug/facetwin --rom tests/data/web/fixture.ftr --out out/e2e-fallback --backend auto --compositor gl
   log "end-to-end test of the planning page (tests/e2e/plan.mjs: case, landmarks, thread, solve job)"
   node tests/e2e/plan.mjs --bin target/debug/facetwin
 }
