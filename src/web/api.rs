@@ -36,6 +36,15 @@ impl Default for Display {
     }
 }
 
+/// Decodes the JPEG of a ROM's texture (`FaceTwin::texture_jpeg`) for `FaceTwin::set_texture`.
+/// A free function: the app stays free for frames while the browser decodes.
+#[wasm_bindgen(js_name = decodeJpeg)]
+pub async fn decode_jpeg(bytes: Vec<u8>) -> Result<web_sys::ImageBitmap, JsError> {
+    crate::web::render::decode_jpeg(&bytes)
+        .await
+        .map_err(js_error)
+}
+
 /// The app behind the page: one canvas, one ROM at a time.
 #[wasm_bindgen]
 pub struct FaceTwin {
@@ -97,6 +106,28 @@ impl FaceTwin {
     /// "WebGPU" or "WebGL2".
     pub fn backend(&self) -> String {
         self.gpu.backend_name().into()
+    }
+
+    /// Why the GPU device was lost, or `undefined` while it works. A lost device shows nothing
+    /// more: the page starts over on a new canvas (WebGL2 when WebGPU was lost).
+    pub fn lost(&self) -> Option<String> {
+        self.gpu.lost()
+    }
+
+    /// Resolves when the device answers (a small buffer mapped), rejects with the reason when it
+    /// was lost: the page checks this after its first frames, since some browsers lose a WebGPU
+    /// device at the first present of a canvas they cannot composite (headless Chromium with GL
+    /// compositing).
+    pub async fn check_device(&self) -> Result<(), JsError> {
+        let mapped = self.renderer.check_device().await;
+        match (self.gpu.lost(), mapped) {
+            (Some(reason), _) => Err(js_error(reason)),
+            (None, Err(error)) => Err(js_error(format!(
+                "the {} device does not answer: {error}",
+                self.gpu.backend_name()
+            ))),
+            (None, Ok(())) => Ok(()),
+        }
     }
 
     /// The adapter's description (vendor, device, driver), for the page's "about" line.
@@ -222,6 +253,7 @@ impl FaceTwin {
             "asymmetry": model.asymmetry(),
             "clamped": clamped,
             "full_scale_mm": model.full_scale_mm(),
+            "texture": self.has_texture,
             "last_compute_ms": self.last_compute_ms,
         }))
     }

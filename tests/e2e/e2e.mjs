@@ -5,7 +5,11 @@
 // and saves a screenshot (out/e2e.png) of the face.
 //
 //   node tests/e2e/e2e.mjs --bin target/debug/facetwin --rom ROM.ftr [--bench-rom BIG.ftr]
-//                          [--out out] [--backend auto|webgpu|webgl2]
+//                          [--out out] [--backend auto|webgpu|webgl2] [--compositor vulkan|gl]
+//
+// --compositor gl leaves Chromium's compositor on ANGLE/GL, where a WebGPU canvas cannot be
+// shown and its device is lost at the first present: with --backend auto the page must then
+// fall back to WebGL2 by itself and say so (the default, vulkan, composites WebGPU canvases).
 //
 // Exit code 0 when every check passes; each failed check is printed.
 
@@ -19,6 +23,8 @@ const root = resolve(new URL('../..', import.meta.url).pathname);
 const bin = resolve(args.bin ?? join(root, 'target/debug/facetwin'));
 const out = resolve(args.out ?? join(root, 'out'));
 const backend = args.backend ?? 'auto';
+const compositor = args.compositor ?? 'vulkan';
+if (!['vulkan', 'gl'].includes(compositor)) fail(`--compositor ${compositor}: use vulkan or gl`);
 if (!args.rom) fail('usage: e2e.mjs --rom ROM.ftr [--bin FACETWIN] [--out DIR] [--bench-rom ROM.ftr]');
 mkdirSync(out, { recursive: true });
 
@@ -75,6 +81,11 @@ const CHROMIUM_ARGS = [
   '--disable-default-apps',
   '--disable-sync',
 ];
+// The compositor on Vulkan (SwiftShader) too: with ANGLE/GL compositing the WebGPU canvas's
+// swap-chain image cannot be shared with the compositor ("Could not find
+// SharedImageBackingFactory ... WebgpuSwapChainTexture" in the GPU process), so the first present
+// loses the WebGPU device and every later buffer creation or map fails.
+const VULKAN_COMPOSITOR_ARGS = ['--enable-features=Vulkan', '--use-vulkan=swiftshader'];
 
 async function main() {
   const roms = [args.rom, ...(args.benchRom ? [args.benchRom] : [])].map((p) => resolve(p));
@@ -83,7 +94,7 @@ async function main() {
   try {
     const { url, port, roms: served } = await announced;
     console.log(`facetwin serve: ${url}`);
-    browser = await chromium.launch({ executablePath: args.chromium ?? '/usr/bin/chromium', headless: true, args: CHROMIUM_ARGS });
+    browser = await chromium.launch({ executablePath: args.chromium ?? '/usr/bin/chromium', headless: true, args: [...CHROMIUM_ARGS, ...(compositor === 'vulkan' ? VULKAN_COMPOSITOR_ARGS : [])] });
     const page = await browser.newPage({ viewport: { width: 1280, height: 800 } });
     const origin = `http://127.0.0.1:${port}`;
     const foreign = [];
@@ -106,7 +117,16 @@ async function main() {
     const usedBackend = await page.evaluate(() => window.facetwin.backend());
     console.log(`backend: ${usedBackend}`);
     check(['WebGPU', 'WebGL2'].includes(usedBackend), `the page runs on a GPU backend (${usedBackend})`);
+    const notice = await page.evaluate(() => window.facetwin.notice());
+    if (backend === 'webgpu' || backend === 'webgl2') {
+      check(usedBackend === { webgpu: 'WebGPU', webgl2: 'WebGL2' }[backend], `the page uses the backend asked for (${backend})`);
+    } else if (compositor === 'vulkan') {
+      check(usedBackend === 'WebGPU', `auto-detection picks WebGPU where the browser can show it (${usedBackend})`);
+    } else {
+      check(usedBackend === 'WebGL2' && /WebGPU/.test(notice), `a WebGPU device lost at the first frame falls back to WebGL2 and says so: ${notice}`);
+    }
     check((await page.locator('#error').isHidden()), 'no error is shown after loading the ROM');
+    check((await page.locator('#drop').isHidden()), 'the drop overlay is hidden until a file is dragged');
 
     const inputs = await page.evaluate(() => window.facetwin.inputs());
     check(inputs.length > 0, `the ROM has ${inputs.length} inputs with sliders`);
@@ -149,6 +169,13 @@ async function main() {
     console.log(`timeUpdate(100): ${msPerChange.toFixed(4)} ms per change (${summary.vertices} vertices, ${summary.modes} modes, ${usedBackend})`);
     check(msPerChange > 0 && msPerChange < 50, `compute per change ${msPerChange.toFixed(3)} ms`);
 
+    await checkDisplayToggles(page, summary);
+
+    const drag = await measureDrag(page, first.name);
+    console.log(`DRAG ${JSON.stringify({ backend: usedBackend, vertices: summary.vertices, ...drag })}`);
+    check(Math.abs(drag.value_after_drag - first.max) < 0.02 * (first.max - first.min), `dragging the ${first.name} slider moves it across its range (to ${drag.value_after_drag})`);
+    check(drag.frames_drawn_per_s > 5, `the face is redrawn while the slider is dragged (${drag.frames_drawn_per_s} frames/s, animation frames ${drag.animation_frames_per_s}/s)`);
+
     // The page's own screenshot (an offscreen render read back: reliable on WebGPU headless).
     await page.evaluate(() => window.facetwin.view('front'));
     const png = await page.evaluate(async () => {
@@ -182,14 +209,18 @@ async function main() {
       const times = [];
       for (let run = 0; run < 5; run++) times.push(await page.evaluate(() => window.facetwin.timeUpdate(100)));
       times.sort((a, b) => a - b);
-      const result = { backend: usedBackend, vertices: big.vertices, modes: big.modes, inputs: (await page.evaluate(() => window.facetwin.inputs())).length, ms_per_change_median_of_5: times[2], ms_per_change_runs: times };
+      const bigFirst = (await page.evaluate(() => window.facetwin.inputs()))[0];
+      const bigDrag = await measureDrag(page, bigFirst.name);
+      const result = { backend: usedBackend, vertices: big.vertices, modes: big.modes, inputs: (await page.evaluate(() => window.facetwin.inputs())).length, ms_per_change_median_of_5: times[2], ms_per_change_runs: times, drag: bigDrag };
       console.log(`BENCH ${JSON.stringify(result)}`);
       writeFileSync(join(out, 'e2e-bench.json'), JSON.stringify(result, null, 2));
     }
 
     check(foreign.length === 0, `no request beyond the page's origin (${foreign.join(', ') || 'none'})`);
     // The missing-ROM check asks for a 404 on purpose; Chromium logs it.
-    const unexpected = consoleErrors.filter((text) => !/404 \(Not Found\)/.test(text));
+    // With --compositor gl the WebGPU device is lost on purpose, and the page logs it.
+    const expected = compositor === 'gl' ? /404 \(Not Found\)|WebGPU device was lost/ : /404 \(Not Found\)/;
+    const unexpected = consoleErrors.filter((text) => !expected.test(text));
     check(unexpected.length === 0, `no console errors (${unexpected.join(' | ') || 'none'})`);
   } finally {
     if (browser) await browser.close();
@@ -200,6 +231,113 @@ async function main() {
     process.exit(1);
   }
   console.log('\nall end-to-end checks passed');
+}
+
+// Drags the first slider across its range with the mouse as a person would (120 moves, ~16 ms
+// apart) and returns the frame rate: frames drawn (each a new face) and animation frames per
+// second over the drag, and how far the slider moved.
+async function measureDrag(page, inputName) {
+  const slider = page.locator(`[id="input-${inputName}"]`);
+  await page.evaluate((name) => window.facetwin.set(name, window.facetwin.inputs().find((i) => i.name === name).min), inputName);
+  const box = await slider.boundingBox();
+  const y = box.y + box.height / 2;
+  const [left, right] = [box.x + 4, box.x + box.width - 4];
+  await page.mouse.move(left, y);
+  await page.mouse.down();
+  const start = await page.evaluate(() => window.facetwin.frames());
+  const moves = 120;
+  for (let i = 1; i <= moves; i++) {
+    await page.mouse.move(left + ((right - left) * i) / moves, y);
+    await page.waitForTimeout(16);
+  }
+  const end = await page.evaluate(() => window.facetwin.frames());
+  await page.mouse.up();
+  const seconds = (end.at_ms - start.at_ms) / 1000;
+  const value = await page.evaluate((name) => window.facetwin.inputs().find((i) => i.name === name).value, inputName);
+  // The same sweep driven from inside the page, one slider step per animation frame (the input
+  // events a drag gives, without the test driver's round trip per mouse move): the frame rate
+  // the page reaches when every frame has a new face to draw.
+  const scripted = await page.evaluate(async (name) => {
+    const range = document.getElementById(`input-${name}`);
+    const [min, max] = [Number(range.min), Number(range.max)];
+    const start = window.facetwin.frames();
+    const frames = 120;
+    for (let i = 1; i <= frames; i++) {
+      await new Promise((resolve) => requestAnimationFrame(resolve));
+      range.value = String(min + ((max - min) * i) / frames);
+      range.dispatchEvent(new Event('input', { bubbles: true }));
+    }
+    await new Promise((resolve) => requestAnimationFrame(resolve));
+    const end = window.facetwin.frames();
+    const s = (end.at_ms - start.at_ms) / 1000;
+    return { seconds: s, drawn_per_s: (end.drawn - start.drawn) / s, animation_frames_per_s: (end.animationFrames - start.animationFrames) / s };
+  }, inputName);
+  return {
+    seconds: Number(seconds.toFixed(3)),
+    moves,
+    frames_drawn_per_s: Number(((end.drawn - start.drawn) / seconds).toFixed(1)),
+    animation_frames_per_s: Number(((end.animationFrames - start.animationFrames) / seconds).toFixed(1)),
+    value_after_drag: value,
+    scripted_seconds: Number(scripted.seconds.toFixed(3)),
+    scripted_frames_drawn_per_s: Number(scripted.drawn_per_s.toFixed(1)),
+    scripted_animation_frames_per_s: Number(scripted.animation_frames_per_s.toFixed(1)),
+  };
+}
+
+// Keeps the page's own offscreen render as RGBA in the page (window.__shots[key]).
+async function shot(page, key) {
+  await page.evaluate(async (name) => {
+    const bitmap = await createImageBitmap(await window.facetwin.screenshot());
+    const canvas = new OffscreenCanvas(bitmap.width, bitmap.height);
+    const context = canvas.getContext('2d');
+    context.drawImage(bitmap, 0, 0);
+    (window.__shots ??= {})[name] = context.getImageData(0, 0, canvas.width, canvas.height).data;
+  }, key);
+}
+
+// Fraction of pixels whose colour differs clearly (summed channel difference > 24) between shots.
+function differing(page, a, b) {
+  return page.evaluate(([x, y]) => {
+    const [p, q] = [window.__shots[x], window.__shots[y]];
+    let n = 0;
+    for (let i = 0; i < p.length; i += 4) {
+      if (Math.abs(p[i] - q[i]) + Math.abs(p[i + 1] - q[i + 1]) + Math.abs(p[i + 2] - q[i + 2]) > 24) n++;
+    }
+    return n / (p.length / 4);
+  }, [a, b]);
+}
+
+// The texture and colour-map switches, clicked as a person would, change the face as they say.
+// A ROM with the patient's texture opens textured with the map off; the map is blended over the
+// texture on demand. The first input is at its maximum here, so the skin has moved.
+async function checkDisplayToggles(page, summary) {
+  const texture = page.locator('#opt-texture');
+  const colormap = page.locator('#opt-colormap');
+  await page.evaluate(() => window.facetwin.view('front'));
+  if (summary.texture) {
+    check(await texture.isChecked() && !(await colormap.isChecked()), 'a textured ROM opens showing the patient texture, colour map off');
+    await shot(page, 'texture');
+    await colormap.check();
+    await shot(page, 'texture+map');
+    const blended = await differing(page, 'texture', 'texture+map');
+    check(blended > 0.002, `the colour map toggle blends the map over the texture (${(100 * blended).toFixed(2)}% of pixels change)`);
+    await colormap.uncheck();
+    await shot(page, 'texture again');
+    check(await differing(page, 'texture', 'texture again') === 0, 'turning the colour map off gives the textured face back exactly');
+    await texture.uncheck();
+    await shot(page, 'skin tone');
+    const untextured = await differing(page, 'texture', 'skin tone');
+    check(untextured > 0.05, `the texture toggle switches to the plain skin tone (${(100 * untextured).toFixed(1)}% of pixels change)`);
+    await texture.check();
+  } else {
+    check(await texture.isDisabled(), 'a ROM without a texture leaves the texture switch disabled');
+    await shot(page, 'map');
+    await colormap.uncheck();
+    await shot(page, 'no map');
+    const mapped = await differing(page, 'map', 'no map');
+    check(mapped > 0.02, `the colour map toggle changes the face (${(100 * mapped).toFixed(1)}% of pixels change)`);
+    await colormap.check();
+  }
 }
 
 main().catch((error) => {
