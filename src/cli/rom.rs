@@ -10,7 +10,10 @@ mod train;
 use crate::rom::{decode, encode, fixture, Evaluator, RomFile};
 use crate::{Error, Result};
 use train::{run_gltf, run_merge, run_train, run_validate};
-pub use train::{GltfArgs, MergeArgs, TrainArgs, ValidateArgs};
+pub use train::{
+    train_to_file, GltfArgs, MergeArgs, TrainArgs, TrainObserver, TrainSetup, TrainedRom,
+    ValidateArgs,
+};
 
 /// Reduced order model files (.ftr): train from full solves, merge shards, validate, describe,
 /// evaluate, export as glTF, write a synthetic test file.

@@ -499,6 +499,23 @@ pub fn train<F>(
 where
     F: FnMut(&[f64]) -> Result<Vec<f64>>,
 {
+    train_observed(config, surface, provenance, store, solve, |_| {})
+}
+
+/// [`train`], telling `on_step` the held-out error after each greedy step (the server's training
+/// jobs stream it to the page).
+pub fn train_observed<F, S>(
+    config: &TrainConfig,
+    surface: &SurfaceInfo,
+    provenance: &Provenance,
+    store: Option<&SnapshotStore>,
+    solve: F,
+    mut on_step: S,
+) -> Result<TrainOutcome>
+where
+    F: FnMut(&[f64]) -> Result<Vec<f64>>,
+    S: FnMut(&GreedyStep),
+{
     config.check()?;
     let points = plan(&config.inputs, config.max_solves);
     let mut snapshots = Snapshots {
@@ -548,6 +565,7 @@ where
             modes: rom.mode_count(),
             max_error_mm: max_error,
         });
+        on_step(&history[history.len() - 1]);
         let stop = if max_error <= config.tolerance_mm {
             Some(StopReason::ToleranceMet)
         } else if next >= points.len() {

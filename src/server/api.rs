@@ -6,8 +6,9 @@
 //! | `POST /api/cases` `{"name"}` | creates a case folder (201; 409 if it exists) |
 //! | `GET /api/cases/NAME` | one case |
 //! | `PUT /api/cases/NAME/files/FILE` (raw body) | uploads a file into the case (size-limited, type-checked) |
+//! | `POST /api/cases/NAME/check` (scenario JSON) | lays its threads in the case's model: `{"valid", "threads": [{"name", "valid", "error"}], "error", "warnings"}` |
 //! | `GET /api/files/PATH` | a file of the workspace |
-//! | `GET /api/jobs`, `POST /api/jobs` `{"kind", "case", ...}` | the jobs; starts one (202) |
+//! | `GET /api/jobs`, `POST /api/jobs` `{"kind", "case", ...}` | the jobs (`solve`, `train`, `fit`: fields in `jobs::JobSpec`); starts one (202) |
 //! | `GET /api/jobs/ID` | a job's status |
 //! | `GET /api/jobs/ID/events` | its status as server-sent events (`event: status`) until it ends |
 //! | `POST /api/jobs/ID/cancel` | cancels it (202) |
@@ -96,6 +97,7 @@ pub fn router(state: Shared) -> Router {
                 .post(upload)
                 .layer(DefaultBodyLimit::max(max_upload)),
         )
+        .route("/api/cases/{case}/check", post(check_placement))
         .route("/api/files/{*path}", get(workspace_file))
         .route("/api/volumes/{*path}", get(volume_info))
         .route("/api/slices/{*path}", get(volume_slice))
@@ -264,6 +266,28 @@ fn describe_case(dir: &Path) -> serde_json::Value {
         .map(|(name, bytes)| serde_json::json!({ "name": name, "bytes": bytes }))
         .collect();
     value
+}
+
+/// `POST /api/cases/NAME/check`: the scenario in the body (its model named relative to the case
+/// folder), each thread laid by the scenario stage; 200 with the verdict, 400 when the scenario
+/// or its model cannot be read.
+async fn check_placement(
+    State(state): State<Shared>,
+    UrlPath(case): UrlPath<String>,
+    body: axum::body::Bytes,
+) -> Answer<Json<super::placement::PlacementCheck>> {
+    let dir = case_dir(workspace(&state)?, &case)?;
+    let text = String::from_utf8(body.to_vec()).map_err(|_| {
+        Refusal(
+            StatusCode::BAD_REQUEST,
+            "the scenario is not UTF-8 text".into(),
+        )
+    })?;
+    let verdict = tokio::task::spawn_blocking(move || super::placement::check(&dir, &text))
+        .await
+        .map_err(internal)?
+        .map_err(bad_request)?;
+    Ok(Json(verdict))
 }
 
 // ---- files -------------------------------------------------------------------------------------
@@ -451,22 +475,12 @@ async fn start_job(
     Ok((StatusCode::ACCEPTED, Json(status)))
 }
 
-/// The job's JSON, with the kinds that are planned but not in this build named as such.
+/// The job's JSON.
 fn parse_spec(body: &[u8]) -> Answer<JobSpec> {
-    let value: serde_json::Value = serde_json::from_slice(body)
-        .map_err(|e| Refusal(StatusCode::BAD_REQUEST, format!("the job is not JSON: {e}")))?;
-    if value["kind"] == "train" {
-        return Err(Refusal(
-            StatusCode::NOT_IMPLEMENTED,
-            "ROM training jobs need the `rom train` stage, which is not in this build yet; \
-             run \"solve\" jobs meanwhile"
-                .into(),
-        ));
-    }
-    serde_json::from_value(value).map_err(|e| {
+    serde_json::from_slice(body).map_err(|e| {
         Refusal(
             StatusCode::BAD_REQUEST,
-            format!("the job: {e} (kinds: \"solve\" {{case, scenario, set}}, \"fit\" {{case, model, skin | ct, landmarks}})"),
+            format!("the job: {e} (kinds: \"solve\" {{case, scenario, set}}, \"train\" {{case, scenario, inputs, set, tolerance, budget, held_out}}, \"fit\" {{case, model, skin | ct, landmarks}})"),
         )
     })
 }

@@ -37,6 +37,30 @@ pub enum JobSpec {
         #[serde(default)]
         set: BTreeMap<String, f64>,
     },
+    /// Trains a ROM over a scenario of the case (as `facetwin rom train`); writes `rom.ftr` and
+    /// `training.json`. The finished solves stay in `CASE/training/KEY/` (KEY: a hash of the
+    /// scenario, its model and the inputs), so a cancelled or interrupted training started again
+    /// resumes where it was.
+    Train {
+        case: String,
+        scenario: String,
+        /// The inputs and their trained ranges by dotted name, e.g. `{"thread1.force": [0, 5]}`
+        /// (N); the scenario's `rom.inputs` when empty.
+        #[serde(default)]
+        inputs: BTreeMap<String, [f64; 2]>,
+        /// Other scenario numbers fixed for the whole training.
+        #[serde(default)]
+        set: BTreeMap<String, f64>,
+        /// Largest held-out error over every skin node, mm (scenario's `rom.tolerance`, else 0.01).
+        #[serde(default)]
+        tolerance: Option<f64>,
+        /// Most full solves (scenario's `rom.budget`, else 40 per input).
+        #[serde(default)]
+        budget: Option<usize>,
+        /// Held-out validation solves.
+        #[serde(default)]
+        held_out: Option<usize>,
+    },
     /// Fits a face model of the case to the patient's skin scan or CT; writes `fitted.json`
     /// and `fit_report.json`.
     Fit {
@@ -54,13 +78,16 @@ pub enum JobSpec {
 impl JobSpec {
     pub fn case(&self) -> &str {
         match self {
-            JobSpec::Solve { case, .. } | JobSpec::Fit { case, .. } => case,
+            JobSpec::Solve { case, .. }
+            | JobSpec::Train { case, .. }
+            | JobSpec::Fit { case, .. } => case,
         }
     }
 
     pub fn kind(&self) -> &'static str {
         match self {
             JobSpec::Solve { .. } => "solve",
+            JobSpec::Train { .. } => "train",
             JobSpec::Fit { .. } => "fit",
         }
     }
@@ -76,6 +103,27 @@ impl JobSpec {
             JobSpec::Solve { scenario, set, .. } => {
                 kinds::solve(case_dir, scenario, set, out, context)
             }
+            JobSpec::Train {
+                scenario,
+                inputs,
+                set,
+                tolerance,
+                budget,
+                held_out,
+                ..
+            } => kinds::train(
+                case_dir,
+                &kinds::TrainRequest {
+                    scenario,
+                    inputs,
+                    set,
+                    tolerance: *tolerance,
+                    budget: *budget,
+                    held_out: *held_out,
+                },
+                out,
+                context,
+            ),
             JobSpec::Fit {
                 model,
                 skin,
@@ -130,6 +178,9 @@ pub struct JobStatus {
     pub finished: Option<f64>,
     /// The job's summary when done (solver statistics, QA figures).
     pub result: Option<serde_json::Value>,
+    /// Figures of the running job the page shows (a training's solve count and held-out error).
+    #[serde(default)]
+    pub details: Option<serde_json::Value>,
     pub error: Option<String>,
     /// The result files, relative to the workspace (for `GET /api/files/...`).
     pub outputs: Vec<String>,
@@ -155,6 +206,17 @@ impl JobContext {
             s.progress = fraction.clamp(0.0, 1.0);
             s.message = message;
         });
+    }
+
+    /// [`report`](Self::report) with figures for the page.
+    pub fn report_details(
+        &self,
+        fraction: f64,
+        message: impl Into<String>,
+        details: serde_json::Value,
+    ) {
+        self.report(fraction, message);
+        self.status.send_modify(|s| s.details = Some(details));
     }
 
     /// A progress callback for the FE solver: the load fraction reached, the Newton residual.
@@ -249,6 +311,7 @@ impl Jobs {
             started: None,
             finished: None,
             result: None,
+            details: None,
             error: None,
             outputs: Vec::new(),
         };

@@ -6,7 +6,8 @@
 //! * [`api`]: the routes (table there); [`site`]: the static page, package and ROM files.
 //! * [`jobs`]: the background jobs (queue, progress, cancel, state kept in the workspace);
 //!   [`kinds`](mod@kinds): what each kind of job runs; [`uploads`]: type checks of uploads;
-//!   [`slices`]: CT planes through a window/level for the planning page.
+//!   [`slices`]: CT planes through a window/level for the planning page; [`placement`]: the
+//!   threads of a scenario checked against the case's model before anything runs.
 //!
 //! Workspace layout: `CASE/case.json`, the case's uploaded files beside it, and
 //! `CASE/jobs/ID/job.json` with the job's results in `CASE/jobs/ID/out/`.
@@ -14,6 +15,7 @@
 pub mod api;
 pub mod jobs;
 mod kinds;
+pub mod placement;
 pub mod security;
 pub mod site;
 pub mod slices;

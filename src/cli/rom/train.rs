@@ -12,8 +12,8 @@ use crate::files::write_atomically as write_atomic;
 use crate::rom::fe_source::{self, ScenarioSnapshots};
 use crate::rom::gltf::{gltf_parts, to_glb};
 use crate::rom::train::{
-    merge_stores, solve_shard, train, train_from_store, Shard, SnapshotStore, TrainConfig,
-    TrainOutcome,
+    merge_stores, solve_shard, train_from_store, train_observed, GreedyStep, Shard, SnapshotStore,
+    TrainConfig, TrainOutcome,
 };
 use crate::rom::{encode, Evaluator, InputSpec};
 use crate::scenario::{Case, Scenario};
@@ -238,56 +238,125 @@ fn work_dir(work: &Option<PathBuf>, out: Option<&Path>) -> Result<PathBuf> {
 
 pub fn run_train(args: &TrainArgs) -> Result<()> {
     let clock = Instant::now();
-    let prepared = prepare(&args.setup)?;
     let work = work_dir(&args.work, args.out.as_deref())?;
-    let store = SnapshotStore::open(&work, &prepared.inputs, &prepared.provenance)?;
-    let config = prepared.config;
-    let provenance = prepared.provenance;
-    let mut source =
-        ScenarioSnapshots::new(prepared.case, prepared.inputs, SolverOptions::default())?;
     if let Some(shard) = &args.shard {
-        let shard: Shard = shard.parse()?;
-        let report = solve_shard(&config, &store, shard, |x| source.solve(x))?;
-        let summary = serde_json::json!({
-            "shard": format!("{}/{}", shard.index, shard.count),
-            "work": work.display().to_string(),
-            "assigned": report.assigned, "solved": report.solved, "reused": report.reused,
-            "seconds": clock.elapsed().as_secs_f64(),
-        });
-        if args.json {
-            println!("{summary}");
-        } else {
-            println!(
-                "shard {}/{}: {} solves assigned, {} solved now, {} already in {}; {:.1} s",
-                shard.index,
-                shard.count,
-                report.assigned,
-                report.solved,
-                report.reused,
-                work.display(),
-                clock.elapsed().as_secs_f64()
-            );
-        }
-        return Ok(());
+        return run_shard(&args.setup, &work, shard, args.json);
     }
     let out = args.out.as_deref().ok_or_else(|| {
         Error::Invalid("--out FILE.ftr is needed (or --shard I/N with --work DIR)".into())
     })?;
-    let surface = source.surface()?;
-    let outcome = train(&config, &surface, &provenance, Some(&store), |x| {
-        source.solve(x)
-    })?;
-    let size = write_rom(out, &outcome)?;
+    let trained = train_to_file(
+        &args.setup,
+        &work,
+        out,
+        SolverOptions::default(),
+        TrainObserver::default(),
+    )?;
     report_training(
         out,
         &work,
-        &config,
-        &outcome,
-        size,
-        &source.solve_seconds,
+        &trained.config,
+        &trained.outcome,
+        trained.size,
+        &trained.solve_seconds,
         clock.elapsed().as_secs_f64(),
         args.json,
     );
+    Ok(())
+}
+
+/// What a training tells its caller as it goes: its resolved settings, each full solve before it starts (with the
+/// inputs described, `thread1.force = 2.5 N`) and each greedy step's held-out error. The CLI
+/// shows the library's progress bar instead; the server streams these to the page.
+#[derive(Default)]
+pub struct TrainObserver<'a> {
+    /// Once the set-up is resolved (budget, tolerance), before any solve.
+    pub started: Option<Box<dyn FnMut(&TrainConfig) + 'a>>,
+    pub solving: Option<Box<dyn FnMut(&str) + 'a>>,
+    pub step: Option<Box<dyn FnMut(&GreedyStep) + 'a>>,
+}
+
+/// A finished training: the ROM written, and what it took.
+pub struct TrainedRom {
+    pub config: TrainConfig,
+    pub outcome: TrainOutcome,
+    /// Bytes of the ROM file.
+    pub size: usize,
+    /// Wall time of each fresh solve (s).
+    pub solve_seconds: Vec<f64>,
+}
+
+/// `rom train` without its printing: trains over `setup` with the finished solves kept in (and
+/// reused from) `work`, and writes the ROM to `out` atomically. `facetwin rom train` and the
+/// server's training jobs both run this.
+pub fn train_to_file(
+    setup: &TrainSetup,
+    work: &Path,
+    out: &Path,
+    options: SolverOptions,
+    mut observer: TrainObserver,
+) -> Result<TrainedRom> {
+    let prepared = prepare(setup)?;
+    if let Some(started) = observer.started.as_mut() {
+        started(&prepared.config);
+    }
+    let store = SnapshotStore::open(work, &prepared.inputs, &prepared.provenance)?;
+    let mut source = ScenarioSnapshots::new(prepared.case, prepared.inputs, options)?;
+    let surface = source.surface()?;
+    let outcome = train_observed(
+        &prepared.config,
+        &surface,
+        &prepared.provenance,
+        Some(&store),
+        |x| {
+            if let Some(solving) = observer.solving.as_mut() {
+                solving(&source.describe(x));
+            }
+            source.solve(x)
+        },
+        |step| {
+            if let Some(on_step) = observer.step.as_mut() {
+                on_step(step);
+            }
+        },
+    )?;
+    let size = write_rom(out, &outcome)?;
+    Ok(TrainedRom {
+        config: prepared.config,
+        outcome,
+        size,
+        solve_seconds: source.solve_seconds,
+    })
+}
+
+fn run_shard(setup: &TrainSetup, work: &Path, shard: &str, json: bool) -> Result<()> {
+    let clock = Instant::now();
+    let prepared = prepare(setup)?;
+    let store = SnapshotStore::open(work, &prepared.inputs, &prepared.provenance)?;
+    let mut source =
+        ScenarioSnapshots::new(prepared.case, prepared.inputs, SolverOptions::default())?;
+    let shard: Shard = shard.parse()?;
+    let report = solve_shard(&prepared.config, &store, shard, |x| source.solve(x))?;
+    let summary = serde_json::json!({
+        "shard": format!("{}/{}", shard.index, shard.count),
+        "work": work.display().to_string(),
+        "assigned": report.assigned, "solved": report.solved, "reused": report.reused,
+        "seconds": clock.elapsed().as_secs_f64(),
+    });
+    if json {
+        println!("{summary}");
+    } else {
+        println!(
+            "shard {}/{}: {} solves assigned, {} solved now, {} already in {}; {:.1} s",
+            shard.index,
+            shard.count,
+            report.assigned,
+            report.solved,
+            report.reused,
+            work.display(),
+            clock.elapsed().as_secs_f64()
+        );
+    }
     Ok(())
 }
 
