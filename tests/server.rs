@@ -1,7 +1,9 @@
 #![cfg(not(target_arch = "wasm32"))]
 //! The HTTP API of `facetwin serve --workspace` against the real binary on a loopback port: the
 //! token, the Host and Origin checks, path escapes however encoded, uploads (size and type),
-//! cases, and solve jobs with their progress stream, cancel and state kept across a restart.
+//! cases, solve jobs with their progress stream, cancel and state kept across a restart, ROM
+//! training jobs (progress, the ROM decoded, resumed after a cancel), fit jobs, and the thread
+//! placement check.
 //!
 //! The client is a few lines of HTTP/1.1 over a `TcpStream`, so that the tests can send what a
 //! browser or a hostile page would (a foreign Host, an Origin, `..` unnormalized).
@@ -759,4 +761,322 @@ fn the_planning_e2e_block_model_is_current() {
         "{} is out of date: run FACETWIN_UPDATE_FIXTURES=1 cargo test --test server",
         path.display()
     );
+}
+
+/// The job's final status, with its stream's events.
+fn run_job(
+    server: &Server,
+    job: &serde_json::Value,
+) -> (serde_json::Value, Vec<serde_json::Value>) {
+    let started = server.post_json("/api/jobs", job);
+    assert_eq!(
+        started.status,
+        202,
+        "{}",
+        String::from_utf8_lossy(&started.body)
+    );
+    let id = started.json()["id"].as_str().unwrap().to_string();
+    let events = server.events(&id, |_| {});
+    (events.last().expect("events").clone(), events)
+}
+
+fn output<'a>(status: &'a serde_json::Value, name: &str) -> &'a str {
+    status["outputs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|o| o.as_str())
+        .find(|o| o.ends_with(name))
+        .unwrap_or_else(|| panic!("no {name} in {status}"))
+}
+
+#[test]
+fn a_train_job_streams_solves_and_error_and_writes_a_rom_that_decodes() {
+    let workspace = temp_dir("train");
+    let server = start(&workspace, &[]);
+    case_with_block(&server, "p1", [8, 8, 6]);
+    let job = serde_json::json!({"kind": "train", "case": "p1", "scenario": "scenario.json",
+        "inputs": {"thread1.force": [0.0, 2.0]}, "tolerance": 0.001, "budget": 8, "held_out": 2});
+    let (last, events) = run_job(&server, &job);
+    assert_eq!(last["state"], "done", "{last}");
+    // Progress: the solve count and, after the first greedy step, the held-out error.
+    let messages: Vec<&str> = events
+        .iter()
+        .filter_map(|e| e["message"].as_str())
+        .collect();
+    assert!(
+        messages
+            .iter()
+            .any(|m| m.starts_with("solve 1 of at most 8")),
+        "{messages:?}"
+    );
+    assert!(
+        messages
+            .iter()
+            .any(|m| m.contains("Newton iteration") && m.starts_with("solve ")),
+        "solver progress inside a solve: {messages:?}"
+    );
+    let with_error = events
+        .iter()
+        .find(|e| e["details"]["max_error_mm"].is_number())
+        .expect("the held-out error is streamed");
+    assert!(with_error["details"]["solves"].as_u64().unwrap() >= 5);
+    assert!(messages.iter().any(|m| m.contains("held-out max error")));
+    // The ROM: in the job's results, atomically published, decodes, over the block's 81 skin nodes.
+    let rom_path = output(&last, "rom.ftr");
+    assert!(rom_path.starts_with("p1/jobs/"), "{rom_path}");
+    let served = server.get(&format!("/api/files/{rom_path}"));
+    assert_eq!(served.status, 200);
+    let rom = facetwin::rom::format::decode(&served.body).expect("a valid ROM file");
+    assert_eq!(rom.vertex_count(), 9 * 9);
+    assert_eq!(rom.header.inputs.len(), 1);
+    assert_eq!(rom.header.inputs[0].name, "thread1.force");
+    assert_eq!(
+        (rom.header.inputs[0].min, rom.header.inputs[0].max),
+        (0.0, 2.0)
+    );
+    let result = &last["result"];
+    let v = &rom.header.validation;
+    assert_eq!(result["max_error_mm"].as_f64().unwrap(), v.max_error_mm);
+    assert!(v.held_out_samples == 2 && v.training_solves >= 5, "{v:?}");
+    assert!(result["solves_now"].as_u64().unwrap() >= 5, "{result}");
+    assert_eq!(
+        std::fs::read(workspace.join(rom_path)).unwrap(),
+        served.body,
+        "the file on disk is the one served"
+    );
+    // The same training again takes every solve from the work directory.
+    let (again, _) = run_job(&server, &job);
+    assert_eq!(again["state"], "done", "{again}");
+    assert_eq!(again["result"]["solves_now"], 0, "{again}");
+    assert_eq!(
+        again["result"]["progress"]["reused"],
+        result["solves_total"]
+    );
+    assert_eq!(again["result"]["max_error_mm"], result["max_error_mm"]);
+    // A moved thread is a new training: nothing reused.
+    let moved = THREAD.replace("[-10, 10, 12]", "[-12, 8, 12]");
+    let upload = server.send(
+        "PUT",
+        "/api/cases/p1/files/moved.json",
+        &[],
+        moved.as_bytes(),
+    );
+    assert_eq!(upload.status, 201);
+    let mut moved_job = job.clone();
+    moved_job["scenario"] = "moved.json".into();
+    let (other, _) = run_job(&server, &moved_job);
+    assert_eq!(other["state"], "done", "{other}");
+    assert_eq!(other["result"]["progress"]["reused"], 0, "{other}");
+    assert_ne!(other["result"]["work"], result["work"]);
+    // A bad input name fails with the scenario's hint.
+    let mut bad = job.clone();
+    bad["inputs"] = serde_json::json!({"thread9.force": [0, 1]});
+    let (failed, _) = run_job(&server, &bad);
+    assert_eq!(failed["state"], "failed");
+    assert!(
+        failed["error"].as_str().unwrap().contains("thread1.force"),
+        "{failed}"
+    );
+}
+
+#[test]
+fn a_cancelled_train_job_keeps_its_solves_and_a_rerun_resumes() {
+    let workspace = temp_dir("train-cancel");
+    let server = start(&workspace, &[]);
+    case_with_block(&server, "p1", [16, 16, 8]);
+    let job = serde_json::json!({"kind": "train", "case": "p1", "scenario": "scenario.json",
+        "inputs": {"thread1.force": [0.0, 2.0]}, "tolerance": 1e-6, "budget": 10, "held_out": 2});
+    let id = server.post_json("/api/jobs", &job).json()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let mut asked = false;
+    let events = server.events(&id, |event| {
+        if !asked && event["details"]["solves"].as_u64() >= Some(3) {
+            asked = true;
+            let reply = server.post_json(&format!("/api/jobs/{id}/cancel"), &serde_json::json!({}));
+            assert_eq!(reply.status, 202);
+        }
+    });
+    assert!(asked, "{events:?}");
+    let last = events.last().unwrap();
+    assert_eq!(last["state"], "cancelled", "{last}");
+    assert!(last["outputs"].as_array().unwrap().is_empty());
+    let training = workspace.join("p1/training");
+    let work = std::fs::read_dir(&training)
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let kept = std::fs::read_dir(work.join("snapshots")).unwrap().count();
+    assert!(kept >= 2, "finished solves kept: {kept}");
+    let (resumed, _) = run_job(&server, &job);
+    assert_eq!(resumed["state"], "done", "{resumed}");
+    assert_eq!(resumed["result"]["progress"]["reused"], kept);
+    assert_eq!(
+        resumed["result"]["solves_now"].as_u64().unwrap() as usize + kept,
+        resumed["result"]["solves_total"].as_u64().unwrap() as usize,
+        "{resumed}"
+    );
+}
+
+#[test]
+fn thread_placement_is_checked_against_the_case_model_before_anything_runs() {
+    let workspace = temp_dir("check");
+    let server = start(&workspace, &[]);
+    case_with_block(&server, "p1", [8, 8, 6]);
+    let check = |text: &str| server.send("POST", "/api/cases/p1/check", &[], text.as_bytes());
+    let good = check(THREAD);
+    assert_eq!(good.status, 200, "{}", String::from_utf8_lossy(&good.body));
+    let good = good.json();
+    assert_eq!(good["valid"], true, "{good}");
+    assert_eq!(good["threads"][0]["name"], "thread1");
+    assert_eq!(good["threads"][0]["valid"], true);
+    // A second thread running off the block's side (x > 20 mm): invalid, with its own message;
+    // the first stays valid.
+    let two = THREAD.replace(
+        r#""length": 30 }]"#,
+        r#""length": 30 },
+           { "name": "thread2", "first_cone": {"point": [15, 10, 12]}, "toward": {"point": [60, 10, 12]}, "length": 60 }]"#,
+    );
+    let verdict = check(&two).json();
+    assert_eq!(verdict["valid"], false, "{verdict}");
+    assert_eq!(verdict["threads"][0]["valid"], true, "{verdict}");
+    let second = &verdict["threads"][1];
+    assert_eq!(second["name"], "thread2");
+    assert_eq!(second["valid"], false);
+    let why = second["error"].as_str().unwrap();
+    assert!(
+        why.contains("thread2") && why.contains("hypodermis"),
+        "{why}"
+    );
+    // Not a scenario, or a model the case does not have: refused with the reason.
+    let garbage = check("{\"model\": ");
+    assert_eq!(garbage.status, 400);
+    let missing = check(&THREAD.replace("block.json", "nope.json"));
+    assert_eq!(missing.status, 400);
+    assert!(String::from_utf8_lossy(&missing.body).contains("nope.json"));
+    let escape = check(&THREAD.replace("block.json", "../p1/block.json"));
+    assert_eq!(escape.status, 400);
+    assert_eq!(
+        server
+            .send("POST", "/api/cases/nope/check", &[], THREAD.as_bytes())
+            .status,
+        404
+    );
+    let no_token = server.send(
+        "POST",
+        "/api/cases/p1/check",
+        &[("authorization", "")],
+        THREAD.as_bytes(),
+    );
+    assert_eq!(no_token.status, 401);
+    // A job's scenario may not name a model outside its case either.
+    let created = server.post_json("/api/cases", &serde_json::json!({"name": "p2"}));
+    assert_eq!(created.status, 201);
+    let borrowed = THREAD.replace("block.json", "../p1/block.json");
+    let upload = server.send(
+        "PUT",
+        "/api/cases/p2/files/s.json",
+        &[],
+        borrowed.as_bytes(),
+    );
+    assert_eq!(upload.status, 201);
+    let (failed, _) = run_job(
+        &server,
+        &serde_json::json!({"kind": "solve", "case": "p2", "scenario": "s.json"}),
+    );
+    assert_eq!(failed["state"], "failed");
+    assert!(
+        failed["error"]
+            .as_str()
+            .unwrap()
+            .contains("not a file of the case"),
+        "{failed}"
+    );
+}
+
+/// A skin scan for the block: its top (z = 12 mm) with a 1.5 mm bump, finer than the model.
+fn bumped_skin() -> facetwin::mesh::TriSurface {
+    let n = 31;
+    let mut positions = Vec::new();
+    for j in 0..n {
+        for i in 0..n {
+            let x = -20.0 + 40.0 * i as f64 / (n - 1) as f64;
+            let y = 40.0 * j as f64 / (n - 1) as f64;
+            let bump = 1.5 * (-(x * x + (y - 20.0) * (y - 20.0)) / 150.0).exp();
+            positions.push([x, y, 12.0 + bump]);
+        }
+    }
+    let mut triangles = Vec::new();
+    for j in 0..n - 1 {
+        for i in 0..n - 1 {
+            let a = (j * n + i) as u32;
+            let (b, c, d) = (a + 1, a + n as u32, a + n as u32 + 1);
+            triangles.push([a, b, d]);
+            triangles.push([a, d, c]);
+        }
+    }
+    facetwin::mesh::TriSurface {
+        positions,
+        triangles,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn a_fit_job_fits_the_case_model_to_an_uploaded_scan() {
+    let workspace = temp_dir("fit");
+    let server = start(&workspace, &[]);
+    case_with_block(&server, "p1", [8, 8, 6]);
+    let scan = workspace.with_extension("obj");
+    facetwin::imaging::surface_io::write_obj(&scan, &bumped_skin()).unwrap();
+    let upload = server.send(
+        "PUT",
+        "/api/cases/p1/files/scan.obj",
+        &[],
+        &std::fs::read(&scan).unwrap(),
+    );
+    assert_eq!(
+        upload.status,
+        201,
+        "{}",
+        String::from_utf8_lossy(&upload.body)
+    );
+    let job =
+        serde_json::json!({"kind": "fit", "case": "p1", "model": "block.json", "skin": "scan.obj"});
+    let (last, events) = run_job(&server, &job);
+    assert_eq!(last["state"], "done", "{last}");
+    assert!(events
+        .iter()
+        .any(|e| e["message"].as_str().unwrap().starts_with("fitting")));
+    let report = &last["result"];
+    let distance = &report["skin_distance_mm"];
+    assert!(distance["max"].as_f64().unwrap() < 0.5, "{report}");
+    assert!(
+        report["min_scaled_jacobian"].as_f64().unwrap() > 0.0,
+        "{report}"
+    );
+    let fitted_path = output(&last, "fitted.json");
+    assert_eq!(server.get(&format!("/api/files/{fitted_path}")).status, 200);
+    let model = FaceModel::load(&workspace.join(fitted_path)).unwrap();
+    let top = model.mesh.node_set("skin_surface").unwrap();
+    let centre = top
+        .iter()
+        .map(|&n| model.mesh.positions[n as usize])
+        .min_by(|a, b| (a[0].hypot(a[1] - 20.0)).total_cmp(&b[0].hypot(b[1] - 20.0)))
+        .unwrap();
+    assert!(
+        (centre[2] - 13.5).abs() < 0.3,
+        "the skin follows the bump: {centre:?}"
+    );
+    let stored: serde_json::Value = serde_json::from_slice(
+        &server
+            .get(&format!("/api/files/{}", output(&last, "fit_report.json")))
+            .body,
+    )
+    .unwrap();
+    assert_eq!(stored["skin_distance_mm"], *distance);
 }
