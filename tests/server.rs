@@ -16,7 +16,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use facetwin::fem::material::MaterialModel;
-use facetwin::mesh::face_model::{FaceModel, LayerMaterial, ModelFrame, Provenance};
+use facetwin::mesh::face_model::{FaceModel, LayerMaterial, ModelFrame, ModelLandmark, Provenance};
 use facetwin::mesh::VolumeMesh;
 
 /// A running `facetwin serve` and what it printed.
@@ -289,7 +289,7 @@ fn block_model(cells: [usize; 3]) -> FaceModel {
     };
     let (bottom, top) = (nodes_at(0.0), nodes_at(SIZE[2]));
     mesh.node_sets.insert("bone_attached".into(), bottom);
-    mesh.node_sets.insert("skin_surface".into(), top);
+    mesh.node_sets.insert("skin_surface".into(), top.clone());
     let soft = |c10: f64| LayerMaterial {
         model: MaterialModel::NeoHookean {
             c10,
@@ -307,6 +307,26 @@ fn block_model(cells: [usize; 3]) -> FaceModel {
     .into_iter()
     .map(|(name, c10)| (name.to_string(), soft(c10)))
     .collect();
+    // One landmark on the skin over the thread, so that a ROM of the block shows a readout.
+    let centre = top
+        .iter()
+        .copied()
+        .min_by(|&a, &b| {
+            let off = |n: u32| {
+                let p = mesh.positions[n as usize];
+                p[0].hypot(p[1] - SIZE[1] / 2.0)
+            };
+            off(a).total_cmp(&off(b))
+        })
+        .unwrap();
+    let landmarks = BTreeMap::from([(
+        "skin_centre".to_string(),
+        ModelLandmark {
+            node: centre,
+            position: mesh.positions[centre as usize],
+            source: "the skin node nearest the top's centre".into(),
+        },
+    )]);
     FaceModel {
         format: "facetwin-face-model".into(),
         version: 1,
@@ -321,7 +341,7 @@ fn block_model(cells: [usize; 3]) -> FaceModel {
         mesh,
         layers: LAYERS.iter().rev().map(|(n, _)| n.to_string()).collect(),
         muscles: Vec::new(),
-        landmarks: BTreeMap::new(),
+        landmarks,
         materials,
         provenance: Provenance {
             generator: "test".into(),

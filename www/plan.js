@@ -1,7 +1,9 @@
 // The planning page: CT slices with window/level from the local server, landmarks saved as 3D
-// Slicer .mrk.json in the case, threads placed by two clicks and solved as a background job with
-// its progress streamed. Talks only to the server that served it, with the token from the URL
-// fragment (#token=...), which the browser never sends anywhere.
+// Slicer .mrk.json in the case, threads placed by two clicks and checked against the case's model
+// by the server (invalid ones marked with the reason), solved or trained into a ROM as a
+// background job with its progress streamed, and the trained ROM opened in the consultation view
+// (index.html) below the slices. Talks only to the server that served it, with the token from the
+// URL fragment (#token=...), which the browser never sends anywhere.
 
 const token = new URLSearchParams(location.hash.slice(1)).get('token') ?? '';
 const $ = (selector) => document.querySelector(selector);
@@ -13,7 +15,8 @@ const state = {
   volume: null, // {path, dims, spacing, affine, inverse}
   index: { axial: 0, coronal: 0, sagittal: 0 },
   landmarks: [], // {label, position: [x, y, z] RAS mm}
-  threads: [], // {name, first_cone: [..], toward: [..] | null, force, length}
+  threads: [], // {name, first_cone: [..], toward: [..] | null, force, length, check: {valid, error} | undefined}
+  placement: null, // the server's verdict on the placed threads
   job: null,
 };
 
@@ -70,6 +73,7 @@ async function openCase(name) {
   const ct = $('#ct').value;
   if (ct && (state.volume?.path !== ct || state.volume?.caseName !== name)) await openVolume(ct);
   await loadJobs();
+  await checkPlacement();
 }
 
 async function createCase() {
@@ -179,7 +183,11 @@ function paint(plane) {
     context.fill();
   };
   state.landmarks.forEach((l) => mark(l.position, '#ffcc00'));
-  state.threads.forEach((t) => { mark(t.first_cone, '#00ccff'); if (t.toward) mark(t.toward, '#0066ff'); });
+  state.threads.forEach((t) => {
+    const invalid = t.check && !t.check.valid;
+    mark(t.first_cone, invalid ? '#ff5252' : '#00ccff');
+    if (t.toward) mark(t.toward, invalid ? '#b71c1c' : '#0066ff');
+  });
 }
 
 async function drawAll() {
@@ -207,10 +215,17 @@ function place(xyz) {
   } else {
     const open = state.threads.find((t) => !t.toward);
     if (open) open.toward = xyz;
-    else state.threads.push({ name: `thread${state.threads.length + 1}`, first_cone: xyz, toward: null, force: 2, length: 60 });
+    else state.threads.push({ name: unusedThreadName(), first_cone: xyz, toward: null, force: 2, length: 60 });
   }
   renderLists();
   Object.keys(PLANES).forEach(paint);
+  if (mode === 'thread') checkPlacement().catch(showError);
+}
+
+function unusedThreadName() {
+  for (let n = 1; ; n += 1) {
+    if (!state.threads.some((t) => t.name === `thread${n}`)) return `thread${n}`;
+  }
 }
 
 // ---- landmarks and threads ----------------------------------------------------------------------
@@ -226,16 +241,27 @@ function renderLists() {
   }));
   $('#threads').replaceChildren(...state.threads.map((t, i) => {
     const item = document.createElement('li');
+    item.dataset.thread = t.name;
     item.textContent = `${t.name}: cone ${format(t.first_cone)}${t.toward ? ` → ${format(t.toward)}` : ' (click its direction)'} `;
     for (const [key, unit, max] of [['force', 'N', 20], ['length', 'mm', 120]]) {
       const input = document.createElement('input');
       Object.assign(input, { type: 'number', min: 0, max, step: key === 'force' ? 0.5 : 5, value: t[key], title: `${key} (${unit})` });
       input.dataset.thread = String(i);
       input.dataset.key = key;
-      input.addEventListener('change', () => { t[key] = Number(input.value); });
+      input.addEventListener('change', () => {
+        t[key] = Number(input.value);
+        if (key === 'length') checkPlacement().catch(showError);
+      });
       item.append(input, ` ${unit} `);
     }
     item.append(removeButton(() => state.threads.splice(i, 1)));
+    if (t.check) {
+      item.classList.add(t.check.valid ? 'valid' : 'invalid');
+      const verdict = document.createElement('span');
+      verdict.className = 'verdict';
+      verdict.textContent = t.check.valid ? 'in the hypodermis' : `invalid: ${t.check.error}`;
+      item.append(verdict);
+    }
     return item;
   }));
   const open = state.threads.some((t) => !t.toward);
@@ -247,8 +273,74 @@ function removeButton(remove) {
   button.type = 'button';
   button.textContent = '×';
   button.title = 'remove';
-  button.addEventListener('click', () => { remove(); renderLists(); Object.keys(PLANES).forEach(paint); });
+  button.addEventListener('click', () => {
+    remove();
+    renderLists();
+    Object.keys(PLANES).forEach(paint);
+    checkPlacement().catch(showError);
+  });
   return button;
+}
+
+// ---- the placement check ----------------------------------------------------------------------
+
+/// The scenario of the placed threads over the chosen model (positions as the model's mm).
+function planScenario() {
+  const model = $('#model').value;
+  if (!model) throw new Error('upload a face model (.json, from `facetwin model fit`) into the case first');
+  const threads = state.threads.filter((t) => t.toward);
+  if (!threads.length) throw new Error('place a thread first: click its first cone, then its direction');
+  return {
+    model,
+    threads: threads.map((t) => ({ name: t.name, first_cone: { point: t.first_cone }, toward: { point: t.toward }, force: t.force, length: t.length })),
+  };
+}
+
+let checks = 0; // the latest check wins when several are in flight
+
+/// Asks the server to lay the placed threads in the case's model (the scenario stage's own
+/// check: inside the mesh, in the hypodermis) and marks each thread; null when there is nothing
+/// to check yet.
+async function checkPlacement() {
+  const ticket = ++checks;
+  const complete = state.threads.filter((t) => t.toward);
+  if (!state.caseName || !$('#model').value || !complete.length) {
+    state.threads.forEach((t) => { delete t.check; });
+    state.placement = null;
+    $('#placement').textContent = '';
+    renderLists();
+    return null;
+  }
+  const verdict = await json(`/api/cases/${encodeURIComponent(state.caseName)}/check`, {
+    method: 'POST',
+    headers: { 'Content-Type': 'application/json' },
+    body: JSON.stringify(planScenario()),
+  });
+  if (ticket !== checks) return verdict;
+  state.placement = verdict;
+  for (const t of state.threads) {
+    const found = verdict.threads.find((c) => c.name === t.name);
+    if (found) t.check = found; else delete t.check;
+  }
+  const bad = verdict.threads.filter((c) => !c.valid).length;
+  $('#placement').textContent = verdict.valid
+    ? `placement checked against ${$('#model').value}: every thread lies in the hypodermis`
+    : (bad ? `${bad} thread(s) invalid: move them before solving or training` : `the scenario does not build: ${verdict.error}`);
+  renderLists();
+  Object.keys(PLANES).forEach(paint);
+  return verdict;
+}
+
+/// The scenario, refused before anything runs when a thread is invalid.
+async function checkedScenario() {
+  const scenario = planScenario();
+  const verdict = await checkPlacement();
+  if (verdict && !verdict.valid) {
+    const reasons = verdict.threads.filter((c) => !c.valid).map((c) => `${c.name}: ${c.error}`);
+    throw new Error(`not started, the placement is invalid: ${reasons.join('; ') || verdict.error}`);
+  }
+  await putFile('plan-scenario.json', JSON.stringify(scenario, null, 2));
+  return scenario;
 }
 
 /// 3D Slicer markups (LPS), as facetwin's own reader and writer expect.
@@ -297,22 +389,34 @@ async function loadLandmarks() {
 
 // ---- jobs ---------------------------------------------------------------------------------------
 
-async function solve() {
-  const model = $('#model').value;
-  if (!model) throw new Error('upload a face model (.json, from `facetwin model fit`) into the case first');
-  const threads = state.threads.filter((t) => t.toward);
-  if (!threads.length) throw new Error('place a thread first: click its first cone, then its direction');
-  const scenario = {
-    model,
-    threads: threads.map((t) => ({ name: t.name, first_cone: { point: t.first_cone }, toward: { point: t.toward }, force: t.force, length: t.length })),
-  };
-  await putFile('plan-scenario.json', JSON.stringify(scenario, null, 2));
+async function startJob(spec) {
   const job = await json('/api/jobs', {
     method: 'POST',
     headers: { 'Content-Type': 'application/json' },
-    body: JSON.stringify({ kind: 'solve', case: state.caseName, scenario: 'plan-scenario.json' }),
+    body: JSON.stringify({ case: state.caseName, scenario: 'plan-scenario.json', ...spec }),
   });
-  follow(job.id);
+  follow(job.id).catch(showError);
+}
+
+async function solve() {
+  await checkedScenario();
+  await startJob({ kind: 'solve' });
+}
+
+/// A ROM over the force of every placed thread, 0 to the chosen maximum (N).
+async function train() {
+  const scenario = await checkedScenario();
+  const number = (id, what) => {
+    const value = Number($(id).value);
+    if (!(value > 0)) throw new Error(`${what}: give a positive number`);
+    return value;
+  };
+  const max = number('#train-max', 'the largest force');
+  const tolerance = number('#train-tolerance', 'the tolerance');
+  const budget = Math.round(number('#train-budget', 'the number of solves'));
+  const inputs = Object.fromEntries(scenario.threads.map((t) => [`${t.name}.force`, [0, max]]));
+  $('#training').textContent = '';
+  await startJob({ kind: 'train', inputs, tolerance, budget });
 }
 
 /// Follows a job's server-sent events (read with fetch: EventSource cannot send the token).
@@ -344,7 +448,43 @@ function showJob(job) {
   $('#job-message').textContent = `${job.id}: ${job.state}, ${job.message}`
     + (job.error ? ` — ${job.error}` : '')
     + (result !== undefined ? ` — max displacement ${result.toFixed(3)} mm` : '');
+  if (job.spec.kind === 'train') showTraining(job);
   window.facetwinPlan.lastJob = job;
+  window.facetwinPlan.seen.push({ id: job.id, state: job.state, progress: job.progress, message: job.message });
+}
+
+/// A training's figures: solves so far, the held-out error against the tolerance; when done, the
+/// ROM in the consultation view.
+function showTraining(job) {
+  const d = job.details ?? {};
+  const r = job.result;
+  const error = r?.max_error_mm ?? d.max_error_mm;
+  const solves = r ? `${r.solves_total} full solves (${r.solves_now} now)` : `${d.solves ?? 0} of at most ${d.budget ?? '?'} full solves`;
+  $('#training').textContent = `training: ${solves}`
+    + (error !== undefined && error !== null ? `; held-out max error ${error.toPrecision(3)} mm (tolerance ${r?.tolerance_mm ?? d.tolerance_mm} mm)` : '')
+    + (r ? `; ${r.modes} modes, ${r.stop_reason.replaceAll('_', ' ')}` : '');
+  if (job.state === 'done') openConsultation(job);
+}
+
+const romOf = (job) => job.outputs.find((o) => o.endsWith('.ftr'));
+
+/// The consultation page (index.html) below the slices, loading the job's ROM from the API: the
+/// token goes in that page's URL fragment too (never sent, not readable by other sites).
+function openConsultation(job) {
+  const rom = romOf(job);
+  if (!rom) return;
+  const query = new URLSearchParams({ rom: `/api/files/${encodePath(rom)}` });
+  const backend = new URLSearchParams(location.search).get('backend');
+  if (backend) query.set('backend', backend);
+  const url = `index.html?${query}#token=${encodeURIComponent(token)}`;
+  const frame = $('#consult');
+  if (frame.dataset.rom !== rom) {
+    frame.dataset.rom = rom;
+    frame.src = url;
+  }
+  $('#consult-link').href = url;
+  $('#consult-name').textContent = `${job.spec.case}, job ${job.id}`;
+  $('#consultation').hidden = false;
 }
 
 async function loadJobs() {
@@ -352,6 +492,14 @@ async function loadJobs() {
   $('#jobs').replaceChildren(...jobs.map((j) => {
     const item = document.createElement('li');
     item.textContent = `${j.spec.kind} ${j.id}: ${j.state}${j.error ? ` (${j.error})` : ''}`;
+    if (j.state === 'done' && romOf(j)) {
+      const view = document.createElement('button');
+      view.type = 'button';
+      view.textContent = 'view';
+      view.title = 'open this ROM in the consultation view';
+      view.addEventListener('click', () => openConsultation(j));
+      item.append(view);
+    }
     return item;
   }));
   // After a page reload: pick up the job still running.
@@ -389,10 +537,13 @@ function wire() {
   $('#save-landmarks').addEventListener('click', guarded(saveLandmarks));
   $('#load-landmarks').addEventListener('click', guarded(loadLandmarks));
   $('#solve').addEventListener('click', guarded(solve));
+  $('#train').addEventListener('click', guarded(train));
+  $('#model').addEventListener('change', guarded(checkPlacement));
   $('#cancel').addEventListener('click', guarded(() => api(`/api/jobs/${encodeURIComponent(state.job)}/cancel`, { method: 'POST' })));
 }
 
-window.facetwinPlan = { state, lastJob: null, ready: null };
+// For scripts and the end-to-end test: the state, the last job status and every one seen.
+window.facetwinPlan = { state, lastJob: null, seen: [], ready: null };
 wire();
 window.facetwinPlan.ready = (token ? loadCases() : Promise.reject(new Error('open this page with the URL `facetwin serve --workspace` printed (it carries the token)')))
   .catch((error) => { showError(error); setStatus('not connected'); });

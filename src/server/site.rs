@@ -8,11 +8,12 @@ use std::path::{Path, PathBuf};
 use super::security::{percent_decode, percent_encode, resolve_under, PathRefusal};
 use crate::{Error, Result};
 
-/// The policy sent with every response: nothing but this origin, wasm compilation allowed.
+/// The policy sent with every response: nothing but this origin, wasm compilation allowed; only
+/// this origin may frame the pages (the planning page shows the consultation page in a frame).
 pub const CONTENT_SECURITY_POLICY: &str =
     "default-src 'self'; script-src 'self' 'wasm-unsafe-eval'; \
 style-src 'self'; img-src 'self' blob: data:; connect-src 'self'; worker-src 'self'; \
-object-src 'none'; base-uri 'none'; form-action 'none'; frame-ancestors 'none'";
+object-src 'none'; base-uri 'none'; form-action 'none'; frame-ancestors 'self'";
 
 /// What the server hands out: the two directories and the ROM files by URL name.
 #[derive(Clone, Debug)]

@@ -5,9 +5,16 @@
 // disk: LPS, the clicked position), places a thread, starts a solve, which is refused with its
 // reason while the case has no model, then uploads a small layered block model
 // (tests/data/server/block.json), places a thread over it, solves it as a background job with its
-// progress streamed and sees the result, and after a reload finds the finished job listed.
+// progress streamed and sees the result; places a second thread off the block, sees it marked
+// invalid with the scenario stage's reason and the training refused before anything runs; removes
+// it, trains a ROM of the thread's force (0..2 N) as a background job with the solve count and the
+// held-out error streamed, sees the consultation view (www/index.html in a frame, the ROM loaded
+// from the API with the token) show the slider, moves it and sees the skin landmark move; and
+// after a reload finds the finished jobs listed.
 //
-//   node tests/e2e/plan.mjs --bin target/debug/facetwin [--chromium /usr/bin/chromium]
+//   node tests/e2e/plan.mjs --bin target/debug/facetwin [--pkg pkg] [--backend webgl2]
+//                           [--chromium /usr/bin/chromium]
+// (pkg/ from `wasm-pack build --target web --dev --out-dir pkg`; WebGL2 by default, as e2e.mjs.)
 
 import { spawn } from 'node:child_process';
 import { mkdtempSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
@@ -19,6 +26,8 @@ import { chromium } from 'playwright-core';
 const root = resolve(dirname(fileURLToPath(import.meta.url)), '../..');
 const args = Object.fromEntries(process.argv.slice(2).reduce((pairs, v, i, all) => (i % 2 ? pairs : [...pairs, [v.replace(/^--/, ''), all[i + 1]]]), []));
 const bin = resolve(args.bin ?? join(root, 'target/debug/facetwin'));
+const pkg = resolve(args.pkg ?? join(root, 'pkg'));
+const backend = args.backend ?? 'webgl2';
 
 function check(condition, message) {
   if (!condition) throw new Error(`check failed: ${message}`);
@@ -51,7 +60,7 @@ function syntheticCt(path) {
 }
 
 function startServer(workspace) {
-  const server = spawn(bin, ['serve', '--port', '0', '--json', '--workspace', workspace, '--www', join(root, 'www'), '--pkg', join(root, 'www')], {
+  const server = spawn(bin, ['serve', '--port', '0', '--json', '--workspace', workspace, '--www', join(root, 'www'), '--pkg', pkg], {
     stdio: ['ignore', 'pipe', 'inherit'],
   });
   const announced = new Promise((resolveUrl, reject) => {
@@ -69,6 +78,7 @@ function startServer(workspace) {
 }
 
 async function main() {
+  const began = Date.now();
   const scratch = mkdtempSync(join(tmpdir(), 'facetwin-plan-'));
   const workspace = join(scratch, 'workspace');
   const ct = join(scratch, 'ct.nii');
@@ -83,7 +93,7 @@ async function main() {
     const errors = [];
     page.on('console', (m) => { if (m.type() === 'error') errors.push(m.text()); });
     page.on('pageerror', (e) => errors.push(String(e)));
-    await page.goto(planUrl);
+    await page.goto(backend === 'auto' ? planUrl : planUrl.replace('#', `?backend=${backend}#`));
     await page.evaluate(() => window.facetwinPlan.ready);
     await page.fill('#new-case', 'patient-01');
     await page.click('#create-case');
@@ -170,12 +180,62 @@ async function main() {
     check(job.result.max_displacement_mm > 1e-3, `the tissue moved: ${job.result.max_displacement_mm} mm`);
     check((await page.textContent('#job-message')).includes('max displacement'), 'the page shows the result');
     check(await page.evaluate(() => document.querySelector('#progress').value) === 1, 'the progress bar is full');
+    check((await page.getAttribute('#threads li[data-thread="thread1"]', 'class')).includes('valid'), 'the thread over the block was checked valid');
+
+    // An invalid placement is shown before anything runs: a second thread running off the block.
+    const jobsBefore = await page.locator('#jobs li').count();
+    await page.mouse.click(...at(15, 10));
+    await page.mouse.click(...at(40, 10));
+    await page.waitForFunction(() => document.querySelector('#threads li[data-thread="thread2"]')?.classList.contains('invalid'));
+    const why = await page.textContent('#threads li[data-thread="thread2"] .verdict');
+    check(/thread2/.test(why) && /hypodermis|outside the mesh/.test(why), `the thread off the block is marked invalid with the reason: ${why}`);
+    check(await page.locator('#threads li[data-thread="thread1"].valid').count() === 1, 'the first thread stays valid');
+    await page.click('#train');
+    await page.waitForFunction(() => document.querySelector('#error').textContent.includes('placement is invalid'));
+    check(await page.locator('#jobs li').count() === jobsBefore, `the training was refused before any job started: ${await page.textContent('#error')}`);
+    await page.locator('#threads li[data-thread="thread2"] button').click();
+    await page.waitForFunction(() => document.querySelector('#placement').textContent.includes('every thread'));
+    check(true, 'with the invalid thread removed the placement is valid again');
+
+    // Train a ROM of thread1.force over 0..2 N on the block: progress streamed, then the ROM in
+    // the consultation view.
+    const trainStart = Date.now();
+    await page.fill('#train-max', '2');
+    await page.fill('#train-tolerance', '0.001');
+    await page.fill('#train-budget', '14');
+    await page.click('#train');
+    await page.waitForFunction(() => window.facetwinPlan.lastJob?.spec.kind === 'train' && ['done', 'failed', 'cancelled'].includes(window.facetwinPlan.lastJob.state), null, { timeout: 120000 });
+    const trained = await page.evaluate(() => window.facetwinPlan.lastJob);
+    const trainSeconds = (Date.now() - trainStart) / 1000;
+    check(trained.state === 'done', `the train job finished: ${trained.state} ${trained.error ?? ''} (${trainSeconds.toFixed(1)} s from the click)`);
+    const seen = await page.evaluate((id) => window.facetwinPlan.seen.filter((e) => e.id === id), trained.id);
+    check(seen.some((e) => /^solve \d+ of at most 14/.test(e.message)), `the solve count was streamed (${seen.length} events)`);
+    check(seen.some((e) => /held-out max error/.test(e.message)), 'the held-out error was streamed');
+    check(trained.outputs.some((o) => o.endsWith('rom.ftr')), `the ROM is a result: ${trained.outputs.join(', ')}`);
+    const trainingText = await page.textContent('#training');
+    check(/held-out max error/.test(trainingText) && /modes/.test(trainingText), `the page shows the training's figures: ${trainingText}`);
+    await page.waitForSelector('#consultation:not([hidden])');
+    const frame = await (await page.$('#consult')).contentFrame();
+    await frame.waitForFunction(() => window.facetwin && document.querySelectorAll('#inputs input[type=range]').length > 0, null, { timeout: 60000 });
+    const inputs = await frame.evaluate(() => window.facetwin.inputs());
+    check(inputs.length === 1 && inputs[0].name === 'thread1.force' && inputs[0].max === 2, `the consultation view shows the ROM's slider: ${JSON.stringify(inputs)}`);
+    check(await frame.locator('#error').isHidden(), 'no error in the consultation view');
+    const before = await frame.evaluate(() => window.facetwin.landmarks());
+    const slider = frame.locator('[id="input-thread1.force"]');
+    await slider.focus();
+    await page.keyboard.press('End');
+    const moved = await frame.evaluate(() => window.facetwin.inputs());
+    check(Math.abs(moved[0].value - 2) < 1e-9, `End moved the slider to 2 N (from ${inputs[0].value} N)`);
+    const after = await frame.evaluate(() => window.facetwin.landmarks());
+    check(Math.abs(after.skin_centre.magnitude - before.skin_centre.magnitude) > 1e-3, `moving the slider moves the skin over the thread (${before.skin_centre.magnitude.toFixed(3)} -> ${after.skin_centre.magnitude.toFixed(3)} mm)`);
+    const shown = Number(await frame.locator('#landmarks tr[data-landmark="skin_centre"] td').first().textContent());
+    check(Math.abs(shown - after.skin_centre.magnitude) < 0.006, `the readout (${shown} mm) is the evaluator's`);
     await page.reload();
     await page.evaluate(() => window.facetwinPlan.ready);
-    await page.waitForFunction(() => [...document.querySelectorAll('#jobs li')].some((li) => li.textContent.includes('done')));
-    check(true, 'after a reload the finished job is listed');
+    await page.waitForFunction(() => [...document.querySelectorAll('#jobs li')].filter((li) => li.textContent.includes('done')).length === 2);
+    check(await page.locator('#jobs li button', { hasText: 'view' }).count() === 1, 'after a reload the finished solve and train jobs are listed, the ROM with a view button');
     check(errors.length === 0, `no page errors (${errors.join('; ')})`);
-    console.log('plan e2e: passed');
+    console.log(`plan e2e: passed in ${((Date.now() - began) / 1000).toFixed(1)} s (training ${trainSeconds.toFixed(1)} s)`);
   } finally {
     await browser?.close();
     server.kill();
