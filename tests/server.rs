@@ -1100,3 +1100,72 @@ fn a_fit_job_fits_the_case_model_to_an_uploaded_scan() {
     .unwrap();
     assert_eq!(stored["skin_distance_mm"], *distance);
 }
+
+#[test]
+fn the_model_outline_over_a_ct_slice_is_its_skin_cut_by_the_plane() {
+    use facetwin::mesh::{ImageVolume, VoxelData};
+    let workspace = temp_dir("outline");
+    let server = start(&workspace, &[]);
+    case_with_block(&server, "p1", [8, 8, 6]);
+    // 2 mm voxels from (-24, -4, -4) mm: world = 2 ijk + origin.
+    let dims = [24, 24, 12];
+    let affine = ImageVolume::axis_aligned_affine([2.0; 3], [-24.0, -4.0, -4.0]);
+    let volume = ImageVolume::new(dims, affine, VoxelData::I16(vec![0; 24 * 24 * 12])).unwrap();
+    let file = workspace.with_extension("nii");
+    facetwin::imaging::write_nifti(&file, &volume).unwrap();
+    let upload = server.send(
+        "PUT",
+        "/api/cases/p1/files/ct.nii",
+        &[],
+        &std::fs::read(&file).unwrap(),
+    );
+    assert_eq!(upload.status, 201);
+    // Coronal slice 7 is y = 10 mm: it cuts the block's skin (z = 12 mm, voxel k = 8) along
+    // x = -20..20 mm, voxel i = 2..22.
+    let cut = server
+        .get("/api/outline/p1/block.json?volume=p1/ct.nii&plane=coronal&index=7")
+        .json();
+    let segments = cut["segments"].as_array().unwrap();
+    assert!(!segments.is_empty(), "{cut}");
+    let mut across = Vec::new();
+    for s in segments {
+        let s: Vec<f64> = s
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert!(
+            (s[1] - 8.0).abs() < 1e-9 && (s[3] - 8.0).abs() < 1e-9,
+            "{s:?}"
+        );
+        across.extend([s[0], s[2]]);
+    }
+    let (low, high) = across
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(l, h), &u| (l.min(u), h.max(u)));
+    assert!(
+        (low - 2.0).abs() < 1e-9 && (high - 22.0).abs() < 1e-9,
+        "{low} {high}"
+    );
+    let length: f64 = segments
+        .iter()
+        .map(|s| (s[2].as_f64().unwrap() - s[0].as_f64().unwrap()).abs())
+        .sum();
+    assert!(
+        (length - 20.0).abs() < 1e-9,
+        "one line across, no overlaps: {length}"
+    );
+    // Above the block (axial slice 10, z = 16 mm): nothing.
+    let above = server
+        .get("/api/outline/p1/block.json?volume=p1/ct.nii&plane=axial&index=10")
+        .json();
+    assert!(above["segments"].as_array().unwrap().is_empty());
+    let past = server.get("/api/outline/p1/block.json?volume=p1/ct.nii&plane=axial&index=12");
+    assert_eq!(past.status, 422);
+    let escape =
+        server.get("/api/outline/p1/block.json?volume=p1/%2e%2e/%2e%2e/x.nii&plane=axial&index=0");
+    assert!((400..500).contains(&escape.status));
+    let not_a_model = server.get("/api/outline/p1/ct.nii?volume=p1/ct.nii&plane=axial&index=0");
+    assert_eq!(not_a_model.status, 422);
+}

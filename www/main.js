@@ -5,9 +5,6 @@ import init, { FaceTwin } from './pkg/facetwin.js';
 
 const $ = (id) => document.getElementById(id);
 const params = new URLSearchParams(location.search);
-// The local server's API (`/api/...`, e.g. a ROM the planning page trained) needs its token; the
-// planning page passes it in this page's URL fragment, which the browser never sends anywhere.
-const apiToken = new URLSearchParams(location.hash.slice(1)).get('token');
 
 let app = null;
 // The app is borrowed mutably while an offscreen snapshot is read back: no frame meanwhile.
@@ -70,8 +67,7 @@ async function loadUrl(url) {
   }
   let response;
   try {
-    const headers = apiToken && target.pathname.startsWith('/api/') ? { Authorization: `Bearer ${apiToken}` } : {};
-    response = await fetch(target, { credentials: 'same-origin', headers });
+    response = await fetch(target, { credentials: 'same-origin' });
   } catch (error) {
     const message = `${url}: cannot be fetched (${errorText(error)})`;
     showError(message);

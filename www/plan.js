@@ -2,8 +2,9 @@
 // Slicer .mrk.json in the case, threads placed by two clicks and checked against the case's model
 // by the server (invalid ones marked with the reason), solved or trained into a ROM as a
 // background job with its progress streamed, and the trained ROM opened in the consultation view
-// (index.html) below the slices. Talks only to the server that served it, with the token from the
-// URL fragment (#token=...), which the browser never sends anywhere.
+// (index.html in a frame, handed the ROM's bytes) below the slices. Talks only to the server that
+// served it, with the token from the URL fragment (#token=...), which the browser never sends
+// anywhere.
 
 const token = new URLSearchParams(location.hash.slice(1)).get('token') ?? '';
 const $ = (selector) => document.querySelector(selector);
@@ -18,6 +19,9 @@ const state = {
   threads: [], // {name, first_cone: [..], toward: [..] | null, force, length, check: {valid, error} | undefined}
   placement: null, // the server's verdict on the placed threads
   job: null,
+  consultedJob: null, // the training whose ROM the consultation view shows
+  jobs: [], // the case's jobs, newest first
+  outline: {}, // plane -> segments [u0, v0, u1, v1] of the outlined model's skin (v up)
 };
 
 function showError(error) {
@@ -69,10 +73,12 @@ async function openCase(name) {
     if (state.files.includes(current)) select.value = current;
   };
   fill($('#ct'), (f) => /\.nii(\.gz)?$/i.test(f));
+  fill($('#fit-source'), (f) => /\.(nii(\.gz)?|obj|stl|ply)$/i.test(f));
   fill($('#model'), (f) => /\.json$/i.test(f) && !/(mrk|scenario)\.json$/i.test(f) && f !== 'plan-scenario.json');
+  await loadJobs();
   const ct = $('#ct').value;
   if (ct && (state.volume?.path !== ct || state.volume?.caseName !== name)) await openVolume(ct);
-  await loadJobs();
+  else await drawAll();
   await checkPlacement();
 }
 
@@ -164,7 +170,16 @@ async function drawSlice(plane) {
   }
   slices[plane] = image;
   document.querySelector(`figure[data-plane=${plane}] .index`).textContent = `${state.index[plane]}`;
+  state.outline[plane] = await outlineOf(plane);
   paint(plane);
+}
+
+/// The chosen model's skin cut by the current slice of `plane` (the server does the geometry).
+async function outlineOf(plane) {
+  const model = $('#outline').value;
+  if (!model || !state.volume) return [];
+  const query = new URLSearchParams({ volume: `${state.caseName}/${state.volume.path}`, plane, index: state.index[plane] });
+  return (await json(`/api/outline/${encodePath(model)}?${query}`)).segments;
 }
 
 /// The slice and, over it, the landmarks and thread points near its plane.
@@ -174,6 +189,14 @@ function paint(plane) {
   if (slices[plane]) context.putImageData(slices[plane], 0, 0);
   const [across, up, normal] = PLANES[plane];
   const radius = Math.max(2, canvas.width / 100);
+  context.strokeStyle = '#76ff03';
+  context.lineWidth = Math.max(1, canvas.width / 300);
+  context.beginPath();
+  for (const [u0, v0, u1, v1] of state.outline[plane] ?? []) {
+    context.moveTo(u0, canvas.height - 1 - v0);
+    context.lineTo(u1, canvas.height - 1 - v1);
+  }
+  context.stroke();
   const mark = (xyz, colour) => {
     const v = toVoxel(xyz);
     if (Math.abs(v[normal] - state.index[plane]) > 2) return;
@@ -393,14 +416,24 @@ async function startJob(spec) {
   const job = await json('/api/jobs', {
     method: 'POST',
     headers: { 'Content-Type': 'application/json' },
-    body: JSON.stringify({ case: state.caseName, scenario: 'plan-scenario.json', ...spec }),
+    body: JSON.stringify({ case: state.caseName, ...spec }),
   });
   follow(job.id).catch(showError);
 }
 
+/// Fits the chosen model to the CT or skin scan, with the saved landmarks when there are some.
+async function fit() {
+  const model = $('#model').value;
+  const source = $('#fit-source').value;
+  if (!model || !source) throw new Error('a fit needs a model (.json) and a CT (.nii, .nii.gz) or skin scan (.obj, .stl, .ply) in the case');
+  const patient = /\.nii(\.gz)?$/i.test(source) ? { ct: source } : { skin: source };
+  const landmarks = state.files.includes('landmarks.mrk.json') ? { landmarks: 'landmarks.mrk.json' } : {};
+  await startJob({ kind: 'fit', model, ...patient, ...landmarks });
+}
+
 async function solve() {
   await checkedScenario();
-  await startJob({ kind: 'solve' });
+  await startJob({ kind: 'solve', scenario: 'plan-scenario.json' });
 }
 
 /// A ROM over the force of every placed thread, 0 to the chosen maximum (N).
@@ -416,7 +449,7 @@ async function train() {
   const budget = Math.round(number('#train-budget', 'the number of solves'));
   const inputs = Object.fromEntries(scenario.threads.map((t) => [`${t.name}.force`, [0, max]]));
   $('#training').textContent = '';
-  await startJob({ kind: 'train', inputs, tolerance, budget });
+  await startJob({ kind: 'train', scenario: 'plan-scenario.json', inputs, tolerance, budget });
 }
 
 /// Follows a job's server-sent events (read with fetch: EventSource cannot send the token).
@@ -440,6 +473,7 @@ async function follow(id) {
   }
   if (state.job === id) $('#cancel').disabled = true;
   await loadJobs();
+  await drawAll();
 }
 
 function showJob(job) {
@@ -463,32 +497,115 @@ function showTraining(job) {
   $('#training').textContent = `training: ${solves}`
     + (error !== undefined && error !== null ? `; held-out max error ${error.toPrecision(3)} mm (tolerance ${r?.tolerance_mm ?? d.tolerance_mm} mm)` : '')
     + (r ? `; ${r.modes} modes, ${r.stop_reason.replaceAll('_', ' ')}` : '');
-  if (job.state === 'done') openConsultation(job);
+  if (job.state === 'done' && job.id !== state.consultedJob) {
+    state.consultedJob = job.id;
+    openConsultation(job).catch(showError);
+  }
 }
 
 const romOf = (job) => job.outputs.find((o) => o.endsWith('.ftr'));
 
-/// The consultation page (index.html) below the slices, loading the job's ROM from the API: the
-/// token goes in that page's URL fragment too (never sent, not readable by other sites).
-function openConsultation(job) {
+let consulted = 0; // the latest ROM asked for wins when several loads are in flight
+
+/// The consultation page (index.html) below the slices with the job's ROM: this page fetches it
+/// from the API with its token and hands the bytes to that page's `window.facetwin.loadBytes`
+/// (same origin), so the token never leaves this page and index.html needs no API access.
+async function openConsultation(job) {
   const rom = romOf(job);
   if (!rom) return;
-  const query = new URLSearchParams({ rom: `/api/files/${encodePath(rom)}` });
-  const backend = new URLSearchParams(location.search).get('backend');
-  if (backend) query.set('backend', backend);
-  const url = `index.html?${query}#token=${encodeURIComponent(token)}`;
-  const frame = $('#consult');
-  if (frame.dataset.rom !== rom) {
-    frame.dataset.rom = rom;
-    frame.src = url;
-  }
-  $('#consult-link').href = url;
+  const ticket = ++consulted;
   $('#consult-name').textContent = `${job.spec.case}, job ${job.id}`;
   $('#consultation').hidden = false;
+  const [bytes, view] = await Promise.all([
+    api(`/api/files/${encodePath(rom)}`).then((r) => r.arrayBuffer()),
+    consultationPage(),
+  ]);
+  if (ticket !== consulted) return;
+  await view.loadBytes(new Uint8Array(bytes), `${job.spec.case}/${job.id}/rom.ftr`);
+  const link = $('#consult-link');
+  if (link.href.startsWith('blob:')) URL.revokeObjectURL(link.href);
+  link.href = URL.createObjectURL(new Blob([bytes], { type: 'application/octet-stream' }));
+  link.download = `${job.spec.case}-${job.id}.ftr`;
+  window.facetwinPlan.consulted = rom;
+}
+
+/// The framed consultation page's API once it has started (loaded once, then reused).
+async function consultationPage() {
+  const frame = $('#consult');
+  if (!frame.dataset.loaded) {
+    const query = new URLSearchParams();
+    const backend = new URLSearchParams(location.search).get('backend');
+    if (backend) query.set('backend', backend);
+    const loaded = new Promise((resolve) => frame.addEventListener('load', resolve, { once: true }));
+    frame.src = `index.html${query.size ? `?${query}` : ''}`;
+    frame.dataset.loaded = 'yes';
+    await loaded;
+  }
+  const view = frame.contentWindow.facetwin;
+  if (!view) throw new Error('the consultation view (index.html) did not start in its frame');
+  await view.ready;
+  return view;
+}
+
+/// The models that can be outlined: the case's own and the fitted models of its finished fits
+/// (newest first, the default).
+function fillOutlines() {
+  const select = $('#outline');
+  const current = select.value;
+  const fitted = state.jobs.filter((j) => j.spec.kind === 'fit' && j.state === 'done')
+    .flatMap((j) => j.outputs.filter((o) => o.endsWith('fitted.json')).map((o) => [o, `fit ${j.id}`]));
+  const own = [...$('#model').options].filter((o) => !o.dataset.fitted).map((o) => [`${state.caseName}/${o.value}`, o.value]);
+  // The fitted models can also carry the threads (paths relative to the case folder).
+  const model = $('#model');
+  [...model.options].filter((o) => o.dataset.fitted).forEach((o) => o.remove());
+  for (const [path, label] of fitted) {
+    const option = new Option(label, path.slice(state.caseName.length + 1));
+    option.dataset.fitted = 'yes';
+    model.append(option);
+  }
+  const choices = [...fitted, ...own];
+  select.replaceChildren(new Option('none', ''), ...choices.map(([path, label]) => new Option(label, path)));
+  select.value = choices.some(([path]) => path === current) ? current : (fitted[0]?.[0] ?? '');
+  showQa();
+}
+
+/// The QA figures of the fit whose model is outlined.
+function showQa() {
+  const model = $('#outline').value;
+  const job = state.jobs.find((j) => j.spec.kind === 'fit' && j.outputs.includes(model));
+  const r = job?.result;
+  $('#qa').hidden = !r;
+  if (!r) return;
+  const mm = (v) => `${v.toFixed(2)} mm`;
+  const d = r.skin_distance_mm;
+  const figures = [
+    ['start', r.start.replaceAll('_', ' ')],
+    ['skin distance', `mean ${mm(d.mean)}, p95 ${mm(d.p95)}, max ${mm(d.max)} (${d.count} nodes)`],
+    ['within 2 mm', `${r.within_2mm_percent.toFixed(1)} % of the measured skin nodes`],
+    ...(r.bone_distance_mm ? [['bone distance', `mean ${mm(r.bone_distance_mm.mean)}, p95 ${mm(r.bone_distance_mm.p95)}, max ${mm(r.bone_distance_mm.max)}`]] : []),
+    ['Jacobians', `min scaled ${r.min_scaled_jacobian.toFixed(3)}; ${r.jacobian_after_repair.non_positive} inverted and ${r.jacobian_after_repair.below_threshold} below ${r.jacobian_after_repair.threshold} after the repair (${r.jacobian_before_repair.below_threshold} before)`],
+    ['repaired', `${r.repaired_elements} elements`],
+    ['time', `${r.seconds.toFixed(1)} s`],
+  ];
+  $('#qa-name').textContent = `(fit ${job.id})`;
+  $('#qa-figures').replaceChildren(...figures.flatMap(([term, value]) => {
+    const dt = document.createElement('dt');
+    dt.textContent = term;
+    const dd = document.createElement('dd');
+    dd.textContent = value;
+    return [dt, dd];
+  }));
+  $('#qa-warnings').replaceChildren(...r.warnings.map((w) => {
+    const li = document.createElement('li');
+    li.textContent = w;
+    return li;
+  }));
 }
 
 async function loadJobs() {
   const jobs = (await json('/api/jobs')).filter((j) => j.spec.case === state.caseName);
+  state.jobs = jobs;
+  fillOutlines();
   $('#jobs').replaceChildren(...jobs.map((j) => {
     const item = document.createElement('li');
     item.textContent = `${j.spec.kind} ${j.id}: ${j.state}${j.error ? ` (${j.error})` : ''}`;
@@ -497,7 +614,7 @@ async function loadJobs() {
       view.type = 'button';
       view.textContent = 'view';
       view.title = 'open this ROM in the consultation view';
-      view.addEventListener('click', () => openConsultation(j));
+      view.addEventListener('click', guarded(() => openConsultation(j)));
       item.append(view);
     }
     return item;
@@ -538,7 +655,9 @@ function wire() {
   $('#load-landmarks').addEventListener('click', guarded(loadLandmarks));
   $('#solve').addEventListener('click', guarded(solve));
   $('#train').addEventListener('click', guarded(train));
+  $('#fit').addEventListener('click', guarded(fit));
   $('#model').addEventListener('change', guarded(checkPlacement));
+  $('#outline').addEventListener('change', guarded(async () => { showQa(); await drawAll(); }));
   $('#cancel').addEventListener('click', guarded(() => api(`/api/jobs/${encodeURIComponent(state.job)}/cancel`, { method: 'POST' })));
 }
 

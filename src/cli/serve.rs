@@ -15,9 +15,13 @@ use crate::Result;
 /// Start-up prints a line `token: TOKEN`: every request under /api/ needs the header
 /// `Authorization: Bearer TOKEN`, and only requests with Host 127.0.0.1:PORT or localhost:PORT
 /// and no foreign Origin are answered. With --workspace DIR the API offers the cases of DIR:
-/// GET/POST /api/cases, PUT /api/cases/CASE/files/NAME (upload), GET /api/files/PATH,
-/// GET/POST /api/jobs, GET /api/jobs/ID, GET /api/jobs/ID/events (server-sent events),
-/// POST /api/jobs/ID/cancel. Stop with Ctrl-C; finished job results stay in DIR.
+/// GET/POST /api/cases, PUT /api/cases/CASE/files/NAME (upload), POST /api/cases/CASE/check
+/// (a scenario's threads laid in the case's model: each valid, or why not), GET /api/files/PATH,
+/// GET /api/volumes/CT, GET /api/slices/CT, GET /api/outline/MODEL (its skin cut by a CT slice),
+/// GET/POST /api/jobs (kinds "solve", "train" (a ROM, as `rom train`), "fit"), GET /api/jobs/ID,
+/// GET /api/jobs/ID/events (server-sent events), POST /api/jobs/ID/cancel. The planning page is
+/// /plan.html. Stop with Ctrl-C; finished job results stay in DIR, a training's finished solves
+/// in DIR/CASE/training/ (a training started again resumes from them).
 #[derive(clap::Args, Debug)]
 pub struct ServeArgs {
     /// TCP port on 127.0.0.1; 0 picks a free one (the URL printed says which).

@@ -14,6 +14,7 @@
 //! | `POST /api/jobs/ID/cancel` | cancels it (202) |
 //! | `GET /api/volumes/PATH` | a NIfTI volume's grid: `{"dims", "spacing", "affine", "range"}` |
 //! | `GET /api/slices/PATH?plane=axial&index=N&window=400&level=40` | one plane, 8-bit grey, top row first; `x-slice-width`, `x-slice-height`, `x-slice-count` headers |
+//! | `GET /api/outline/MODEL?volume=CT&plane=axial&index=N` | the model's skin cut by that slice: `{"segments": [[u0, v0, u1, v1], ...]}` in slice pixels (v up) |
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -52,6 +53,8 @@ pub struct Workspace {
     pub max_upload: u64,
     /// The CT the planning page is looking at.
     pub volumes: VolumeCache,
+    /// The skin of the model outlined over it.
+    pub skins: super::outline::SkinCache,
 }
 
 type Shared = Arc<AppState>;
@@ -101,6 +104,7 @@ pub fn router(state: Shared) -> Router {
         .route("/api/files/{*path}", get(workspace_file))
         .route("/api/volumes/{*path}", get(volume_info))
         .route("/api/slices/{*path}", get(volume_slice))
+        .route("/api/outline/{*path}", get(model_outline))
         .route("/api/jobs", get(list_jobs).post(start_job))
         .route("/api/jobs/{id}", get(show_job))
         .route("/api/jobs/{id}/events", get(job_events))
@@ -426,6 +430,56 @@ async fn volume_slice(
         ),
     ];
     Ok((headers, cut.grey).into_response())
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct OutlineQuery {
+    /// The CT, workspace-relative.
+    volume: String,
+    plane: super::slices::Plane,
+    index: usize,
+}
+
+/// `GET /api/outline/MODEL?volume=CT&plane=...&index=N`: the model's skin cut by the slice.
+async fn model_outline(
+    State(state): State<Shared>,
+    uri: Uri,
+    Query(query): Query<OutlineQuery>,
+) -> Answer<Json<serde_json::Value>> {
+    let space = workspace(&state)?;
+    let model = workspace_path(&space.root, &uri, "/api/outline/")?;
+    let volume_path = resolve_under(&space.root, &query.volume).map_err(|refusal| {
+        Refusal(
+            refusal.status(),
+            format!("volume {}: not a file of the workspace", query.volume),
+        )
+    })?;
+    let state = Arc::clone(&state);
+    let segments = tokio::task::spawn_blocking(move || {
+        let space = state.workspace.as_ref().expect("checked above");
+        let volume = space.volumes.get(&volume_path)?;
+        let count = volume.dims[super::slices::axes(query.plane)[2]];
+        if query.index >= count {
+            return Err(crate::Error::Invalid(format!(
+                "slice {} is past the volume's {count} {:?} slices",
+                query.index, query.plane
+            )));
+        }
+        let skin = space.skins.get(&model)?;
+        Ok(super::outline::outline(
+            &skin,
+            &volume,
+            query.plane,
+            query.index,
+        ))
+    })
+    .await
+    .map_err(internal)?
+    .map_err(|e| Refusal(StatusCode::UNPROCESSABLE_ENTITY, e.to_string()))?;
+    Ok(Json(serde_json::json!({
+        "plane": query.plane, "index": query.index, "segments": segments,
+    })))
 }
 
 async fn send_file(file: &Path) -> Answer<Response> {

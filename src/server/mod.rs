@@ -7,7 +7,8 @@
 //! * [`jobs`]: the background jobs (queue, progress, cancel, state kept in the workspace);
 //!   [`kinds`](mod@kinds): what each kind of job runs; [`uploads`]: type checks of uploads;
 //!   [`slices`]: CT planes through a window/level for the planning page; [`placement`]: the
-//!   threads of a scenario checked against the case's model before anything runs.
+//!   threads of a scenario checked against the case's model before anything runs; [`outline`]:
+//!   a model's skin cut by a CT slice's plane.
 //!
 //! Workspace layout: `CASE/case.json`, the case's uploaded files beside it, and
 //! `CASE/jobs/ID/job.json` with the job's results in `CASE/jobs/ID/out/`.
@@ -15,6 +16,7 @@
 pub mod api;
 pub mod jobs;
 mod kinds;
+pub mod outline;
 pub mod placement;
 pub mod security;
 pub mod site;
@@ -93,6 +95,7 @@ fn open_workspace(dir: &std::path::Path, max_upload: u64) -> Result<Workspace> {
         jobs,
         max_upload,
         volumes: Default::default(),
+        skins: Default::default(),
     })
 }
 

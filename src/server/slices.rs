@@ -9,14 +9,14 @@
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::imaging::read_nifti_volume;
 use crate::mesh::ImageVolume;
 use crate::{Error, Result};
 
 /// Which plane.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Plane {
     Axial,
@@ -56,7 +56,7 @@ pub struct Slice {
 }
 
 /// The plane's (across, up, normal) voxel axes.
-fn axes(plane: Plane) -> [usize; 3] {
+pub fn axes(plane: Plane) -> [usize; 3] {
     match plane {
         Plane::Axial => [0, 1, 2],
         Plane::Coronal => [0, 2, 1],

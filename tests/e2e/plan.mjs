@@ -8,16 +8,18 @@
 // progress streamed and sees the result; places a second thread off the block, sees it marked
 // invalid with the scenario stage's reason and the training refused before anything runs; removes
 // it, trains a ROM of the thread's force (0..2 N) as a background job with the solve count and the
-// held-out error streamed, sees the consultation view (www/index.html in a frame, the ROM loaded
-// from the API with the token) show the slider, moves it and sees the skin landmark move; and
-// after a reload finds the finished jobs listed.
+// held-out error streamed, sees the consultation view (www/index.html in a frame, handed the ROM
+// the planning page fetched with its token) show the slider, moves it and sees the skin landmark move; fits
+// the block to an uploaded skin scan with a bump, sees the fit's QA figures beside the slices and
+// the fitted skin's outline drawn over the coronal slice at the bump's height; and after a reload
+// finds the finished jobs listed.
 //
 //   node tests/e2e/plan.mjs --bin target/debug/facetwin [--pkg pkg] [--backend webgl2]
-//                           [--chromium /usr/bin/chromium]
+//                           [--chromium /usr/bin/chromium] [--out DIR (writes DIR/plan.png)]
 // (pkg/ from `wasm-pack build --target web --dev --out-dir pkg`; WebGL2 by default, as e2e.mjs.)
 
 import { spawn } from 'node:child_process';
-import { mkdtempSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
+import { mkdirSync, mkdtempSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { dirname, join, resolve } from 'node:path';
 import { fileURLToPath } from 'node:url';
@@ -59,6 +61,22 @@ function syntheticCt(path) {
   writeFileSync(path, Buffer.concat([header, data]));
 }
 
+/// The block's top (z = 12 mm) with a 1.5 mm bump at (0, 20), as an OBJ skin scan.
+function bumpedSkin(path) {
+  const n = 31;
+  const lines = [];
+  for (let j = 0; j < n; j += 1) for (let i = 0; i < n; i += 1) {
+    const x = -20 + (40 * i) / (n - 1);
+    const y = (40 * j) / (n - 1);
+    lines.push(`v ${x} ${y} ${12 + 1.5 * Math.exp(-(x * x + (y - 20) ** 2) / 150)}`);
+  }
+  for (let j = 0; j < n - 1; j += 1) for (let i = 0; i < n - 1; i += 1) {
+    const a = j * n + i + 1;
+    lines.push(`f ${a} ${a + 1} ${a + n + 1}`, `f ${a} ${a + n + 1} ${a + n}`);
+  }
+  writeFileSync(path, `${lines.join('\n')}\n`);
+}
+
 function startServer(workspace) {
   const server = spawn(bin, ['serve', '--port', '0', '--json', '--workspace', workspace, '--www', join(root, 'www'), '--pkg', pkg], {
     stdio: ['ignore', 'pipe', 'inherit'],
@@ -72,7 +90,8 @@ function startServer(workspace) {
       }
     });
     server.on('exit', (code) => reject(new Error(`facetwin serve exited with ${code}`)));
-    setTimeout(() => reject(new Error('facetwin serve did not announce itself within 20 s')), 20000);
+    // Unref'd: a pending timer would keep node alive for its 20 s after the test.
+    setTimeout(() => reject(new Error('facetwin serve did not announce itself within 20 s')), 20000).unref();
   });
   return { server, announced };
 }
@@ -220,6 +239,7 @@ async function main() {
     const inputs = await frame.evaluate(() => window.facetwin.inputs());
     check(inputs.length === 1 && inputs[0].name === 'thread1.force' && inputs[0].max === 2, `the consultation view shows the ROM's slider: ${JSON.stringify(inputs)}`);
     check(await frame.locator('#error').isHidden(), 'no error in the consultation view');
+    check(!(await frame.evaluate(() => location.href)).includes('token'), 'the framed page\'s URL carries no token');
     const before = await frame.evaluate(() => window.facetwin.landmarks());
     const slider = frame.locator('[id="input-thread1.force"]');
     await slider.focus();
@@ -230,10 +250,47 @@ async function main() {
     check(Math.abs(after.skin_centre.magnitude - before.skin_centre.magnitude) > 1e-3, `moving the slider moves the skin over the thread (${before.skin_centre.magnitude.toFixed(3)} -> ${after.skin_centre.magnitude.toFixed(3)} mm)`);
     const shown = Number(await frame.locator('#landmarks tr[data-landmark="skin_centre"] td').first().textContent());
     check(Math.abs(shown - after.skin_centre.magnitude) < 0.006, `the readout (${shown} mm) is the evaluator's`);
+
+    // Fit the block to a scan with a bump: the QA figures beside the slices, the fitted skin's
+    // outline over the coronal slice through the bump (y = 10 mm is coronal slice 25; the fitted
+    // skin there is at z = 12.8 mm, voxel k = 18.4, canvas row 23 - 18.4 = 4.6 at x = 0, column 24).
+    const scan = join(scratch, 'scan.obj');
+    bumpedSkin(scan);
+    await page.setInputFiles('#upload', scan);
+    await page.waitForFunction(() => [...document.querySelector('#fit-source').options].some((o) => o.value === 'scan.obj'));
+    await page.selectOption('#fit-source', 'scan.obj');
+    await page.selectOption('#model', 'block.json');
+    await page.click('#fit');
+    await page.waitForFunction(() => window.facetwinPlan.lastJob?.spec.kind === 'fit' && ['done', 'failed', 'cancelled'].includes(window.facetwinPlan.lastJob.state), null, { timeout: 120000 });
+    const fitted = await page.evaluate(() => window.facetwinPlan.lastJob);
+    check(fitted.state === 'done', `the fit job finished: ${fitted.state} ${fitted.error ?? ''}`);
+    await page.waitForSelector('#qa:not([hidden])');
+    const qa = await page.textContent('#qa-figures');
+    check(/skin distance/.test(qa) && /min scaled/.test(qa), `the fit's QA figures are shown: ${qa}`);
+    check((await page.inputValue('#outline')).endsWith('fitted.json'), 'the fitted model is outlined');
+    await page.locator('figure[data-plane=coronal] input').fill('25');
+    const outlined = () => page.evaluate(() => {
+      const c = document.querySelector('figure[data-plane=coronal] canvas');
+      const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+      const rows = [];
+      for (let y = 0; y < c.height; y += 1) {
+        const p = 4 * (y * c.width + 24);
+        if (d[p + 1] - d[p] > 40) rows.push(y);
+      }
+      return rows;
+    });
+    await page.waitForFunction(() => document.querySelector('figure[data-plane=coronal] .index').textContent === '25');
+    await page.waitForTimeout(300);
+    const rows = await outlined();
+    check(rows.length > 0 && rows.every((y) => y >= 3 && y <= 6), `the outline crosses x = 0 at the bump's height, canvas rows ${rows}`);
+    if (args.out) {
+      mkdirSync(args.out, { recursive: true });
+      await page.screenshot({ path: join(args.out, 'plan.png'), fullPage: true });
+    }
     await page.reload();
     await page.evaluate(() => window.facetwinPlan.ready);
-    await page.waitForFunction(() => [...document.querySelectorAll('#jobs li')].filter((li) => li.textContent.includes('done')).length === 2);
-    check(await page.locator('#jobs li button', { hasText: 'view' }).count() === 1, 'after a reload the finished solve and train jobs are listed, the ROM with a view button');
+    await page.waitForFunction(() => [...document.querySelectorAll('#jobs li')].filter((li) => li.textContent.includes('done')).length === 3);
+    check(await page.locator('#jobs li button', { hasText: 'view' }).count() === 1, 'after a reload the finished solve, train and fit jobs are listed, the ROM with a view button');
     check(errors.length === 0, `no page errors (${errors.join('; ')})`);
     console.log(`plan e2e: passed in ${((Date.now() - began) / 1000).toFixed(1)} s (training ${trainSeconds.toFixed(1)} s)`);
   } finally {
