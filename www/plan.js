@@ -521,11 +521,11 @@ async function openConsultation(job) {
     consultationPage(),
   ]);
   if (ticket !== consulted) return;
-  await view.loadBytes(new Uint8Array(bytes), `${job.spec.case}/${job.id}/rom.ftr`);
   const link = $('#consult-link');
   if (link.href.startsWith('blob:')) URL.revokeObjectURL(link.href);
   link.href = URL.createObjectURL(new Blob([bytes], { type: 'application/octet-stream' }));
   link.download = `${job.spec.case}-${job.id}.ftr`;
+  await view.loadBytes(new Uint8Array(bytes), `${job.spec.case}/${job.id}/rom.ftr`);
   window.facetwinPlan.consulted = rom;
 }
 

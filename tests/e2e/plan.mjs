@@ -240,6 +240,7 @@ async function main() {
     check(inputs.length === 1 && inputs[0].name === 'thread1.force' && inputs[0].max === 2, `the consultation view shows the ROM's slider: ${JSON.stringify(inputs)}`);
     check(await frame.locator('#error').isHidden(), 'no error in the consultation view');
     check(!(await frame.evaluate(() => location.href)).includes('token'), 'the framed page\'s URL carries no token');
+    check((await page.getAttribute('#consult-link', 'href')).startsWith('blob:'), 'the ROM can be downloaded from the page');
     const before = await frame.evaluate(() => window.facetwin.landmarks());
     const slider = frame.locator('[id="input-thread1.force"]');
     await slider.focus();
