@@ -76,8 +76,11 @@ pub fn outline(
 /// The skin of the model file last asked for, by its canonical path and modification time.
 #[derive(Default)]
 pub struct SkinCache {
-    last: Mutex<Option<(PathBuf, Option<SystemTime>, Arc<TriSurface>)>>,
+    last: Mutex<Option<CachedSkin>>,
 }
+
+/// The file, its modification time when read, its skin.
+type CachedSkin = (PathBuf, Option<SystemTime>, Arc<TriSurface>);
 
 impl SkinCache {
     pub fn get(&self, path: &Path) -> Result<Arc<TriSurface>> {

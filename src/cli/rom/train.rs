@@ -271,10 +271,13 @@ pub fn run_train(args: &TrainArgs) -> Result<()> {
 #[derive(Default)]
 pub struct TrainObserver<'a> {
     /// Once the set-up is resolved (budget, tolerance), before any solve.
-    pub started: Option<Box<dyn FnMut(&TrainConfig) + 'a>>,
-    pub solving: Option<Box<dyn FnMut(&str) + 'a>>,
-    pub step: Option<Box<dyn FnMut(&GreedyStep) + 'a>>,
+    pub started: Option<Callback<'a, TrainConfig>>,
+    pub solving: Option<Callback<'a, str>>,
+    pub step: Option<Callback<'a, GreedyStep>>,
 }
+
+/// One of a [`TrainObserver`]'s callbacks.
+pub type Callback<'a, T> = Box<dyn FnMut(&T) + 'a>;
 
 /// A finished training: the ROM written, and what it took.
 pub struct TrainedRom {
