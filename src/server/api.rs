@@ -6,13 +6,15 @@
 //! | `POST /api/cases` `{"name"}` | creates a case folder (201; 409 if it exists) |
 //! | `GET /api/cases/NAME` | one case |
 //! | `PUT /api/cases/NAME/files/FILE` (raw body) | uploads a file into the case (size-limited, type-checked) |
+//! | `POST /api/cases/NAME/check` (scenario JSON) | lays its threads in the case's model: `{"valid", "threads": [{"name", "valid", "error"}], "error", "warnings"}` |
 //! | `GET /api/files/PATH` | a file of the workspace |
-//! | `GET /api/jobs`, `POST /api/jobs` `{"kind", "case", ...}` | the jobs; starts one (202) |
+//! | `GET /api/jobs`, `POST /api/jobs` `{"kind", "case", ...}` | the jobs (`solve`, `train`, `fit`: fields in `jobs::JobSpec`); starts one (202) |
 //! | `GET /api/jobs/ID` | a job's status |
 //! | `GET /api/jobs/ID/events` | its status as server-sent events (`event: status`) until it ends |
 //! | `POST /api/jobs/ID/cancel` | cancels it (202) |
 //! | `GET /api/volumes/PATH` | a NIfTI volume's grid: `{"dims", "spacing", "affine", "range"}` |
 //! | `GET /api/slices/PATH?plane=axial&index=N&window=400&level=40` | one plane, 8-bit grey, top row first; `x-slice-width`, `x-slice-height`, `x-slice-count` headers |
+//! | `GET /api/outline/MODEL?volume=CT&plane=axial&index=N` | the model's skin cut by that slice: `{"segments": [[u0, v0, u1, v1], ...]}` in slice pixels (v up) |
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -51,6 +53,8 @@ pub struct Workspace {
     pub max_upload: u64,
     /// The CT the planning page is looking at.
     pub volumes: VolumeCache,
+    /// The skin of the model outlined over it.
+    pub skins: super::outline::SkinCache,
 }
 
 type Shared = Arc<AppState>;
@@ -96,9 +100,11 @@ pub fn router(state: Shared) -> Router {
                 .post(upload)
                 .layer(DefaultBodyLimit::max(max_upload)),
         )
+        .route("/api/cases/{case}/check", post(check_placement))
         .route("/api/files/{*path}", get(workspace_file))
         .route("/api/volumes/{*path}", get(volume_info))
         .route("/api/slices/{*path}", get(volume_slice))
+        .route("/api/outline/{*path}", get(model_outline))
         .route("/api/jobs", get(list_jobs).post(start_job))
         .route("/api/jobs/{id}", get(show_job))
         .route("/api/jobs/{id}/events", get(job_events))
@@ -266,6 +272,28 @@ fn describe_case(dir: &Path) -> serde_json::Value {
     value
 }
 
+/// `POST /api/cases/NAME/check`: the scenario in the body (its model named relative to the case
+/// folder), each thread laid by the scenario stage; 200 with the verdict, 400 when the scenario
+/// or its model cannot be read.
+async fn check_placement(
+    State(state): State<Shared>,
+    UrlPath(case): UrlPath<String>,
+    body: axum::body::Bytes,
+) -> Answer<Json<super::placement::PlacementCheck>> {
+    let dir = case_dir(workspace(&state)?, &case)?;
+    let text = String::from_utf8(body.to_vec()).map_err(|_| {
+        Refusal(
+            StatusCode::BAD_REQUEST,
+            "the scenario is not UTF-8 text".into(),
+        )
+    })?;
+    let verdict = tokio::task::spawn_blocking(move || super::placement::check(&dir, &text))
+        .await
+        .map_err(internal)?
+        .map_err(bad_request)?;
+    Ok(Json(verdict))
+}
+
 // ---- files -------------------------------------------------------------------------------------
 
 /// Streams the body to a hidden file in the case, checks size and type, then renames it.
@@ -404,6 +432,56 @@ async fn volume_slice(
     Ok((headers, cut.grey).into_response())
 }
 
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct OutlineQuery {
+    /// The CT, workspace-relative.
+    volume: String,
+    plane: super::slices::Plane,
+    index: usize,
+}
+
+/// `GET /api/outline/MODEL?volume=CT&plane=...&index=N`: the model's skin cut by the slice.
+async fn model_outline(
+    State(state): State<Shared>,
+    uri: Uri,
+    Query(query): Query<OutlineQuery>,
+) -> Answer<Json<serde_json::Value>> {
+    let space = workspace(&state)?;
+    let model = workspace_path(&space.root, &uri, "/api/outline/")?;
+    let volume_path = resolve_under(&space.root, &query.volume).map_err(|refusal| {
+        Refusal(
+            refusal.status(),
+            format!("volume {}: not a file of the workspace", query.volume),
+        )
+    })?;
+    let state = Arc::clone(&state);
+    let segments = tokio::task::spawn_blocking(move || {
+        let space = state.workspace.as_ref().expect("checked above");
+        let volume = space.volumes.get(&volume_path)?;
+        let count = volume.dims[super::slices::axes(query.plane)[2]];
+        if query.index >= count {
+            return Err(crate::Error::Invalid(format!(
+                "slice {} is past the volume's {count} {:?} slices",
+                query.index, query.plane
+            )));
+        }
+        let skin = space.skins.get(&model)?;
+        Ok(super::outline::outline(
+            &skin,
+            &volume,
+            query.plane,
+            query.index,
+        ))
+    })
+    .await
+    .map_err(internal)?
+    .map_err(|e| Refusal(StatusCode::UNPROCESSABLE_ENTITY, e.to_string()))?;
+    Ok(Json(serde_json::json!({
+        "plane": query.plane, "index": query.index, "segments": segments,
+    })))
+}
+
 async fn send_file(file: &Path) -> Answer<Response> {
     if !file.is_file() {
         return Err(Refusal(StatusCode::NOT_FOUND, "not a file".into()));
@@ -451,22 +529,12 @@ async fn start_job(
     Ok((StatusCode::ACCEPTED, Json(status)))
 }
 
-/// The job's JSON, with the kinds that are planned but not in this build named as such.
+/// The job's JSON.
 fn parse_spec(body: &[u8]) -> Answer<JobSpec> {
-    let value: serde_json::Value = serde_json::from_slice(body)
-        .map_err(|e| Refusal(StatusCode::BAD_REQUEST, format!("the job is not JSON: {e}")))?;
-    if value["kind"] == "train" {
-        return Err(Refusal(
-            StatusCode::NOT_IMPLEMENTED,
-            "ROM training jobs need the `rom train` stage, which is not in this build yet; \
-             run \"solve\" jobs meanwhile"
-                .into(),
-        ));
-    }
-    serde_json::from_value(value).map_err(|e| {
+    serde_json::from_slice(body).map_err(|e| {
         Refusal(
             StatusCode::BAD_REQUEST,
-            format!("the job: {e} (kinds: \"solve\" {{case, scenario, set}}, \"fit\" {{case, model, skin | ct, landmarks}})"),
+            format!("the job: {e} (kinds: \"solve\" {{case, scenario, set}}, \"train\" {{case, scenario, inputs, set, tolerance, budget, held_out}}, \"fit\" {{case, model, skin | ct, landmarks}})"),
         )
     })
 }
