@@ -385,4 +385,3 @@ pub fn fit(
     write_json(&out.join("fit_report.json"), &summary)?;
     Ok(summary)
 }
-

@@ -335,8 +335,11 @@ fn run_shard(setup: &TrainSetup, work: &Path, shard: &str, json: bool) -> Result
     let clock = Instant::now();
     let prepared = prepare(setup)?;
     let store = SnapshotStore::open(work, &prepared.inputs, &prepared.provenance)?;
-    let mut source =
-        ScenarioSnapshots::new(prepared.case, prepared.inputs, crate::scenario::solver_options())?;
+    let mut source = ScenarioSnapshots::new(
+        prepared.case,
+        prepared.inputs,
+        crate::scenario::solver_options(),
+    )?;
     let shard: Shard = shard.parse()?;
     let report = solve_shard(&prepared.config, &store, shard, |x| source.solve(x))?;
     let summary = serde_json::json!({
