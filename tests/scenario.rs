@@ -235,8 +235,7 @@ fn a_wider_engagement_spreads_the_pull_and_moves_the_cone_less() {
         "\"length\": 30, \"cone\": {\"height\": 2.54, \"base_diameter\": 1.27, \"top_diameter\": 0.53, \"engagement_radius\": 0.3}",
     );
     let err = Scenario::parse(&bad, "test.json")
-        .err()
-        .expect("refused")
+        .expect_err("refused")
         .to_string();
     assert!(
         err.contains("engagement_radius") && err.contains("thread1"),
