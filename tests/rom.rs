@@ -1019,6 +1019,73 @@ fn sweep_training_picks_few_states_with_slopes_and_resumes_without_solving_again
     }
 }
 
+/// The largest error over every skin node at the given inputs, the ROM against the family.
+fn error_at(rom: &RomFile, surface: &SurfaceInfo, inputs: &[Vec<f64>]) -> f64 {
+    let mut evaluator = Evaluator::new(rom).unwrap();
+    let mut out = vec![0.0f32; 3 * rom.vertex_count()];
+    let mut worst = 0.0f64;
+    for x in inputs {
+        evaluator.evaluate(x, &mut out).unwrap();
+        let exact = fixture::exact_displacement(&surface.skin, x);
+        for v in 0..rom.vertex_count() {
+            let e: f64 = (0..3)
+                .map(|c| (out[3 * v + c] as f64 - exact[3 * v + c]).powi(2))
+                .sum();
+            worst = worst.max(e.sqrt());
+        }
+    }
+    worst
+}
+
+#[test]
+fn sweep_training_exchanges_states_once_its_budget_is_spent() {
+    // A budget of 4 training states and a tolerance no ROM meets: the greedy loop spends the
+    // budget, then swaps lower the error without adding a state.
+    let surface = surface(200);
+    let mut config = SweepConfig::new(specs(1).remove(0));
+    config.max_training = 4;
+    config.tolerance_mm = 1e-9;
+    let dir = temp_dir("sweep-exchange");
+    let store = SnapshotStore::open(&dir, &[config.input.clone()], &provenance()).unwrap();
+    let mut source = AnalyticSweep {
+        skin: surface.skin.clone(),
+        states: 0,
+        slopes: 0,
+        fail_after: None,
+    };
+    let trained = train_sweep(&config, &surface, &provenance(), &store, &mut source, |_| {})
+        .unwrap();
+    let outcome = &trained.outcome;
+    let history: Vec<(usize, f64)> = outcome
+        .history
+        .iter()
+        .map(|h| (h.training_points, h.max_error_mm))
+        .collect();
+    let greedy_end = history.iter().position(|h| h.0 == 4).unwrap();
+    let exchanges = history.len() - 1 - greedy_end;
+    assert!(exchanges >= 1, "no swap kept: {history:?}");
+    for pair in history[greedy_end..].windows(2) {
+        assert_eq!(pair[1].0, 4, "a swap keeps the training count: {history:?}");
+        assert!(pair[1].1 < pair[0].1, "a swap is kept only if it helps: {history:?}");
+    }
+    assert_eq!(outcome.training_points.len(), 4);
+    assert_eq!(outcome.held_out_points.len(), 22);
+    let v = &outcome.rom.header.validation;
+    assert_eq!(v.stop_reason, StopReason::BudgetSpent);
+    assert_eq!(v.max_error_mm, history[history.len() - 1].1);
+    // The error the file states is the one at the final held-out states.
+    let measured = error_at(&outcome.rom, &surface, &outcome.held_out_points);
+    assert!(
+        (measured - v.max_error_mm).abs() <= 1e-3 * v.max_error_mm + 1e-6,
+        "{measured} mm measured, {} mm stated",
+        v.max_error_mm
+    );
+    // One derivative per training state of the greedy loop, one per exchange round.
+    assert!(source.slopes >= 4 + exchanges, "{} slopes", source.slopes);
+    assert!(source.slopes <= 4 + 4, "{} slopes", source.slopes);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 #[test]
 fn shards_merged_give_the_same_rom_as_one_machine() {
     let surface = surface(150);

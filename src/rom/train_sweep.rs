@@ -226,7 +226,7 @@ pub fn train_sweep(
                 bar.inc(1);
             }
         }
-        let held_out: Vec<usize> = (0..n).filter(|i| !training.contains(i)).collect();
+        let held_out = complement(n, &training);
         let (rom, errors) = best_rom(config, surface, provenance, &states, &training, &held_out)?;
         let (worst, max_error) =
             record_step(&errors.per_point, training.len(), &rom, &bar, &mut history);
@@ -236,14 +236,31 @@ pub fn train_sweep(
             max_error_mm: max_error,
             worst_input: states.grid[held_out[worst]],
         });
-        let stop = if max_error <= config.tolerance_mm {
-            Some(StopReason::ToleranceMet)
-        } else if training.len() >= config.max_training {
-            Some(StopReason::BudgetSpent)
-        } else {
-            None
-        };
-        if let Some(stop_reason) = stop {
+        let met = max_error <= config.tolerance_mm;
+        if met || training.len() >= config.max_training {
+            let before = history.len();
+            let (rom, errors, max_error) = if met {
+                (rom, errors, max_error)
+            } else {
+                let mut run = Exchange {
+                    config,
+                    surface,
+                    provenance,
+                    bar: &bar,
+                    history: &mut history,
+                    steps: &mut steps,
+                };
+                run.exchange(&mut states, source, &mut training, (rom, errors, max_error))?
+            };
+            let held_out = complement(n, &training);
+            let stop_reason = if max_error <= config.tolerance_mm {
+                StopReason::ToleranceMet
+            } else {
+                StopReason::BudgetSpent
+            };
+            for step in &history[before..] {
+                on_step(step);
+            }
             bar.finish_and_clear();
             let rom = with_validation(rom, errors, max_error, held_out.len(), n, stop_reason)?;
             let point = |&i: &usize| vec![states.grid[i]];
@@ -262,6 +279,117 @@ pub fn train_sweep(
         training.push(held_out[worst]);
         training.sort_unstable();
     }
+}
+
+/// The grid states not in `training` (the held-out ones), in order.
+fn complement(n: usize, training: &[usize]) -> Vec<usize> {
+    (0..n).filter(|i| !training.contains(i)).collect()
+}
+
+/// Exchange rounds after the greedy loop spent its training budget above the tolerance.
+///
+/// Greedy selection never takes a state back: on the cheek thread its 7th state (1.6 N, next to
+/// three others) bought only 0.0123 -> 0.0114 mm while 4.0 and 15.2 N, in the two longest
+/// intervals, stayed worst. Each round tries every swap of one interior training state for the
+/// worst held-out one (Fedorov's exchange of optimal design; one new derivative solve per round)
+/// and keeps the best swap when it lowers the maximum held-out error. The training count stays
+/// the same, and so does the held-out count.
+const MAX_EXCHANGES: usize = 4;
+
+struct Exchange<'a> {
+    config: &'a SweepConfig,
+    surface: &'a SurfaceInfo,
+    provenance: &'a Provenance,
+    bar: &'a indicatif::ProgressBar,
+    history: &'a mut Vec<GreedyStep>,
+    steps: &'a mut Vec<SweepStep>,
+}
+
+type Candidate = (RomFile, HeldOutErrors, f64);
+
+impl Exchange<'_> {
+    fn exchange(
+        &mut self,
+        states: &mut States,
+        source: &mut dyn SweepSource,
+        training: &mut Vec<usize>,
+        mut current: Candidate,
+    ) -> Result<Candidate> {
+        let n = states.grid.len();
+        for _ in 0..MAX_EXCHANGES {
+            if current.2 <= self.config.tolerance_mm {
+                break;
+            }
+            let held_out = complement(n, training);
+            let worst = held_out[argmax(&current.1.per_point)];
+            if self.config.slopes {
+                self.bar.inc_length(1);
+                states.slope(worst, source)?;
+                self.bar.inc(1);
+            }
+            let Some((swapped, candidate)) = self.best_swap(states, training, worst, current.2)?
+            else {
+                break;
+            };
+            *training = swapped;
+            current = candidate;
+            let held_out = complement(n, training);
+            let (worst, max_error) = record_step(
+                &current.1.per_point,
+                training.len(),
+                &current.0,
+                self.bar,
+                self.history,
+            );
+            self.steps.push(SweepStep {
+                interpolation: current.0.header.interpolation,
+                max_error_mm: max_error,
+                worst_input: states.grid[held_out[worst]],
+            });
+        }
+        Ok(current)
+    }
+
+    /// The swap of one interior training state for `added` with the lowest maximum held-out
+    /// error, if that is below `to_beat`.
+    fn best_swap(
+        &self,
+        states: &States,
+        training: &[usize],
+        added: usize,
+        to_beat: f64,
+    ) -> Result<Option<(Vec<usize>, Candidate)>> {
+        let n = states.grid.len();
+        let mut best: Option<(Vec<usize>, Candidate)> = None;
+        for &removed in &training[1..training.len() - 1] {
+            let mut swapped: Vec<usize> = training.iter().copied().filter(|&i| i != removed).collect();
+            swapped.push(added);
+            swapped.sort_unstable();
+            let held_out = complement(n, &swapped);
+            let (rom, errors) = best_rom(
+                self.config,
+                self.surface,
+                self.provenance,
+                states,
+                &swapped,
+                &held_out,
+            )?;
+            let max = errors.per_point.iter().fold(0.0f64, |a, &b| a.max(b));
+            let bar = best.as_ref().map_or(to_beat, |b| b.1 .2);
+            if max < bar {
+                best = Some((swapped, (rom, errors, max)));
+            }
+        }
+        Ok(best)
+    }
+}
+
+fn argmax(values: &[f64]) -> usize {
+    values
+        .iter()
+        .enumerate()
+        .fold((0, f64::NEG_INFINITY), |b, (i, &v)| if v > b.1 { (i, v) } else { b })
+        .0
 }
 
 /// Every grid state from the store (all solved by now), each checked.
