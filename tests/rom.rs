@@ -1053,8 +1053,15 @@ fn sweep_training_exchanges_states_once_its_budget_is_spent() {
         slopes: 0,
         fail_after: None,
     };
-    let trained = train_sweep(&config, &surface, &provenance(), &store, &mut source, |_| {})
-        .unwrap();
+    let trained = train_sweep(
+        &config,
+        &surface,
+        &provenance(),
+        &store,
+        &mut source,
+        |_| {},
+    )
+    .unwrap();
     let outcome = &trained.outcome;
     let history: Vec<(usize, f64)> = outcome
         .history
@@ -1066,7 +1073,10 @@ fn sweep_training_exchanges_states_once_its_budget_is_spent() {
     assert!(exchanges >= 1, "no swap kept: {history:?}");
     for pair in history[greedy_end..].windows(2) {
         assert_eq!(pair[1].0, 4, "a swap keeps the training count: {history:?}");
-        assert!(pair[1].1 < pair[0].1, "a swap is kept only if it helps: {history:?}");
+        assert!(
+            pair[1].1 < pair[0].1,
+            "a swap is kept only if it helps: {history:?}"
+        );
     }
     assert_eq!(outcome.training_points.len(), 4);
     assert_eq!(outcome.held_out_points.len(), 22);

@@ -362,7 +362,8 @@ impl Exchange<'_> {
         let n = states.grid.len();
         let mut best: Option<(Vec<usize>, Candidate)> = None;
         for &removed in &training[1..training.len() - 1] {
-            let mut swapped: Vec<usize> = training.iter().copied().filter(|&i| i != removed).collect();
+            let mut swapped: Vec<usize> =
+                training.iter().copied().filter(|&i| i != removed).collect();
             swapped.push(added);
             swapped.sort_unstable();
             let held_out = complement(n, &swapped);
@@ -388,7 +389,10 @@ fn argmax(values: &[f64]) -> usize {
     values
         .iter()
         .enumerate()
-        .fold((0, f64::NEG_INFINITY), |b, (i, &v)| if v > b.1 { (i, v) } else { b })
+        .fold(
+            (0, f64::NEG_INFINITY),
+            |b, (i, &v)| if v > b.1 { (i, v) } else { b },
+        )
         .0
 }
 

@@ -4,6 +4,7 @@
 //! * [`file`]: the scenario JSON and its overrides by dotted name (`thread1.force`).
 //! * [`build`](mod@build): scenario + face model -> [`Problem`](crate::fem::Problem).
 //! * `threads`, `skin`, `locate`: laying threads in the hypodermis and tying their cones.
+//! * `predictor`: the start of each sweep solve, extrapolated from the last states.
 //! * [`report`]: landmark displacements and the left-right asymmetry at the lip commissures.
 //!
 //! The entry is [`Case`]: load once, then [`Case::solve`] for any input values, or
@@ -12,6 +13,7 @@
 pub mod build;
 pub mod file;
 mod locate;
+mod predictor;
 pub mod report;
 mod skin;
 mod threads;
@@ -185,72 +187,19 @@ impl Case {
         options: &SolverOptions,
         mut on_state: impl FnMut(usize, f64, SolvedState) -> Result<()>,
     ) -> Result<()> {
-        // The last solved states and their values: the start of each solve is their polynomial
-        // extrapolation (a predictor), which on a smooth response lands close to the answer, so
-        // Newton only corrects it.
-        let mut history: Vec<(f64, Vec<[f64; 3]>)> = Vec::new();
+        // The last solved states: the start of each solve is their extrapolation (a
+        // predictor), which on a smooth response lands close to the answer, so Newton only
+        // corrects it.
+        let mut history = predictor::History::new(values);
         for (i, &value) in values.iter().enumerate() {
             self.scenario.set(name, value)?;
-            let start = predict(&history, value);
+            let start = history.predict(value);
             let state = self.solve(options, start.as_deref())?;
-            if history.len() == PREDICTOR_STATES {
-                history.remove(0);
-            }
-            history.push((value, state.solution.displacement.clone()));
+            history.push(value, state.solution.displacement.clone());
             on_state(i, value, state)?;
         }
         Ok(())
     }
-}
-
-/// States the sweep's predictor extrapolates from: the parabola through the last three cut
-/// the 26-value cheek-thread sweep's Newton iterations from 209 (the secant through two) to 173.
-const PREDICTOR_STATES: usize = 3;
-
-/// The start of a continuation solve at `value`: the polynomial through the last states'
-/// displacements (mm; up to [`PREDICTOR_STATES`] of them, Lagrange form) evaluated at `value`,
-/// the last state itself when there is one.
-fn predict(history: &[(f64, Vec<[f64; 3]>)], value: f64) -> Option<Vec<[f64; 3]>> {
-    let (_, last) = history.last()?;
-    let usable: Vec<&(f64, Vec<[f64; 3]>)> = history
-        .iter()
-        .filter(|(_, u)| u.len() == last.len())
-        .collect();
-    let nodes: Vec<f64> = usable.iter().map(|(x, _)| *x).collect();
-    // Repeated values (a sweep that stays put): the last state alone.
-    let weights = lagrange_weights(&nodes, value).unwrap_or_else(|| {
-        let mut last_only = vec![0.0; nodes.len()];
-        last_only[nodes.len() - 1] = 1.0;
-        last_only
-    });
-    let mut start = vec![[0.0; 3]; last.len()];
-    for ((_, state), w) in usable.iter().zip(&weights) {
-        for (u, s) in start.iter_mut().zip(state) {
-            for k in 0..3 {
-                u[k] += w * s[k];
-            }
-        }
-    }
-    Some(start)
-}
-
-/// The Lagrange basis at `x` for the nodes `xs`; `None` for repeated nodes.
-fn lagrange_weights(xs: &[f64], x: f64) -> Option<Vec<f64>> {
-    let mut weights = Vec::with_capacity(xs.len());
-    for (i, &xi) in xs.iter().enumerate() {
-        let mut w = 1.0;
-        for (j, &xj) in xs.iter().enumerate() {
-            if i != j {
-                let span = xi - xj;
-                if span == 0.0 {
-                    return None;
-                }
-                w *= (x - xj) / span;
-            }
-        }
-        weights.push(w);
-    }
-    Some(weights)
 }
 
 /// The solver settings for scenarios: the defaults, with element tangents projected to positive
@@ -293,26 +242,6 @@ pub fn parse_range(text: &str) -> std::result::Result<Vec<f64>, String> {
 
 #[cfg(test)]
 mod tests {
-    #[test]
-    fn the_predictor_extrapolates_the_last_states_exactly_for_their_polynomial() {
-        // One node whose displacement is a parabola in the input, 0.8 N apart as in a sweep.
-        let field = |f: f64| vec![[1.0 + 2.0 * f - 0.3 * f * f, -f, 0.5]];
-        let at = |f: f64| (f, field(f));
-        let one = super::predict(&[at(0.8)], 1.6).unwrap();
-        assert_eq!(one, field(0.8), "one state: itself");
-        let two = super::predict(&[at(0.8), at(1.6)], 2.4).unwrap();
-        let secant = 2.0 * field(1.6)[0][0] - field(0.8)[0][0];
-        assert!((two[0][0] - secant).abs() < 1e-12, "two states: the secant");
-        let three = super::predict(&[at(0.8), at(1.6), at(2.4)], 3.2).unwrap();
-        for k in 0..3 {
-            assert!((three[0][k] - field(3.2)[0][k]).abs() < 1e-12, "{three:?}");
-        }
-        assert!(super::lagrange_weights(&[1.0, 1.0], 2.0).is_none());
-        let repeated = super::predict(&[at(0.8), at(0.8)], 0.8).unwrap();
-        assert_eq!(repeated, field(0.8), "repeated values: the last state");
-        assert!(super::predict(&[], 1.0).is_none());
-    }
-
     #[test]
     fn ranges() {
         assert_eq!(
