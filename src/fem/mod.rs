@@ -160,8 +160,9 @@ pub struct SolverOptions {
     pub linear: LinearStrategy,
     pub ordering: OrderingChoice,
     /// Run the numeric Cholesky and the triangular solves on rayon's threads (faer `Par::rayon`)
-    /// rather than on one thread; the sequential kernels won on the shared, loaded benchmark
-    /// machine (BENCHMARKS.md), the parallel ones are for an idle multi-core workstation.
+    /// rather than on one thread. The sequential kernels won on the slab when the machine was
+    /// shared and loaded (BENCHMARKS.md), so they stay the default for `.inp` decks; scenarios
+    /// use the parallel ones, which factorized the cheek sweep 1.4x faster on a quiet host.
     pub parallel_factorization: bool,
     pub volumetric: VolumetricTreatment,
     /// Exact or element-wise positive semi-definite tangent (see [`TangentTreatment`]).

@@ -206,9 +206,13 @@ impl Case {
 /// semi-definite ([`fem::TangentTreatment::Projected`]). A thread's cones pull soft fat hard
 /// enough to make the exact tangent indefinite far from the thread; the projected one solves
 /// the default cheek thread in one load step instead of twelve (BENCHMARKS.md, issue 4).
+/// The numeric factorization runs on rayon's threads: on the quiet 2-core host the 26-state
+/// cheek sweep factorized in 45-47 s instead of 64-68 s (BENCHMARKS.md, "The sweep's predictor
+/// and the parallel factorization").
 pub fn solver_options() -> SolverOptions {
     SolverOptions {
         tangent: fem::TangentTreatment::Projected,
+        parallel_factorization: true,
         ..SolverOptions::default()
     }
 }
