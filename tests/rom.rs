@@ -10,7 +10,9 @@ use facetwin::rom::train::{
     merge_stores, solve_shard, train, train_from_store, Shard, SnapshotStore, SurfaceInfo,
     TrainConfig,
 };
-use facetwin::rom::train_sweep::{sweep_shard, train_sweep, SweepConfig, SweepSource};
+use facetwin::rom::train_sweep::{
+    sweep_shard, train_sweep, SweepConfig, SweepOutcome, SweepSource,
+};
 use facetwin::rom::{
     decode, encode, fixture, Evaluator, InputSpec, InterpolationData, InterpolationKind,
     ModeEncoding, Provenance, RomError, RomFile, StopReason,
@@ -741,27 +743,17 @@ fn specs(count: usize) -> Vec<InputSpec> {
 }
 
 fn held_out_error(rom: &RomFile, surface: &SurfaceInfo, count: usize, seed: u64) -> f64 {
-    let mut evaluator = Evaluator::new(rom).unwrap();
-    let mut out = vec![0.0f32; 3 * rom.vertex_count()];
     let mut rng = Rng(seed);
-    let mut worst = 0.0f64;
-    for _ in 0..count {
-        let x: Vec<f64> = rom
-            .header
-            .inputs
-            .iter()
-            .map(|s| s.min + rng.uniform() * (s.max - s.min))
-            .collect();
-        evaluator.evaluate(&x, &mut out).unwrap();
-        let exact = fixture::exact_displacement(&surface.skin, &x);
-        for v in 0..rom.vertex_count() {
-            let e: f64 = (0..3)
-                .map(|c| (out[3 * v + c] as f64 - exact[3 * v + c]).powi(2))
-                .sum();
-            worst = worst.max(e.sqrt());
-        }
-    }
-    worst
+    let inputs: Vec<Vec<f64>> = (0..count)
+        .map(|_| {
+            rom.header
+                .inputs
+                .iter()
+                .map(|s| s.min + rng.uniform() * (s.max - s.min))
+                .collect()
+        })
+        .collect();
+    error_at(rom, surface, &inputs)
 }
 
 #[test]
@@ -903,6 +895,16 @@ impl SweepSource for AnalyticSweep {
     }
 }
 
+/// The sweep trainer over the analytic family, no step callback.
+fn run_sweep(
+    config: &SweepConfig,
+    surface: &SurfaceInfo,
+    store: &SnapshotStore,
+    source: &mut AnalyticSweep,
+) -> facetwin::Result<SweepOutcome> {
+    train_sweep(config, surface, &provenance(), store, source, |_| {})
+}
+
 #[test]
 fn sweep_training_picks_few_states_with_slopes_and_resumes_without_solving_again() {
     let surface = surface(200);
@@ -916,14 +918,7 @@ fn sweep_training_picks_few_states_with_slopes_and_resumes_without_solving_again
         slopes: 0,
         fail_after: Some(10),
     };
-    let stopped = train_sweep(
-        &config,
-        &surface,
-        &provenance(),
-        &store,
-        &mut source,
-        |_| {},
-    );
+    let stopped = run_sweep(&config, &surface, &store, &mut source);
     assert!(stopped.is_err());
     assert_eq!(
         store.snapshot_files().unwrap().len(),
@@ -931,15 +926,7 @@ fn sweep_training_picks_few_states_with_slopes_and_resumes_without_solving_again
         "finished states kept"
     );
     source.fail_after = None;
-    let trained = train_sweep(
-        &config,
-        &surface,
-        &provenance(),
-        &store,
-        &mut source,
-        |_| {},
-    )
-    .unwrap();
+    let trained = run_sweep(&config, &surface, &store, &mut source).unwrap();
     assert_eq!(
         source.states, 26,
         "each state solved once over the two runs"
@@ -967,15 +954,7 @@ fn sweep_training_picks_few_states_with_slopes_and_resumes_without_solving_again
     assert!(error <= 0.01, "{error} mm on 50 random inputs");
     // Again: every state and slope from the store, the same file.
     let (states, slopes) = (source.states, source.slopes);
-    let again = train_sweep(
-        &config,
-        &surface,
-        &provenance(),
-        &store,
-        &mut source,
-        |_| {},
-    )
-    .unwrap();
+    let again = run_sweep(&config, &surface, &store, &mut source).unwrap();
     assert_eq!((source.states, source.slopes), (states, slopes));
     assert_eq!(
         encode(&again.outcome.rom).unwrap(),
@@ -1000,15 +979,7 @@ fn sweep_training_picks_few_states_with_slopes_and_resumes_without_solving_again
     let merged_dir = temp_dir("sweep-merged");
     let merged = SnapshotStore::open(&merged_dir, &inputs, &provenance()).unwrap();
     assert_eq!(merge_stores(&merged, &shards).unwrap(), 26);
-    let from_shards = train_sweep(
-        &config,
-        &surface,
-        &provenance(),
-        &merged,
-        &mut source,
-        |_| {},
-    )
-    .unwrap();
+    let from_shards = run_sweep(&config, &surface, &merged, &mut source).unwrap();
     assert_eq!(from_shards.outcome.fresh_solves, 0);
     assert_eq!(
         encode(&from_shards.outcome.rom).unwrap(),
@@ -1053,15 +1024,7 @@ fn sweep_training_exchanges_states_once_its_budget_is_spent() {
         slopes: 0,
         fail_after: None,
     };
-    let trained = train_sweep(
-        &config,
-        &surface,
-        &provenance(),
-        &store,
-        &mut source,
-        |_| {},
-    )
-    .unwrap();
+    let trained = run_sweep(&config, &surface, &store, &mut source).unwrap();
     let outcome = &trained.outcome;
     let history: Vec<(usize, f64)> = outcome
         .history

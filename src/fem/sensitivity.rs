@@ -1,5 +1,6 @@
 //! Load sensitivity of a converged state: `du/dp` for a parameter `p` that enters as nodal
-//! forces (a thread's tension), from one exact-tangent factorization.
+//! forces (a thread's tension), from one exact-tangent factorization (single precision with
+//! conjugate gradients on top; double precision when that does not apply).
 //!
 //! At equilibrium `R(u, p) = T^T f_int(T u + s) - T^T f_ext(p) = 0`; differentiating at fixed
 //! constraints gives `K(u) du/dp = T^T df_ext/dp` with `K` the exact reduced tangent at the
@@ -27,6 +28,41 @@ pub struct LoadSensitivity {
     pub relative_residual: f64,
     /// Wall time (s): assembly, factorization, solves.
     pub seconds: f64,
+}
+
+/// Conjugate-gradient iterations allowed on a single-precision preconditioner before the
+/// double-precision factorization takes over.
+const CG_ITERATIONS: usize = 100;
+
+/// `K x = b` by conjugate gradients on the double-precision `K`, preconditioned by its own
+/// single-precision factorization: a factorization with half the memory traffic, and CG wins
+/// back the digits f32 loses (on the cheek thread the derivative solves took 2.2-4.0 s each
+/// with the double-precision factor). `None` when `K` is not positive definite (LDLT needed:
+/// CG would not apply) or CG does not reach the tolerance; the caller then factorizes in
+/// double precision.
+fn solve_on_single_precision(
+    cholesky: &mut super::linear::Cholesky,
+    model: &super::assembly::Model,
+    values: &[f64],
+    rhs: &[f64],
+) -> Option<(Vec<f64>, f64)> {
+    let factored = cholesky
+        .factorize(&model.pattern, values, Precision::Single)
+        .is_ok();
+    if !factored || cholesky.indefinite {
+        return None;
+    }
+    let mut x = vec![0.0; rhs.len()];
+    let outcome = super::linear::pcg(
+        &model.pattern,
+        values,
+        cholesky,
+        rhs,
+        &mut x,
+        LINEAR_TOLERANCE,
+        CG_ITERATIONS,
+    );
+    outcome.converged.then_some((x, outcome.relative_residual))
 }
 
 /// Refinement steps allowed on the linear solve (each is one extra triangular solve pair).
@@ -79,10 +115,16 @@ impl Solver<'_> {
             })?;
         // A factorization of its own: the Newton solver's may be a reused one it relies on.
         let mut cholesky = self.newton.cholesky.sibling();
-        cholesky
-            .factorize(&model.pattern, &values, Precision::Double)
-            .map_err(|p| self.singular_error(p.unknown))?;
-        let (solution, relative_residual) = refine(&mut cholesky, model, &values, &rhs);
+        let (solution, relative_residual) =
+            match solve_on_single_precision(&mut cholesky, model, &values, &rhs) {
+                Some(solved) => solved,
+                None => {
+                    cholesky
+                        .factorize(&model.pattern, &values, Precision::Double)
+                        .map_err(|p| self.singular_error(p.unknown))?;
+                    refine(&mut cholesky, model, &values, &rhs)
+                }
+            };
         let mut displacement = vec![[0.0; 3]; model.map.node_count];
         // lambda 0: the prescribed values do not move with the parameter.
         model.map.expand(&solution, 0.0, &mut displacement);
