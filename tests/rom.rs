@@ -1603,6 +1603,36 @@ fn cli_trains_from_fe_solves_resumes_validates_and_exports_gltf() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+#[test]
+fn the_plan_trainer_reaches_far_points_through_intermediate_states() {
+    let dir = temp_dir("fe-plan");
+    block_face_model().save(&dir.join("block.json")).unwrap();
+    let scenario = dir.join("block-thread.json");
+    std::fs::write(&scenario, BLOCK_THREAD).unwrap();
+    let rom = dir.join("plan.ftr");
+    let report = run_ok(&[
+        "rom",
+        "train",
+        scenario.to_str().unwrap(),
+        "--plan",
+        "--held-out",
+        "3",
+        "--budget",
+        "8",
+        "--out",
+        rom.to_str().unwrap(),
+        "--json",
+    ]);
+    // The plan starts at both ends of 0..1 N: the second is reached from the first in steps of
+    // at most a tenth of the range, 9 states in between.
+    let between = report["continuation_states"].as_u64().unwrap();
+    assert!(between >= 9, "{report}");
+    assert_eq!(report["solves_now"], report["solves_total"], "{report}");
+    let error = report["max_error_mm"].as_f64().unwrap();
+    assert!(error.is_finite() && error < 0.05, "{report}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 // ---------------------------------------------------------------------------------------------
 // Texture seams
 

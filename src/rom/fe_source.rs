@@ -23,7 +23,7 @@ use super::train_sweep::SweepSource;
 use crate::fem::SolverOptions;
 use crate::mesh::face_model::{FaceModel, ModelFrame};
 use crate::register::surface::boundary_surface;
-use crate::scenario::{build, Case, Scenario};
+use crate::scenario::{build, predictor, Case, Scenario};
 use crate::{Error, Result};
 
 /// Full solves of one scenario over named inputs, with continuation from the nearest solve.
@@ -42,7 +42,15 @@ pub struct ScenarioSnapshots {
     pub slope_seconds: Vec<f64>,
     /// Derivatives whose exact tangent was indefinite (solved by LDLT): their inputs.
     pub indefinite_slopes: Vec<f64>,
+    /// Intermediate states solved on the way to a requested one (full solves too, not counted
+    /// in `solve_seconds`' length; their time is in the requested solve's).
+    pub continuation_states: usize,
 }
+
+/// The largest change of any input (scaled to its range) one continuation step of
+/// [`ScenarioSnapshots::solve`] takes: a tenth of the range, 2 N of a thread's 0..20 N, about the
+/// step over which the one-input sweep needs one or two factorizations per state.
+pub const MAX_CONTINUATION_STEP: f64 = 0.1;
 
 impl ScenarioSnapshots {
     /// Checks that every input names a number of the scenario and that its range is usable.
@@ -82,6 +90,7 @@ impl ScenarioSnapshots {
             solve_seconds: Vec::new(),
             slope_seconds: Vec::new(),
             indefinite_slopes: Vec::new(),
+            continuation_states: 0,
         })
     }
 
@@ -155,21 +164,74 @@ impl ScenarioSnapshots {
     }
 
     /// Solves the scenario at `x` (input units) and returns the skin displacement (mm).
+    ///
+    /// The solve starts from the nearest state solved so far. When that is farther than
+    /// [`MAX_CONTINUATION_STEP`] in some input, the inputs move there along the straight line in
+    /// even steps, each solved from the extrapolation of the states before it (the sweep's
+    /// predictor), as a one-input sweep does: a jump of 20 N on a thread from the nearest state
+    /// took minutes of load stepping from rest. The intermediate states are kept as starts for
+    /// later solves and counted in [`ScenarioSnapshots::continuation_states`].
     pub fn solve(&mut self, x: &[f64]) -> Result<Vec<f64>> {
         let unit = self.to_unit(x)?;
-        for (input, &value) in self.inputs.iter().zip(x) {
+        let clock = Instant::now();
+        let displacement = match self.nearest(&unit) {
+            Some(i) => self.solve_along(i, &unit)?,
+            None => self.solve_at(&unit, None)?,
+        };
+        self.solve_seconds.push(clock.elapsed().as_secs_f64());
+        let values = self.skin_values(&displacement);
+        self.solved.push((unit, displacement));
+        Ok(values)
+    }
+
+    /// Continuation from the solved state `from` to `unit` (inputs scaled to [0, 1]): the node
+    /// displacements there (mm).
+    fn solve_along(&mut self, from: usize, unit: &[f64]) -> Result<Vec<[f64; 3]>> {
+        let origin = self.solved[from].0.clone();
+        let span = origin
+            .iter()
+            .zip(unit)
+            .map(|(a, b)| (b - a).abs())
+            .fold(0.0, f64::max);
+        let steps = ((span / MAX_CONTINUATION_STEP).ceil() as usize).max(1);
+        let fractions: Vec<f64> = (0..=steps).map(|k| k as f64 / steps as f64).collect();
+        let mut history = predictor::History::new(&fractions);
+        history.push(0.0, self.solved[from].1.clone());
+        let mut reached = Vec::new();
+        for &t in &fractions[1..] {
+            let point: Vec<f64> = origin
+                .iter()
+                .zip(unit)
+                .map(|(a, b)| a + t * (b - a))
+                .collect();
+            let start = history.predict(t);
+            let displacement = self.solve_at(&point, start.as_deref())?;
+            if t < 1.0 {
+                self.continuation_states += 1;
+                self.solved.push((point, displacement.clone()));
+                history.push(t, displacement);
+            } else {
+                reached = displacement;
+            }
+        }
+        Ok(reached)
+    }
+
+    /// One solve at `unit` (inputs scaled to [0, 1]) from `start` (node displacements, mm).
+    fn solve_at(&mut self, unit: &[f64], start: Option<&[[f64; 3]]>) -> Result<Vec<[f64; 3]>> {
+        let x: Vec<f64> = unit
+            .iter()
+            .zip(&self.inputs)
+            .map(|(u, s)| s.min + u * (s.max - s.min))
+            .collect();
+        for (input, &value) in self.inputs.iter().zip(&x) {
             self.case.scenario.set(&input.name, value)?;
         }
-        let start = self.nearest(&unit);
-        let clock = Instant::now();
         let state = self
             .case
-            .solve(&self.options, start.map(|i| self.solved[i].1.as_slice()))
-            .map_err(|e| Error::Invalid(format!("full solve at {}: {e}", self.describe(x))))?;
-        self.solve_seconds.push(clock.elapsed().as_secs_f64());
-        let values = self.skin_values(&state.solution.displacement);
-        self.solved.push((unit, state.solution.displacement));
-        Ok(values)
+            .solve(&self.options, start)
+            .map_err(|e| Error::Invalid(format!("full solve at {}: {e}", self.describe(&x))))?;
+        Ok(state.solution.displacement)
     }
 
     /// A model-frame vector in patient RAS.

@@ -13,7 +13,7 @@
 pub mod build;
 pub mod file;
 mod locate;
-mod predictor;
+pub(crate) mod predictor;
 pub mod report;
 mod skin;
 mod threads;

@@ -361,6 +361,8 @@ pub struct TrainedRom {
     pub indefinite_slopes: Vec<f64>,
     /// A sweep training's greedy steps (kind kept, worst held-out state); empty for the plan.
     pub sweep_steps: Vec<SweepStep>,
+    /// Intermediate states the plan's solves passed through (continuation to far points).
+    pub continuation_states: usize,
 }
 
 /// `rom train` without its printing: trains over `setup` with the finished solves kept in (and
@@ -402,6 +404,7 @@ pub fn train_to_file(
             slope_seconds: source.slope_seconds,
             indefinite_slopes: source.indefinite_slopes,
             sweep_steps: trained.steps,
+            continuation_states: source.continuation_states,
         });
     }
     let outcome = train_observed(
@@ -430,6 +433,7 @@ pub fn train_to_file(
         slope_seconds: Vec::new(),
         indefinite_slopes: Vec::new(),
         sweep_steps: Vec::new(),
+        continuation_states: source.continuation_states,
     })
 }
 
@@ -542,6 +546,7 @@ fn slope_summary(trained: &TrainedRom) -> serde_json::Value {
         "slope_solves_now": trained.slope_seconds.len(), "slope_seconds": trained.slope_seconds,
         "indefinite_tangent_at": trained.indefinite_slopes,
         "interpolation": trained.outcome.rom.header.interpolation,
+        "continuation_states": trained.continuation_states,
     })
 }
 
