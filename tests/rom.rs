@@ -1429,12 +1429,18 @@ fn run_ok(args: &[&str]) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
-#[test]
-fn cli_trains_from_fe_solves_resumes_validates_and_exports_gltf() {
-    let dir = temp_dir("fe-train");
+/// A temporary directory with the block model and the one-thread scenario over it.
+fn block_thread_case(name: &str) -> (std::path::PathBuf, std::path::PathBuf) {
+    let dir = temp_dir(name);
     block_face_model().save(&dir.join("block.json")).unwrap();
     let scenario = dir.join("block-thread.json");
     std::fs::write(&scenario, BLOCK_THREAD).unwrap();
+    (dir, scenario)
+}
+
+#[test]
+fn cli_trains_from_fe_solves_resumes_validates_and_exports_gltf() {
+    let (dir, scenario) = block_thread_case("fe-train");
     let (scenario_s, rom_path) = (scenario.to_str().unwrap(), dir.join("block.ftr"));
     let rom_s = rom_path.to_str().unwrap();
     let train_args = [
@@ -1605,10 +1611,7 @@ fn cli_trains_from_fe_solves_resumes_validates_and_exports_gltf() {
 
 #[test]
 fn the_plan_trainer_reaches_far_points_through_intermediate_states() {
-    let dir = temp_dir("fe-plan");
-    block_face_model().save(&dir.join("block.json")).unwrap();
-    let scenario = dir.join("block-thread.json");
-    std::fs::write(&scenario, BLOCK_THREAD).unwrap();
+    let (dir, scenario) = block_thread_case("fe-plan");
     let rom = dir.join("plan.ftr");
     let report = run_ok(&[
         "rom",

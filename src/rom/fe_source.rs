@@ -175,8 +175,8 @@ impl ScenarioSnapshots {
         let unit = self.to_unit(x)?;
         let clock = Instant::now();
         let displacement = match self.nearest(&unit) {
-            Some(i) => self.solve_along(i, &unit)?,
-            None => self.solve_at(&unit, None)?,
+            Some(i) => self.solve_along(i, &unit, x)?,
+            None => self.solve_at(x, None)?,
         };
         self.solve_seconds.push(clock.elapsed().as_secs_f64());
         let values = self.skin_values(&displacement);
@@ -184,9 +184,9 @@ impl ScenarioSnapshots {
         Ok(values)
     }
 
-    /// Continuation from the solved state `from` to `unit` (inputs scaled to [0, 1]): the node
-    /// displacements there (mm).
-    fn solve_along(&mut self, from: usize, unit: &[f64]) -> Result<Vec<[f64; 3]>> {
+    /// Continuation from the solved state `from` to `x` (input units; `unit`, scaled to [0, 1]):
+    /// the node displacements there (mm).
+    fn solve_along(&mut self, from: usize, unit: &[f64], x: &[f64]) -> Result<Vec<[f64; 3]>> {
         let origin = self.solved[from].0.clone();
         let span = origin
             .iter()
@@ -205,7 +205,13 @@ impl ScenarioSnapshots {
                 .map(|(a, b)| a + t * (b - a))
                 .collect();
             let start = history.predict(t);
-            let displacement = self.solve_at(&point, start.as_deref())?;
+            // The requested point exactly, not as rounded through the line.
+            let values = if t < 1.0 {
+                self.in_input_units(&point)
+            } else {
+                x.to_vec()
+            };
+            let displacement = self.solve_at(&values, start.as_deref())?;
             if t < 1.0 {
                 self.continuation_states += 1;
                 self.solved.push((point, displacement.clone()));
@@ -217,20 +223,23 @@ impl ScenarioSnapshots {
         Ok(reached)
     }
 
-    /// One solve at `unit` (inputs scaled to [0, 1]) from `start` (node displacements, mm).
-    fn solve_at(&mut self, unit: &[f64], start: Option<&[[f64; 3]]>) -> Result<Vec<[f64; 3]>> {
-        let x: Vec<f64> = unit
-            .iter()
+    /// Inputs scaled to [0, 1] back in their units.
+    fn in_input_units(&self, unit: &[f64]) -> Vec<f64> {
+        unit.iter()
             .zip(&self.inputs)
             .map(|(u, s)| s.min + u * (s.max - s.min))
-            .collect();
-        for (input, &value) in self.inputs.iter().zip(&x) {
+            .collect()
+    }
+
+    /// One solve at `x` (input units) from `start` (node displacements, mm).
+    fn solve_at(&mut self, x: &[f64], start: Option<&[[f64; 3]]>) -> Result<Vec<[f64; 3]>> {
+        for (input, &value) in self.inputs.iter().zip(x) {
             self.case.scenario.set(&input.name, value)?;
         }
         let state = self
             .case
             .solve(&self.options, start)
-            .map_err(|e| Error::Invalid(format!("full solve at {}: {e}", self.describe(&x))))?;
+            .map_err(|e| Error::Invalid(format!("full solve at {}: {e}", self.describe(x))))?;
         Ok(state.solution.displacement)
     }
 

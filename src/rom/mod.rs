@@ -8,7 +8,8 @@
 //! * [`quantize`]: storing the modes in 8 or 16 bits with a proven error bound.
 //! * [`fixture`]: a small synthetic ROM for tests of the page and the command line.
 //! * `pod`, `train` (native only): POD by thin SVD and greedy training over a snapshot source;
-//!   `train_sweep`: one input, greedy choice among the states of one continuation sweep.
+//!   `train_sweep`: one input, greedy choice among the states of one continuation sweep;
+//!   `store`: the work directory of finished solves, and the merge of shards.
 //! * `fe_source` (native only): the snapshot source of real training, FE solves of a scenario.
 //! * `gltf` (native only): the ROM's face as glTF 2.0 with the modes as morph targets.
 
@@ -25,6 +26,8 @@ pub mod fe_source;
 pub mod gltf;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod pod;
+#[cfg(not(target_arch = "wasm32"))]
+pub mod store;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod train;
 #[cfg(not(target_arch = "wasm32"))]

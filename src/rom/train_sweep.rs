@@ -227,7 +227,8 @@ pub fn train_sweep(
             }
         }
         let held_out = complement(n, &training);
-        let (rom, errors) = best_rom(config, surface, provenance, &states, &training, &held_out)?;
+        let (rom, errors, _) =
+            best_rom(config, surface, provenance, &states, &training, &held_out)?;
         let (worst, max_error) =
             record_step(&errors.per_point, training.len(), &rom, &bar, &mut history);
         on_step(&history[history.len() - 1]);
@@ -305,6 +306,7 @@ struct Exchange<'a> {
     steps: &'a mut Vec<SweepStep>,
 }
 
+/// A ROM, its errors on the held-out states and their maximum (mm).
 type Candidate = (RomFile, HeldOutErrors, f64);
 
 impl Exchange<'_> {
@@ -367,7 +369,7 @@ impl Exchange<'_> {
             swapped.push(added);
             swapped.sort_unstable();
             let held_out = complement(n, &swapped);
-            let (rom, errors) = best_rom(
+            let candidate = best_rom(
                 self.config,
                 self.surface,
                 self.provenance,
@@ -375,10 +377,8 @@ impl Exchange<'_> {
                 &swapped,
                 &held_out,
             )?;
-            let max = errors.per_point.iter().fold(0.0f64, |a, &b| a.max(b));
-            let bar = best.as_ref().map_or(to_beat, |b| b.1 .2);
-            if max < bar {
-                best = Some((swapped, (rom, errors, max)));
+            if candidate.2 < best.as_ref().map_or(to_beat, |b| b.1 .2) {
+                best = Some((swapped, candidate));
             }
         }
         Ok(best)
@@ -447,7 +447,8 @@ fn check_state(x: f64, state: &[f64], expected: usize) -> Result<()> {
     Ok(())
 }
 
-/// The candidate interpolations built from the training states, the best on the held-out ones:
+/// The candidate interpolations built from the training states, the best on the held-out ones
+/// (with its largest held-out error, mm):
 /// the value-only splines of the plan trainer, and with slopes the Hermite cubic over the same
 /// warps.
 fn best_rom(
@@ -457,12 +458,12 @@ fn best_rom(
     states: &States,
     training: &[usize],
     held_out: &[usize],
-) -> Result<(RomFile, HeldOutErrors)> {
+) -> Result<Candidate> {
     let mut kinds = interpolation_candidates(1);
     if config.slopes {
         kinds.extend(hermite_candidates());
     }
-    let mut best: Option<(RomFile, HeldOutErrors, f64)> = None;
+    let mut best: Option<Candidate> = None;
     for kind in kinds {
         let rom = build_rom(config, surface, provenance, states, training, kind)?;
         let errors = held_out_errors(&rom, states, held_out)?;
@@ -471,8 +472,7 @@ fn best_rom(
             best = Some((rom, errors, max));
         }
     }
-    let (rom, errors, _) = best.expect("at least one interpolation");
-    Ok((rom, errors))
+    Ok(best.expect("at least one interpolation"))
 }
 
 /// The Hermite cubic in the input itself and over the plan trainer's log warps.
