@@ -715,6 +715,62 @@ fn rbf_reproduces_samples_and_linear_fields() {
     }
 }
 
+#[test]
+fn the_log_warped_rbf_is_exact_for_a_response_linear_in_the_warped_inputs() {
+    // `f = sum_k ln(1 + s_k / c)`, `s_k` each input scaled to [0, 1]: linear in the warped
+    // inputs, so the warped RBF's linear tail reproduces it anywhere, while the plain RBF over
+    // the same 15 samples misses it between them (it stiffens steeply near 0).
+    let c = 0.1;
+    let spec: Vec<InputSpec> = (0..3)
+        .map(|k| InputSpec {
+            name: format!("thread{k}.force"),
+            unit: "N".into(),
+            min: 0.0,
+            max: 20.0,
+            default: 0.0,
+        })
+        .collect();
+    let response = |p: &[f64]| -> f64 { p.iter().map(|x| (x / 20.0 / c).ln_1p()).sum() };
+    let mut rng = Rng(9);
+    let points: Vec<f64> = (0..15 * 3).map(|_| 20.0 * rng.uniform()).collect();
+    let values: Vec<f64> = points.chunks(3).map(response).collect();
+    let kind = InterpolationKind::RbfCubicLinearLogWarped { scale: c };
+    let warped = Interpolant::new(kind, &spec, &points, &values, 1).unwrap();
+    let plain = Interpolant::new(
+        InterpolationKind::RbfCubicLinear,
+        &spec,
+        &points,
+        &values,
+        1,
+    )
+    .unwrap();
+    let mut out = [0.0];
+    for p in points.chunks(3) {
+        warped.evaluate(p, &mut out);
+        assert!((out[0] - response(p)).abs() < 1e-8, "at the sample {p:?}");
+    }
+    let (mut worst_warped, mut worst_plain) = (0.0f64, 0.0f64);
+    for _ in 0..200 {
+        let p: Vec<f64> = (0..3).map(|_| 20.0 * rng.uniform()).collect();
+        warped.evaluate(&p, &mut out);
+        worst_warped = worst_warped.max((out[0] - response(&p)).abs());
+        plain.evaluate(&p, &mut out);
+        worst_plain = worst_plain.max((out[0] - response(&p)).abs());
+    }
+    assert!(worst_warped < 1e-8, "warped RBF off by {worst_warped}");
+    assert!(
+        worst_plain > 0.05,
+        "the plain RBF should miss it: {worst_plain}"
+    );
+    // The bound over the box covers the largest value, 3 ln(1 + 1 / c) at the top corner.
+    let bound = warped.max_abs_over_box()[0];
+    assert!(bound >= 3.0 * (1.0f64 / c).ln_1p(), "{bound}");
+    assert_eq!(
+        serde_json::to_string(&kind).unwrap(),
+        r#"{"rbf_cubic_linear_log_warped":{"scale":0.1}}"#
+    );
+}
+
 // ---------------------------------------------------------------------------------------------
 // Training
 

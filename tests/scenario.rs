@@ -405,3 +405,61 @@ fn an_unloaded_scenario_is_at_rest_at_once() {
         .fold(0.0f64, |a, &b| a.max(b.abs()));
     assert!(moved < 1e-9, "the tissue moved {moved} mm without a load");
 }
+
+#[test]
+fn a_step_newton_cannot_take_at_once_is_taken_in_halves_not_from_rest() {
+    // With a few Newton iterations allowed, the jump from rest to a strong pull fails in one
+    // increment; the path halves it from the converged rest state instead of ramping the load
+    // from rest. Every increment of the result is then a full-load solve at some input on
+    // the way (load fraction 1), and the answer is the one a ramped solve finds.
+    let mut options = scenario::solver_options();
+    options.max_iterations = 4;
+    let names = ["thread1.force".to_string()];
+    let mut continued = case(THREAD);
+    continued.scenario.set("thread1.force", 0.0).unwrap();
+    let rest = continued
+        .solve(&options, None)
+        .unwrap()
+        .solution
+        .displacement;
+    let from = scenario::Converged {
+        values: &[0.0],
+        displacement: &rest,
+    };
+    let stepped = continued
+        .solve_continued(&names, from, &[STRONG_PULL_N], None, &options)
+        .unwrap();
+    let stats = &stepped.solution.stats;
+    assert!(stats.cutbacks >= 2, "the full step failed: {stats:?}");
+    assert!(stats.increments.len() >= 2, "{:?}", stats.increments);
+    assert!(
+        stats.increments.iter().all(|i| i.load_fraction == 1.0),
+        "no ramp from rest: {:?}",
+        stats.increments
+    );
+    let mut patient = case(THREAD);
+    patient
+        .scenario
+        .set("thread1.force", STRONG_PULL_N)
+        .unwrap();
+    let ramped = patient
+        .solve(&scenario::solver_options(), None)
+        .unwrap()
+        .solution
+        .displacement;
+    let (mut largest, mut worst) = (0.0f64, 0.0f64);
+    for (a, b) in stepped.solution.displacement.iter().zip(&ramped) {
+        for k in 0..3 {
+            largest = largest.max(b[k].abs());
+            worst = worst.max((a[k] - b[k]).abs());
+        }
+    }
+    assert!(largest > 1.0, "the pull moves the tissue: {largest} mm");
+    assert!(
+        worst < 1e-4 * largest,
+        "{worst} mm apart (largest {largest} mm)"
+    );
+}
+
+/// A pull (N) the block's thread cannot reach from rest in one increment of four iterations.
+const STRONG_PULL_N: f64 = 8.0;

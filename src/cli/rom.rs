@@ -5,19 +5,22 @@ use std::path::{Path, PathBuf};
 
 use clap::{Args, Subcommand};
 
+mod gltf;
 pub mod seam;
 mod texture;
 mod train;
+mod validate;
 
 use crate::rom::{decode, encode, fixture, Evaluator, RomFile};
 use crate::{Error, Result};
+use gltf::run_gltf;
+pub use gltf::GltfArgs;
 use texture::run_texture;
 pub use texture::TextureArgs;
-use train::{run_gltf, run_merge, run_train, run_validate};
-pub use train::{
-    train_to_file, GltfArgs, MergeArgs, TrainArgs, TrainObserver, TrainSetup, TrainedRom,
-    ValidateArgs,
-};
+use train::{run_merge, run_train};
+pub use train::{train_to_file, MergeArgs, TrainArgs, TrainObserver, TrainSetup, TrainedRom};
+use validate::run_validate;
+pub use validate::ValidateArgs;
 
 /// Reduced order model files (.ftr): train from full solves, merge shards, validate, describe,
 /// evaluate, export as glTF, write a synthetic test file.

@@ -292,6 +292,33 @@ pub struct Solver<'p> {
     newton: Newton,
     setup_seconds: f64,
     warnings: Vec<String>,
+    /// The work of failed attempts since the last converged solve, added to that solve's
+    /// statistics so that counts and times include what was thrown away.
+    failed_work: SolveStats,
+}
+
+impl SolveStats {
+    /// Adds the work counted in `other` (iterations, factorizations, assemblies, seconds,
+    /// increments, cutbacks) to this one's; sizes and the final state stay this one's.
+    pub fn absorb(&mut self, other: &SolveStats) {
+        self.load_steps += other.load_steps;
+        self.cutbacks += other.cutbacks;
+        self.cutback_reasons
+            .extend(other.cutback_reasons.iter().cloned());
+        self.newton_iterations += other.newton_iterations;
+        self.factorizations += other.factorizations;
+        self.indefinite_factorizations += other.indefinite_factorizations;
+        self.residual_assemblies += other.residual_assemblies;
+        self.tangent_assemblies += other.tangent_assemblies;
+        self.cg_iterations += other.cg_iterations;
+        let (s, o) = (&mut self.seconds, &other.seconds);
+        s.total += o.total;
+        s.setup += o.setup;
+        s.assemble += o.assemble;
+        s.factor += o.factor;
+        s.solve += o.solve;
+        self.increments.extend(other.increments.iter().cloned());
+    }
 }
 
 impl<'p> Solver<'p> {
@@ -322,6 +349,7 @@ impl<'p> Solver<'p> {
             newton,
             setup_seconds,
             warnings,
+            failed_work: SolveStats::default(),
         })
     }
 
@@ -385,6 +413,7 @@ impl<'p> Solver<'p> {
             newton,
             setup_seconds: start.elapsed().as_secs_f64(),
             warnings,
+            failed_work: SolveStats::default(),
         })
     }
 
@@ -438,6 +467,25 @@ impl<'p> Solver<'p> {
         initial_displacement: &[[f64; 3]],
         load_scale: f64,
     ) -> Result<Solution, SolveError> {
+        match self.try_solve_from(initial_displacement, load_scale) {
+            Err(SolveError::Input(why)) => Err(SolveError::Input(why)),
+            Err(_) => {
+                let zero = vec![0.0; self.model.unknowns()];
+                self.run(zero, 0.0, load_scale, true)
+            }
+            solved => solved,
+        }
+    }
+
+    /// [`Solver::solve_from`] without the fallback: one increment from `initial_displacement`,
+    /// `Err` when Newton does not converge from there (or an element inverts). The caller can
+    /// then step from a converged state in smaller steps of its own inputs, which a load scale
+    /// cannot express (a sweep changes one thread's force, not every load at once).
+    pub fn try_solve_from(
+        &mut self,
+        initial_displacement: &[[f64; 3]],
+        load_scale: f64,
+    ) -> Result<Solution, SolveError> {
         if initial_displacement.len() != self.model.map.node_count {
             return Err(SolveError::Input(format!(
                 "the initial displacement has {} nodes, the mesh {}",
@@ -452,13 +500,7 @@ impl<'p> Solver<'p> {
         self.newton.exact_below = newton::EXACT_BELOW_FROM_PREDICTION;
         let predicted = self.run(u, load_scale, load_scale, false);
         self.newton.exact_below = newton::EXACT_BELOW;
-        match predicted {
-            Ok(solution) => Ok(solution),
-            Err(_) => {
-                let zero = vec![0.0; self.model.unknowns()];
-                self.run(zero, 0.0, load_scale, true)
-            }
-        }
+        predicted
     }
 
     fn new_stats(&self) -> SolveStats {
@@ -488,6 +530,42 @@ impl<'p> Solver<'p> {
     ) -> Result<Solution, SolveError> {
         let start = Instant::now();
         let mut stats = self.new_stats();
+        let outcome = self.run_steps(&mut u, lambda0, target, ramp, &mut stats);
+        stats.seconds.total = self.setup_seconds + start.elapsed().as_secs_f64();
+        let lambda = match outcome {
+            Ok(lambda) => lambda,
+            Err(error) => {
+                // The set-up is counted once, in the solve that converges.
+                stats.seconds.total -= self.setup_seconds;
+                stats.seconds.setup = 0.0;
+                self.failed_work.absorb(&stats);
+                return Err(error);
+            }
+        };
+        stats.absorb(&std::mem::take(&mut self.failed_work));
+        stats.converged_fraction = lambda;
+        let mut displacement = vec![[0.0; 3]; self.model.map.node_count];
+        self.model.map.expand(&u, lambda, &mut displacement);
+        stats.max_displacement_mm = displacement
+            .iter()
+            .map(|d| (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt())
+            .fold(0.0, f64::max);
+        Ok(Solution {
+            displacement,
+            stats,
+        })
+    }
+
+    /// The increments of [`Solver::run`]: `u` ends at the converged state; the load fraction
+    /// reached.
+    fn run_steps(
+        &mut self,
+        u: &mut Vec<f64>,
+        lambda0: f64,
+        target: f64,
+        ramp: bool,
+        stats: &mut SolveStats,
+    ) -> Result<f64, SolveError> {
         let step = self.problem.step;
         let nonlinear = step.nlgeom || self.problem.trusses.iter().any(|t| t.tension_only);
         let (max_inc, min_inc) = if nonlinear {
@@ -522,9 +600,9 @@ impl<'p> Solver<'p> {
                     *ui += factor * di;
                 }
             }
-            let outcome =
-                self.newton
-                    .increment(&self.model, &mut u, next, &self.options, &mut stats);
+            let outcome = self
+                .newton
+                .increment(&self.model, u, next, &self.options, stats);
             match outcome {
                 Ok(report) => {
                     let du: Vec<f64> = u.iter().zip(&before).map(|(a, b)| a - b).collect();
@@ -541,7 +619,7 @@ impl<'p> Solver<'p> {
                     }
                 }
                 Err(failure) => {
-                    u = before;
+                    *u = before;
                     if newton::trace_enabled() {
                         eprintln!(
                             "increment to {next:.4} failed: {}",
@@ -568,18 +646,7 @@ impl<'p> Solver<'p> {
                 }
             }
         }
-        stats.converged_fraction = lambda;
-        let mut displacement = vec![[0.0; 3]; self.model.map.node_count];
-        self.model.map.expand(&u, lambda, &mut displacement);
-        stats.max_displacement_mm = displacement
-            .iter()
-            .map(|d| (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt())
-            .fold(0.0, f64::max);
-        stats.seconds.total = self.setup_seconds + start.elapsed().as_secs_f64();
-        Ok(Solution {
-            displacement,
-            stats,
-        })
+        Ok(lambda)
     }
 
     fn describe_failure(&self, failure: &IncrementFailure) -> String {

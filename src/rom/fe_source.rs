@@ -23,7 +23,7 @@ use super::train_sweep::SweepSource;
 use crate::fem::SolverOptions;
 use crate::mesh::face_model::{FaceModel, ModelFrame};
 use crate::register::surface::boundary_surface;
-use crate::scenario::{build, predictor, Case, Scenario};
+use crate::scenario::{build, predictor, Case, Converged, Scenario};
 use crate::{Error, Result};
 
 /// Full solves of one scenario over named inputs, with continuation from the nearest solve.
@@ -197,6 +197,7 @@ impl ScenarioSnapshots {
         let fractions: Vec<f64> = (0..=steps).map(|k| k as f64 / steps as f64).collect();
         let mut history = predictor::History::new(&fractions);
         history.push(0.0, self.solved[from].1.clone());
+        let mut values_before = self.in_input_units(&origin);
         let mut reached = Vec::new();
         for &t in &fractions[1..] {
             let point: Vec<f64> = origin
@@ -211,7 +212,13 @@ impl ScenarioSnapshots {
             } else {
                 x.to_vec()
             };
-            let displacement = self.solve_at(&values, start.as_deref())?;
+            let (_, before) = history.last().expect("pushed above");
+            let before = before.to_vec();
+            let from = Converged {
+                values: &values_before,
+                displacement: &before,
+            };
+            let displacement = self.solve_continued(from, &values, start.as_deref())?;
             if t < 1.0 {
                 self.continuation_states += 1;
                 self.solved.push((point, displacement.clone()));
@@ -219,8 +226,24 @@ impl ScenarioSnapshots {
             } else {
                 reached = displacement;
             }
+            values_before = values;
         }
         Ok(reached)
+    }
+
+    /// One solve at `x` (input units) continuing from the converged state `from`.
+    fn solve_continued(
+        &mut self,
+        from: Converged,
+        x: &[f64],
+        start: Option<&[[f64; 3]]>,
+    ) -> Result<Vec<[f64; 3]>> {
+        let names: Vec<String> = self.inputs.iter().map(|i| i.name.clone()).collect();
+        let state = self
+            .case
+            .solve_continued(&names, from, x, start, &self.options)
+            .map_err(|e| Error::Invalid(format!("full solve at {}: {e}", self.describe(x))))?;
+        Ok(state.solution.displacement)
     }
 
     /// Inputs scaled to [0, 1] back in their units.

@@ -194,9 +194,21 @@ pub enum InterpolationKind {
     /// Any number of inputs: polyharmonic cubic radial basis functions `r^3` with a linear
     /// polynomial tail, on inputs scaled to [0, 1].
     RbfCubicLinear,
+    /// The same RBF over every input log-warped as in [`Self::CubicSplineLogWarped`] (one
+    /// `scale` for all): thread forces each stiffen the tissue, so the response is closer to
+    /// linear in the warped forces. JSON: `{"rbf_cubic_linear_log_warped": {"scale": 0.1}}`.
+    RbfCubicLinearLogWarped { scale: f64 },
 }
 
 impl InterpolationKind {
+    /// Whether the kind is a radial basis function interpolant (any number of inputs).
+    pub fn is_rbf(self) -> bool {
+        matches!(
+            self,
+            InterpolationKind::RbfCubicLinear | InterpolationKind::RbfCubicLinearLogWarped { .. }
+        )
+    }
+
     /// Whether the kind interpolates slopes as well as values (section `ISLP`).
     pub fn has_slopes(self) -> bool {
         matches!(
@@ -405,7 +417,7 @@ fn validate_header(header: &RomHeader) -> Result<(), RomError> {
             )));
         }
     }
-    let one_input = !matches!(header.interpolation, InterpolationKind::RbfCubicLinear);
+    let one_input = !header.interpolation.is_rbf();
     if header.inputs.len() > 1 && one_input {
         return Err(inconsistent(format!(
             "the cubic spline interpolates one input, the header lists {}",
@@ -413,7 +425,8 @@ fn validate_header(header: &RomHeader) -> Result<(), RomError> {
         )));
     }
     if let InterpolationKind::CubicSplineLogWarped { scale }
-    | InterpolationKind::CubicHermiteLogWarped { scale } = header.interpolation
+    | InterpolationKind::CubicHermiteLogWarped { scale }
+    | InterpolationKind::RbfCubicLinearLogWarped { scale } = header.interpolation
     {
         if !(scale.is_finite() && scale > 0.0) {
             return Err(inconsistent(format!(

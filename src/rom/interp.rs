@@ -9,7 +9,9 @@
 //! * Several inputs: polyharmonic cubic radial basis functions `phi(r) = r^3` with a linear
 //!   polynomial tail, on inputs scaled to [0, 1] per input. It needs no grid (the greedy trainer
 //!   places samples where the error is), has no shape parameter to tune, reproduces linear
-//!   responses exactly and is the minimal-energy (smoothest) interpolant of its class.
+//!   responses exactly and is the minimal-energy (smoothest) interpolant of its class. The same
+//!   over each input log-warped (as the one-input spline can be) follows responses that stiffen
+//!   in every input, the thread forces.
 //!
 //! * One input with slopes: piecewise cubic **Hermite** through the values and the derivatives
 //!   at the samples (from the full model's load sensitivities), optionally over the same log
@@ -30,7 +32,7 @@ pub struct Interpolant {
     outputs: usize,
     lows: Vec<f64>,
     spans: Vec<f64>,
-    /// The spline's change of variable, if any (one input only).
+    /// The change of variable of every scaled input, if any.
     warp: Option<LogWarp>,
     method: Method,
 }
@@ -64,6 +66,11 @@ impl LogWarp {
     fn apply(&self, s: f64) -> f64 {
         // Below 0 (an input clamped by the caller never is) the logarithm is kept finite.
         (s.max(-0.5 / self.inverse_scale) * self.inverse_scale).ln_1p() * self.normalisation
+    }
+
+    /// The `s` that [`LogWarp::apply`] maps to `w`.
+    fn invert(&self, w: f64) -> f64 {
+        (w / self.normalisation).exp_m1() / self.inverse_scale
     }
 }
 
@@ -120,7 +127,11 @@ impl Interpolant {
             .collect();
         let warp = warp_for(kind)?;
         let method = match kind {
-            InterpolationKind::RbfCubicLinear => rbf(&scaled, d, values, outputs)?,
+            InterpolationKind::RbfCubicLinear
+            | InterpolationKind::RbfCubicLinearLogWarped { .. } => {
+                let warped: Vec<f64> = scaled.iter().map(|&s| warp_of(warp, s)).collect();
+                rbf(&warped, d, values, outputs)?
+            }
             _ if d != 1 => {
                 return Err(RomError::Usage(format!(
                     "the cubic spline interpolates one input, not {d}"
@@ -258,7 +269,7 @@ impl Interpolant {
                     return self.evaluate_many(x, out);
                 };
                 for (k, s) in scaled.iter_mut().enumerate() {
-                    *s = (x[k] - self.lows[k]) / self.spans[k];
+                    *s = warp_of(self.warp, (x[k] - self.lows[k]) / self.spans[k]);
                 }
                 rbf_evaluate(scaled, centres, weights, tail, self.outputs, out);
             }
@@ -324,7 +335,12 @@ impl Interpolant {
                     visit(&scaled, &mut best);
                 }
                 for centre in centres.chunks_exact(d) {
-                    visit(centre, &mut best);
+                    // The centres are stored warped; `visit` takes scaled inputs.
+                    let unwarped: Vec<f64> = centre
+                        .iter()
+                        .map(|&w| self.warp.map_or(w, |warp| warp.invert(w)))
+                        .collect();
+                    visit(&unwarped, &mut best);
                 }
                 for b in best.iter_mut() {
                     *b *= 1.05;
@@ -343,7 +359,7 @@ impl Interpolant {
         } = &self.method
         {
             let scaled: Vec<f64> = (0..self.lows.len())
-                .map(|k| (x[k] - self.lows[k]) / self.spans[k])
+                .map(|k| warp_of(self.warp, (x[k] - self.lows[k]) / self.spans[k]))
                 .collect();
             rbf_evaluate(&scaled, centres, weights, tail, self.outputs, out);
         }
@@ -410,7 +426,8 @@ fn degenerate(message: impl Into<String>) -> RomError {
 fn warp_for(kind: InterpolationKind) -> Result<Option<LogWarp>, RomError> {
     match kind {
         InterpolationKind::CubicSplineLogWarped { scale }
-        | InterpolationKind::CubicHermiteLogWarped { scale } => Ok(Some(LogWarp::new(scale)?)),
+        | InterpolationKind::CubicHermiteLogWarped { scale }
+        | InterpolationKind::RbfCubicLinearLogWarped { scale } => Ok(Some(LogWarp::new(scale)?)),
         _ => Ok(None),
     }
 }

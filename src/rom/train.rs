@@ -509,12 +509,17 @@ pub(crate) fn validation_placeholder() -> ValidationReport {
 
 /// The interpolations the trainer compares on its held-out solves at every greedy step: for one
 /// input the plain cubic spline and the spline over log-warped inputs, from a mild warp to a
-/// strong one (scale 0.05 of the range is `ln(1 + F / 1 N)` over 0..20 N); the RBF for several.
+/// strong one (scale 0.05 of the range is `ln(1 + F / 1 N)` over 0..20 N); for several the RBF
+/// over the inputs and over the inputs log-warped, from a mild warp to `ln(1 + F / 2 N)`.
 /// On the default cheek thread over 0..20 N with 7 training solves the plain spline is off by
 /// 0.127 mm and `ln(1 + F / 1 N)` by 0.015 mm (BENCHMARKS.md, issue 5).
 pub(crate) fn interpolation_candidates(inputs: usize) -> Vec<InterpolationKind> {
     if inputs != 1 {
-        return vec![InterpolationKind::RbfCubicLinear];
+        let mut kinds = vec![InterpolationKind::RbfCubicLinear];
+        kinds.extend(
+            [1.0, 0.3, 0.1].map(|scale| InterpolationKind::RbfCubicLinearLogWarped { scale }),
+        );
+        return kinds;
     }
     let mut kinds = vec![InterpolationKind::CubicSplineNotAKnot];
     kinds.extend(

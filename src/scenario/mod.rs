@@ -5,6 +5,7 @@
 //! * [`build`](mod@build): scenario + face model -> [`Problem`](crate::fem::Problem).
 //! * `threads`, `skin`, `locate`: laying threads in the hypodermis and tying their cones.
 //! * `predictor`: the start of each sweep solve, extrapolated from the last states.
+//! * `path`: from a solved state to the next inputs, in halved steps if the prediction fails.
 //! * [`report`]: landmark displacements and the left-right asymmetry at the lip commissures.
 //!
 //! The entry is [`Case`]: load once, then [`Case::solve`] for any input values, or
@@ -13,6 +14,7 @@
 pub mod build;
 pub mod file;
 mod locate;
+mod path;
 pub(crate) mod predictor;
 pub mod report;
 mod skin;
@@ -21,6 +23,7 @@ mod threads;
 pub use build::BuiltScenario;
 pub use file::Scenario;
 pub use locate::{ElementLocator, Location};
+pub use path::Converged;
 pub use report::ScenarioReport;
 pub use threads::ThreadGeometry;
 
@@ -45,6 +48,15 @@ pub struct Case {
     /// the last one's factorization as well was tried on the 26-value cheek-thread sweep: 72
     /// factorizations and 256 iterations instead of 64 and 209; each solve factorizes afresh.)
     solver: Option<fem::Solver<'static>>,
+}
+
+/// What [`Case::solve_state`] does when Newton fails from the given start.
+#[derive(Clone, Copy, PartialEq)]
+enum Fallback {
+    /// Ramp the whole load from the undeformed state.
+    RampFromRest,
+    /// Nothing: the error is returned (the caller takes smaller steps, `path.rs`).
+    None,
 }
 
 /// One solved state of a scenario.
@@ -94,18 +106,31 @@ impl Case {
     }
 
     /// Builds and solves the scenario as it stands; `initial` (node displacements, mm) starts
-    /// Newton from a previous state of the same case (a continuation sweep).
+    /// Newton from a previous state of the same case (a continuation sweep). If Newton fails
+    /// from there, the load is ramped from rest.
     pub fn solve(
         &mut self,
         options: &SolverOptions,
         initial: Option<&[[f64; 3]]>,
     ) -> Result<SolvedState> {
+        self.solve_state(options, initial, Fallback::RampFromRest)
+    }
+
+    fn solve_state(
+        &mut self,
+        options: &SolverOptions,
+        initial: Option<&[[f64; 3]]>,
+        fallback: Fallback,
+    ) -> Result<SolvedState> {
         let built = build::build(&self.scenario, &self.model)?;
         let solver = self.solver_for(&built.problem, options)?;
-        let solution = match initial {
-            Some(start) if start.len() == built.problem.mesh.node_count() => {
+        let solution = match (initial, fallback) {
+            (Some(start), Fallback::RampFromRest)
+                if start.len() == built.problem.mesh.node_count() =>
+            {
                 solver.solve_from(start, 1.0)?
             }
+            (Some(start), Fallback::None) => solver.try_solve_from(start, 1.0)?,
             _ => solver.solve()?,
         };
         let von_mises = fem::post::von_mises(solver.model(), &solution.displacement);
@@ -191,10 +216,22 @@ impl Case {
         // predictor), which on a smooth response lands close to the answer, so Newton only
         // corrects it.
         let mut history = predictor::History::new(values);
+        let names = [name.to_string()];
         for (i, &value) in values.iter().enumerate() {
-            self.scenario.set(name, value)?;
             let start = history.predict(value);
-            let state = self.solve(options, start.as_deref())?;
+            let state = match history.last() {
+                Some((last_value, last_state)) => {
+                    let from = path::Converged {
+                        values: &[last_value],
+                        displacement: last_state,
+                    };
+                    self.solve_continued(&names, from, &[value], start.as_deref(), options)?
+                }
+                None => {
+                    self.scenario.set(name, value)?;
+                    self.solve(options, None)?
+                }
+            };
             history.push(value, state.solution.displacement.clone());
             on_state(i, value, state)?;
         }

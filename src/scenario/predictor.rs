@@ -77,6 +77,11 @@ impl History {
         self.states.push((value, displacement));
     }
 
+    /// The last state pushed: its input value and node displacements (mm).
+    pub fn last(&self) -> Option<(f64, &[[f64; 3]])> {
+        self.states.last().map(|(v, u)| (*v, u.as_slice()))
+    }
+
     /// The start of the solve at `value`: the extrapolation in the warp that best predicted
     /// the last state; the last state itself when there is only one; `None` before the first.
     pub fn predict(&self, value: f64) -> Option<Vec<[f64; 3]>> {

@@ -1,5 +1,5 @@
-//! `facetwin rom train | merge | validate | gltf`: the ROM from real full solves of a scenario,
-//! and its face as glTF.
+//! `facetwin rom train | merge`: the ROM from real full solves of a scenario, on one machine or
+//! in shards merged afterwards.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -9,13 +9,12 @@ use clap::Args;
 use crate::cli::scenario::parse_sets;
 use crate::files::write_atomically as write_atomic;
 use crate::rom::fe_source::{self, ScenarioSnapshots};
-use crate::rom::gltf::{gltf_parts, to_glb};
 use crate::rom::train::{
     merge_stores, solve_shard, train_from_store, train_observed, GreedyStep, Shard, SnapshotStore,
     TrainConfig, TrainOutcome,
 };
 use crate::rom::train_sweep::{sweep_shard, train_sweep, SweepConfig, SweepStep};
-use crate::rom::{encode, Evaluator, InputSpec};
+use crate::rom::{encode, InputSpec};
 use crate::scenario::{Case, Scenario};
 use crate::{Error, Result};
 
@@ -113,40 +112,6 @@ pub struct MergeArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
-}
-
-/// Re-solve random inputs of a ROM with the full model and print the maximum and 95th
-/// percentile displacement errors over every skin node (mm).
-#[derive(Args, Debug)]
-pub struct ValidateArgs {
-    /// The ROM (.ftr).
-    pub file: PathBuf,
-    /// The scenario it was trained over.
-    pub scenario: PathBuf,
-    /// Number of random inputs (uniform over the trained ranges) to solve.
-    #[arg(long, default_value_t = 20)]
-    pub samples: usize,
-    /// Seed of the random inputs (the same seed gives the same inputs).
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
-    /// Scenario numbers fixed during training, NAME=VALUE (repeatable).
-    #[arg(long = "set", value_name = "NAME=VALUE")]
-    pub set: Vec<String>,
-    /// Print one JSON object instead of text.
-    #[arg(long)]
-    pub json: bool,
-}
-
-/// Export the ROM's face as glTF 2.0: the rest skin, the mean displacement and the modes as
-/// morph targets (mm; the node scales to metres). `.glb` writes one binary file; any other name
-/// writes the JSON document and its buffer next to it as NAME.bin.
-#[derive(Args, Debug)]
-pub struct GltfArgs {
-    /// The ROM (.ftr).
-    pub file: PathBuf,
-    /// FACE.gltf (with FACE.bin) or FACE.glb.
-    #[arg(long, value_name = "FACE.gltf")]
-    pub out: PathBuf,
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -634,168 +599,4 @@ fn report_training(
         "  held-out max error {:.5} mm, p95 {:.5} mm over every skin node (tolerance {} mm); {:.1} s in all",
         v.max_error_mm, v.p95_error_mm, config.tolerance_mm, seconds
     );
-}
-
-// ---------------------------------------------------------------------------------------------
-// validate
-
-pub fn run_validate(args: &ValidateArgs) -> Result<()> {
-    let clock = Instant::now();
-    let (rom, _) = super::read_rom(&args.file)?;
-    if args.samples == 0 {
-        return Err(Error::Invalid(
-            "--samples 0: give at least one sample".into(),
-        ));
-    }
-    let mut case = Case::open(&args.scenario)?;
-    case.set_all(&parse_sets(&args.set)?)?;
-    let inputs = rom.header.inputs.clone();
-    let mut source =
-        ScenarioSnapshots::new(case, inputs.clone(), crate::scenario::solver_options())?;
-    let skin_nodes = source.case().model.mesh.node_set("skin_surface")?.len();
-    if skin_nodes != rom.vertex_count() {
-        return Err(Error::Invalid(format!(
-            "{} has {} skin vertices, the model of {} has {skin_nodes} skin nodes: not the model it was trained on",
-            args.file.display(),
-            rom.vertex_count(),
-            args.scenario.display()
-        )));
-    }
-    let mut evaluator = Evaluator::new(&rom)
-        .map_err(|e| Error::Invalid(format!("{}: {e}", args.file.display())))?;
-    let mut random = XorShift(args.seed.max(1));
-    let bar = indicatif::ProgressBar::new(args.samples as u64);
-    let mut per_node = Vec::new();
-    let mut samples = Vec::new();
-    let mut rom_u = vec![0.0f32; 3 * rom.vertex_count()];
-    for _ in 0..args.samples {
-        let x: Vec<f64> = inputs
-            .iter()
-            .map(|i| i.min + random.uniform() * (i.max - i.min))
-            .collect();
-        let exact = source.solve(&x)?;
-        evaluator.evaluate(&x, &mut rom_u)?;
-        let errors: Vec<f64> = rom_u
-            .chunks_exact(3)
-            .zip(exact.chunks_exact(3))
-            .map(|(a, b)| {
-                (0..3)
-                    .map(|c| (a[c] as f64 - b[c]).powi(2))
-                    .sum::<f64>()
-                    .sqrt()
-            })
-            .collect();
-        let worst = errors.iter().copied().fold(0.0, f64::max);
-        bar.set_message(format!(
-            "max error so far {:.5} mm",
-            worst.max(max_of(&samples))
-        ));
-        samples.push((x, worst));
-        per_node.extend(errors);
-        bar.inc(1);
-    }
-    bar.finish_and_clear();
-    let max = max_of(&samples);
-    let p95 = percentile(per_node, 0.95);
-    let mean_solve = source.solve_seconds.iter().sum::<f64>() / source.solve_seconds.len() as f64;
-    if args.json {
-        let list: Vec<_> = samples
-            .iter()
-            .map(|(x, e)| serde_json::json!({"inputs": x, "max_error_mm": e}))
-            .collect();
-        println!(
-            "{}",
-            serde_json::json!({
-                "file": args.file.display().to_string(), "samples": args.samples, "seed": args.seed,
-                "max_error_mm": max, "p95_error_mm": p95, "tolerance_mm": rom.header.tolerance_mm,
-                "mean_solve_seconds": mean_solve, "seconds": clock.elapsed().as_secs_f64(),
-                "per_sample": list,
-            })
-        );
-        return Ok(());
-    }
-    for (x, e) in &samples {
-        println!("  {}: max error {e:.5} mm", source.describe(x));
-    }
-    println!(
-        "{} random inputs (seed {}): max error {max:.5} mm, p95 {p95:.5} mm over every skin node (ROM tolerance {} mm); {:.1} s per solve, {:.1} s in all",
-        args.samples,
-        args.seed,
-        rom.header.tolerance_mm,
-        mean_solve,
-        clock.elapsed().as_secs_f64()
-    );
-    Ok(())
-}
-
-fn max_of(samples: &[(Vec<f64>, f64)]) -> f64 {
-    samples.iter().map(|s| s.1).fold(0.0, f64::max)
-}
-
-fn percentile(mut values: Vec<f64>, q: f64) -> f64 {
-    if values.is_empty() {
-        return 0.0;
-    }
-    values.sort_by(f64::total_cmp);
-    let rank = ((q * values.len() as f64).ceil() as usize).clamp(1, values.len());
-    values[rank - 1]
-}
-
-/// xorshift64*: seeded, so a validation can be repeated on the same inputs.
-struct XorShift(u64);
-
-impl XorShift {
-    fn uniform(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
-
-// ---------------------------------------------------------------------------------------------
-// gltf
-
-pub fn run_gltf(args: &GltfArgs) -> Result<()> {
-    let (rom, _) = super::read_rom(&args.file)?;
-    let glb = args
-        .out
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("glb"));
-    let invalid = |e: crate::rom::RomError| Error::Invalid(format!("{}: {e}", args.file.display()));
-    if glb {
-        let parts = gltf_parts(&rom, None).map_err(invalid)?;
-        let bytes = to_glb(&parts);
-        write_atomic(&args.out, &bytes)?;
-        println!(
-            "wrote {} ({} bytes; {} vertices, {} triangles, {} morph targets: mean + {} modes)",
-            args.out.display(),
-            bytes.len(),
-            rom.vertex_count(),
-            rom.skin.triangles.len(),
-            rom.mode_count() + 1,
-            rom.mode_count()
-        );
-        return Ok(());
-    }
-    let bin_path = args.out.with_extension("bin");
-    let bin_name = bin_path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "face.bin".into());
-    let parts = gltf_parts(&rom, Some(&bin_name)).map_err(invalid)?;
-    let text = serde_json::to_vec_pretty(&parts.document)
-        .map_err(|e| Error::Invalid(format!("cannot write the glTF document: {e}")))?;
-    write_atomic(&bin_path, &parts.buffer)?;
-    write_atomic(&args.out, &text)?;
-    println!(
-        "wrote {} and {} ({} vertices, {} triangles, {} morph targets: mean + {} modes)",
-        args.out.display(),
-        bin_path.display(),
-        rom.vertex_count(),
-        rom.skin.triangles.len(),
-        rom.mode_count() + 1,
-        rom.mode_count()
-    );
-    Ok(())
 }
