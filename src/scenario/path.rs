@@ -46,7 +46,8 @@ impl Case {
         options: &SolverOptions,
     ) -> Result<SolvedState> {
         self.set_inputs(names, to)?;
-        if let Some(start) = start {
+        // A prediction from one state is that state: tried once, below.
+        if let Some(start) = start.filter(|s| *s != from.displacement) {
             if let Ok(state) = self.solve_state(options, Some(start), Fallback::None) {
                 return Ok(state);
             }
