@@ -185,6 +185,8 @@ fn named_sets_and_landmarks_exist_and_are_not_empty() {
         "bone_attached",
         "mandible_attached",
         "maxilla_attached",
+        "orbit_held",
+        "nasal_cartilage_held",
         "free",
         "skin_surface",
     ] {
@@ -445,11 +447,19 @@ fn attachments_partition_the_bone_surface() {
     let deep: Vec<u32> = (n - s as u32..n).collect();
     let bone = model.mesh.node_set("bone_attached").unwrap();
     let free = model.mesh.node_set("free").unwrap();
-    let mut union: Vec<u32> = bone.iter().chain(free).copied().collect();
+    let orbit = model.mesh.node_set("orbit_held").unwrap();
+    let nose = model.mesh.node_set("nasal_cartilage_held").unwrap();
+    let mut union: Vec<u32> = bone
+        .iter()
+        .chain(free)
+        .chain(orbit)
+        .chain(nose)
+        .copied()
+        .collect();
     union.sort_unstable();
     assert_eq!(
         union, deep,
-        "bone_attached and free must partition the deepest node layer"
+        "bone_attached, orbit_held, nasal_cartilage_held and free must partition the deepest node layer"
     );
     for set in ["mandible_attached", "maxilla_attached"] {
         for n in model.mesh.node_set(set).unwrap() {
@@ -466,6 +476,101 @@ fn attachments_partition_the_bone_surface() {
     assert!(free.binary_search(&under("labrale_superius")).is_ok());
     assert!(bone.binary_search(&under("nasion")).is_ok());
     assert!(mandible.binary_search(&under("nasion")).is_err());
+}
+
+/// The deep nodes held like bone but not on bone: over the orbits (around the eye openings,
+/// inside the orbital rim) and over the nasal cartilage (the external nose below the nasal
+/// bones). Disjoint from `bone_attached` and `free` (and so from the mandible and the maxilla),
+/// and together with `bone_attached` exactly the nodes `bone_attached` held before the split
+/// (the deepest layer but the free nodes): every scenario holds the same nodes as before.
+#[test]
+fn held_sets_lie_over_the_orbits_and_the_nose_and_keep_the_held_nodes() {
+    use facetwin::mesh::face_model::HELD_NOT_BONE_SETS;
+
+    let (model, _) = default_build();
+    let s = model.mesh.node_set("skin_surface").unwrap().len() as u32;
+    let n = model.mesh.node_count() as u32;
+    let set = |name: &str| model.mesh.node_set(name).unwrap().to_vec();
+    let (bone, free, orbit, nose) = (
+        set("bone_attached"),
+        set("free"),
+        set("orbit_held"),
+        set("nasal_cartilage_held"),
+    );
+    for (name, held) in [("orbit_held", &orbit), ("nasal_cartilage_held", &nose)] {
+        assert!(!held.is_empty(), "{name}");
+        for v in held {
+            assert!(
+                bone.binary_search(v).is_err(),
+                "{name} node {v} in bone_attached"
+            );
+            assert!(free.binary_search(v).is_err(), "{name} node {v} in free");
+        }
+    }
+    assert!(orbit.iter().all(|v| nose.binary_search(v).is_err()));
+    // The union of the held sets: the old bone_attached (the deepest layer but the free nodes),
+    // what `held_nodes` gives the scenarios.
+    let old_bone: Vec<u32> = (n - s..n)
+        .filter(|v| free.binary_search(v).is_err())
+        .collect();
+    assert_eq!(model.held_nodes().unwrap(), old_bone);
+    assert_eq!(
+        HELD_NOT_BONE_SETS.map(|(name, _)| name),
+        ["orbit_held", "nasal_cartilage_held"]
+    );
+    // Where they lie, at their columns' skin points (node v - (n - s)).
+    let skin_of = |v: u32| model.mesh.positions[(v - (n - s)) as usize];
+    let landmark = |name: &str| model.landmarks[name].position;
+    let eye: Vec<Vec3> = (37..=48)
+        .map(|i| landmark(&format!("ibug_{i:02}")))
+        .collect();
+    let nearest_eye = |p: Vec3| {
+        eye.iter()
+            .map(|&e| norm(sub(p, e)))
+            .fold(f64::MAX, f64::min)
+    };
+    for &v in &orbit {
+        let d = nearest_eye(skin_of(v));
+        assert!(
+            d < 12.0,
+            "orbit_held node {v} {d:.1} mm from the eye opening"
+        );
+    }
+    for (i, &e) in eye.iter().enumerate() {
+        let d = orbit
+            .iter()
+            .map(|&v| norm(sub(skin_of(v), e)))
+            .fold(f64::MAX, f64::min);
+        assert!(
+            d < 4.0,
+            "eye landmark {}: nearest orbit_held node {d:.1} mm",
+            i + 37
+        );
+    }
+    let (tip, nasion, subnasale) = (
+        landmark("ibug_31"),
+        landmark("nasion"),
+        landmark("subnasale"),
+    );
+    for &v in &nose {
+        let p = skin_of(v);
+        assert!(p[0].abs() < 18.0, "nasal_cartilage_held node {v} at {p:?}");
+        assert!(
+            p[1] > subnasale[1] - 2.0 && p[1] < nasion[1] - 15.0,
+            "{v} at {p:?}"
+        );
+        assert!(nearest_eye(p) > 12.0, "{v} at {p:?}");
+    }
+    // The nose tip is over cartilage; the nasion over the nasal bones; both held sets symmetric.
+    let under = |name: &str| model.landmarks[name].node + n - s;
+    assert!(nose.binary_search(&under("ibug_31")).is_ok(), "{tip:?}");
+    assert!(bone.binary_search(&under("nasion")).is_ok());
+    for held in [&orbit, &nose] {
+        let right = held.iter().filter(|&&v| skin_of(v)[0] < -1e-9).count();
+        let left = held.iter().filter(|&&v| skin_of(v)[0] > 1e-9).count();
+        assert_eq!(right, left);
+        assert!(right > 0);
+    }
 }
 
 #[test]

@@ -298,10 +298,11 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
         "{:?}",
         r.warnings
     );
-    // Bone: most covered columns meet the bone, and their nodes end on it (within 2 mm, after
-    // the repair); every other covered column is over an opening.
+    // Bone: most covered bone-attached columns meet the bone, and their nodes end on it (within
+    // 2 mm, after the repair); every other covered one is over an opening (bone thinner than
+    // +300 HU beside the nose and under the orbits, the frontal bone's gap), counted with them.
     let pairing = r.bone_pairing.as_ref().unwrap();
-    assert!(pairing.paired * 10 >= pairing.columns * 7, "{pairing:?}");
+    assert!(pairing.paired * 10 >= pairing.columns * 8, "{pairing:?}");
     assert_eq!(
         pairing.paired + pairing.over_opening + pairing.ray_left_scan,
         pairing.columns,
@@ -309,12 +310,123 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
     );
     let paired = r.bone_distance_paired_mm.as_ref().unwrap();
     assert!(paired.p95 <= 0.1 && paired.max <= 2.0, "{paired:?}");
+    assert!(r.bone_paired_within_2mm_percent.unwrap() >= 100.0, "{r:?}");
     let over = r.bone_distance_over_openings_mm.as_ref().unwrap();
     assert_eq!(over.count, pairing.over_opening, "{over:?}");
+    // The honest figure over every covered bone-attached node, the openings included.
+    let all = r.bone_distance_mm.as_ref().unwrap();
+    assert_eq!(all.count, pairing.paired + pairing.over_opening, "{all:?}");
+    assert!(r.bone_within_2mm_percent.unwrap() >= 80.0, "{r:?}");
+    // The nodes held over the orbits and over the nasal cartilage are not paired with the bone:
+    // reported apart, by name, every one placed at its neighbours' depth.
+    let held: Vec<&str> = pairing
+        .held_not_bone
+        .iter()
+        .map(|h| h.set.as_str())
+        .collect();
+    assert_eq!(held, ["orbit_held", "nasal_cartilage_held"], "{pairing:?}");
+    for (h, distance) in pairing
+        .held_not_bone
+        .iter()
+        .zip(&r.bone_distance_held_not_bone_mm)
+    {
+        let in_model = model.mesh.node_set(&h.set).unwrap().len();
+        assert!(h.columns >= 100 && h.columns <= in_model, "{h:?}");
+        assert_eq!(h.at_neighbour_depth + h.ray_left_scan, h.columns, "{h:?}");
+        assert_eq!(distance.set, h.set);
+        assert_eq!(
+            distance.distance_mm.count, h.at_neighbour_depth,
+            "{distance:?}"
+        );
+        assert!(distance.description.ends_with("not bone"), "{distance:?}");
+    }
+    assert!(
+        r.warnings.iter().any(|w| w.contains("orbit_held")),
+        "{:?}",
+        r.warnings
+    );
     // The CT's skin over the face, to the model's skin.
     let back = r.patient_skin_to_model.as_ref().unwrap();
     assert!(back.distance_mm.count > 50_000, "{back:?}");
     assert!(back.distance_mm.p95 <= 1.0, "{back:?}");
+}
+
+/// The synthetic skull with a patch of the model's bone nodes moved to a held-but-not-bone set
+/// (`orbit_held`), as the generic model does over the orbits: those columns must not be paired
+/// with the bone but placed at the depth their paired neighbours predict (here the same outer
+/// table, r = 52, since the patient's tissue is 10 / 12 of the model's everywhere), reported
+/// under the set's name and left out of the bone-attached counts and distances; a model without
+/// the set (the other test) is paired as before.
+#[test]
+fn ct_fit_places_held_nodes_at_their_neighbours_depth_on_a_synthetic_skull() {
+    use facetwin::cli::fit::ct_patient_of;
+    use facetwin::mesh::Landmarks;
+    use facetwin::register::bone::Pairing;
+    use facetwin::register::fit::{fit, FitModel, FitParams, Patient};
+
+    let ct = ct_patient_of(&synthetic_skull_ct()).unwrap();
+    let (mut mesh, skin, all_bone) = layered_cap();
+    // A 5 x 4 patch of columns in the middle of the cap (i 6..=10, j 6..=9 of the 17 x 13 grid).
+    let held: Vec<u32> = all_bone
+        .iter()
+        .copied()
+        .filter(|&v| (6..=10).contains(&(v % 17)) && (6..=9).contains(&(v / 17)))
+        .collect();
+    assert_eq!(held.len(), 20);
+    let bone: Vec<u32> = all_bone
+        .iter()
+        .copied()
+        .filter(|v| held.binary_search(v).is_err())
+        .collect();
+    mesh.node_sets.insert("orbit_held".into(), held.clone());
+    let landmarks = Landmarks {
+        names: (0..6).map(|i| format!("lm{i}")).collect(),
+        positions: [20, 60, 100, 140, 180, 200]
+            .map(|i| mesh.positions[skin[i] as usize])
+            .to_vec(),
+    };
+    let fitted = fit(
+        &FitModel {
+            mesh: &mesh,
+            skin_nodes: &skin,
+            bone_nodes: &bone,
+            landmarks: Some(&landmarks),
+        },
+        &Patient {
+            skin: &ct.skin,
+            bone: Some(&ct.bone),
+            landmarks: Some(&landmarks),
+            scanned_region: Some(ct.region),
+        },
+        &FitParams::default(),
+    )
+    .unwrap();
+    let r = &fitted.report;
+    let pairing = r.bone_pairing.as_ref().unwrap();
+    assert_eq!(pairing.columns, 10 * 17 - held.len(), "{pairing:?}");
+    assert_eq!(pairing.paired, pairing.columns, "{pairing:?}");
+    assert_eq!(pairing.held_not_bone.len(), 1, "{pairing:?}");
+    let h = &pairing.held_not_bone[0];
+    assert_eq!(h.set, "orbit_held");
+    assert_eq!(h.description, "held over the orbit: not bone");
+    assert_eq!(
+        (h.columns, h.at_neighbour_depth),
+        (held.len(), held.len()),
+        "{h:?}"
+    );
+    assert_eq!(r.bone_distance_mm.as_ref().unwrap().count, pairing.columns);
+    let d = &r.bone_distance_held_not_bone_mm;
+    assert_eq!(d.len(), 1, "{d:?}");
+    assert_eq!(d[0].distance_mm.count, held.len());
+    // At the neighbours' depth: on the outer table within the tolerance of the other nodes.
+    assert!(d[0].distance_mm.max <= 0.35, "{d:?}");
+    for &v in &held {
+        let (_, p) = fitted.bone_pairings.iter().find(|(n, _)| *n == v).unwrap();
+        assert!(matches!(p, Pairing::Held { set: 0, .. }), "{v}: {p:?}");
+        let got = radius(fitted.mesh.positions[v as usize]);
+        assert!((got - 52.0).abs() < 0.35, "node {v}: r = {got:.2}");
+    }
+    assert_eq!(r.jacobian_after_repair.non_positive, 0, "{r:?}");
 }
 
 /// Radius (mm) of a point from the origin.

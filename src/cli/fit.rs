@@ -39,7 +39,8 @@ pub struct FitArgs {
     /// The fitted model (facetwin JSON).
     #[arg(long)]
     pub out: PathBuf,
-    /// The quality report (JSON); a VTU with the per-node skin distance is written beside it.
+    /// The quality report (JSON); a VTU with the per-node skin distance and bone pairing is
+    /// written beside it.
     #[arg(long)]
     pub report: Option<PathBuf>,
     #[arg(long)]
@@ -193,6 +194,7 @@ pub fn run(args: &FitArgs) -> crate::Result<()> {
             &path.with_extension("vtu"),
             &fitted.mesh,
             &result.node_distance,
+            &result.bone_pairings,
         )?;
     }
     if args.json {

@@ -21,9 +21,13 @@
 //!
 //! Element sets: the layers `skin`, `dermis`, `hypodermis`, `muscle` (each the whole layer), one
 //! set per muscle and side (`zygomaticus_major_left`, ...). Node sets: `skin_surface`,
-//! `bone_attached`, `mandible_attached`, `maxilla_attached`, `free` (see the model's docs) and
+//! `bone_attached` (deep nodes on bone), `mandible_attached`, `maxilla_attached` (subsets of it),
+//! `orbit_held`, `nasal_cartilage_held` (deep nodes held like bone but not on bone: over the
+//! orbits and over the nasal cartilage; [`HELD_NOT_BONE_SETS`]; absent from models built before
+//! them, whose `bone_attached` held them), `free` (see [`crate::model::attachments`]) and
 //! `depth_limited` (skin nodes whose column was shortened below the tabled depth to keep the
-//! elements valid; may be empty).
+//! elements valid; may be empty). The scenarios hold `bone_attached` and every held set alike;
+//! the CT fit pairs only `bone_attached` with the bone.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -36,6 +40,16 @@ use crate::{Error, Result};
 
 pub const FACE_MODEL_FORMAT: &str = "facetwin-face-model";
 pub const FACE_MODEL_VERSION: u32 = 1;
+
+/// The node sets of deep nodes held like bone in the scenarios but not lying on bone (the CT fit
+/// does not pair them with the bone), with what the fit's report calls them.
+pub const HELD_NOT_BONE_SETS: [(&str, &str); 2] = [
+    ("orbit_held", "held over the orbit: not bone"),
+    (
+        "nasal_cartilage_held",
+        "held over the nasal cartilage: not bone",
+    ),
+];
 
 /// Units and axes of the model.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -142,6 +156,20 @@ impl FaceModel {
             }
         }
         out
+    }
+
+    /// Every deep node held in the scenarios: `bone_attached` and the [`HELD_NOT_BONE_SETS`]
+    /// the model has, ascending, each once (a model without the held sets: `bone_attached`).
+    pub fn held_nodes(&self) -> Result<Vec<u32>> {
+        let mut held = self.mesh.node_set("bone_attached")?.to_vec();
+        for (name, _) in HELD_NOT_BONE_SETS {
+            if let Some(set) = self.mesh.node_sets.get(name) {
+                held.extend_from_slice(set);
+            }
+        }
+        held.sort_unstable();
+        held.dedup();
+        Ok(held)
     }
 
     /// The JSON text of the model (compact; deterministic for a given model).

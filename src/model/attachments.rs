@@ -1,4 +1,4 @@
-//! Which deep nodes are held by bone.
+//! Which deep nodes are held, by bone or like bone, and which are free.
 //!
 //! The rules, applied to the deepest node layer (the bone surface) and decided at the skin point
 //! of the node's column (positions mm; bilateral rules on the subject's right, mirrored):
@@ -8,7 +8,22 @@
 //!   widened by [`LIP_MARGIN`]), or inside the cheek ellipse centred midway between the occlusal
 //!   line point (MediaPipe 192) and the modiolus (57), reaching [`CHEEK_MARGIN`] beyond both
 //!   horizontally and [`CHEEK_HALF_HEIGHT`] up and down.
-//! * `bone_attached`: every other deep node (fixed to the skull; the nasal cartilage is held too).
+//! * `orbit_held` (held like bone, but not on bone): the periorbital region, the eyelids and the
+//!   skin around the eye openings inside the orbital rim, where the deep surface is the orbital
+//!   septum over the eye and the orbital fat. The rim is the polygon through the MediaPipe
+//!   vertices [`ORBIT_RIM`]: the infraorbital margin along the lower eye contour 2 (226, 31, 228,
+//!   229, 230, 231, 232, 233; 230 the suborbital point), the medial rim at the inner canthus
+//!   (243) and the medial end of the upper eye contour 1 (190, 56), and the upper lid sulcus
+//!   under the supraorbital margin along the upper eye contour 2 (221, 222, 223, 224, 225, 113;
+//!   the brow above it lies on the rim: on the sample CT the columns under the brow meet bone).
+//! * `nasal_cartilage_held` (held like bone, but not on bone): the external nose below the nasal
+//!   bones, over the nasal aperture, where the deep surface is the septal and alar cartilage and
+//!   the nasal cavity: the polygon through the MediaPipe vertices [`NASAL_CARTILAGE`] (rhinion
+//!   level 195, 3, 236; the nose's sidewall at the piriform rim 198, 209, 129; the alar base 64,
+//!   98 and the nostril sill 97) and its mirror. Subnasale stays on the maxilla's side: with it
+//!   in the polygon one column under it, between the held nose and the free upper lip, was
+//!   folded and ended 3.8 mm off the bone after the repair on the sample CT (0.66 mm without).
+//! * `bone_attached`: every other deep node (fixed to the skull).
 //! * `mandible_attached` (subset of `bone_attached`): below the mouth line, the horizontal through
 //!   the commissures (61/291) out to the commissure and from there rising linearly to the level of
 //!   the mid-ramus (132/361) at the lateral edge of the face: chin, jaw body, angle and ramus.
@@ -16,6 +31,12 @@
 //!   line, below the infraorbital margin (suborbital point, 230/450), medial to the zygomatic body
 //!   (inferior malar point, 50/280) and outside the nose (the nasal region |x| < ala (48/278) above
 //!   subnasale (2)): between the nose and the upper lip and the upper cheek.
+//!
+//! The two held-but-not-bone sets are taken from what would otherwise be the skull's (never from
+//! the mandible's, the maxilla's or the free nodes), so `bone_attached` of a model built before
+//! them equals `bone_attached` + `orbit_held` + `nasal_cartilage_held` now: the scenarios hold all
+//! three alike ([`crate::mesh::face_model::HELD_NOT_BONE_SETS`]), and only the CT fit tells them
+//! apart (only `bone_attached` is paired with the CT's bone).
 
 use crate::mesh::Vec3;
 
@@ -37,6 +58,21 @@ const INFERIOR_MALAR: u32 = 50;
 const ALA: u32 = 48;
 const SUBNASALE: u32 = 2;
 
+/// The orbital rim as seen on the skin (subject's right, x < 0), in order around the orbit:
+/// the infraorbital margin along MediaPipe's lower eye contour 2 from the lateral orbital rim
+/// (226) to the medial one (233; 230 the suborbital point), the inner canthus (243), the medial
+/// end of the upper eye contour 1 (190, 56) and the upper eye contour 2 (221 .. 225, 113), the
+/// upper lid sulcus under the supraorbital margin, back to the lateral rim.
+pub const ORBIT_RIM: [u32; 17] = [
+    226, 31, 228, 229, 230, 231, 232, 233, 243, 190, 56, 221, 222, 223, 224, 225, 113,
+];
+/// The external nose below the nasal bones (subject's right half, from the midline at the
+/// rhinion down the sidewall to the nostril sill; mirrored to the left): rhinion (195),
+/// the dorsum's side at the lower end of the nasal bones (3, 236), the sidewall along the
+/// piriform rim (198, 209) to the alar crease (129), the alar base (64, 98) and the nostril sill
+/// (97), closed across the midline at the sill's level.
+pub const NASAL_CARTILAGE: [u32; 9] = [195, 3, 236, 198, 209, 129, 64, 98, 97];
+
 /// Where a deep node is held.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Attachment {
@@ -45,6 +81,11 @@ pub enum Attachment {
     Maxilla,
     /// The rest of the skull (frontal, nasal, zygomatic, temporal).
     Skull,
+    /// Held like bone, over the orbit (eyelids, periorbital skin inside the rim): not on bone.
+    Orbit,
+    /// Held like bone, over the nasal cartilage (external nose below the nasal bones): not on
+    /// bone.
+    NasalCartilage,
 }
 
 /// The attachment rules placed on the canonical face (vertex positions mm).
@@ -59,6 +100,10 @@ pub struct AttachmentRules {
     malar_x: f64,
     ala_x: f64,
     subnasale_y: f64,
+    /// [`ORBIT_RIM`] (x, y; right side).
+    orbit: Vec<[f64; 2]>,
+    /// [`NASAL_CARTILAGE`] and its mirror (x, y; closed across the midline).
+    nose: Vec<[f64; 2]>,
 }
 
 impl AttachmentRules {
@@ -75,6 +120,13 @@ impl AttachmentRules {
             malar_x: xy(INFERIOR_MALAR)[0],
             ala_x: xy(ALA)[0],
             subnasale_y: xy(SUBNASALE)[1],
+            orbit: ORBIT_RIM.iter().map(|&v| xy(v)).collect(),
+            nose: {
+                let right: Vec<[f64; 2]> = NASAL_CARTILAGE.iter().map(|&v| xy(v)).collect();
+                let mut both = right.clone();
+                both.extend(right.iter().rev().map(|&[x, y]| [-x, y]));
+                both
+            },
         }
     }
 
@@ -95,6 +147,12 @@ impl AttachmentRules {
         if p[1] < self.suborbital_y && p[0] > self.malar_x && !nasal {
             return Attachment::Maxilla;
         }
+        if inside_polygon([p[0], p[1]], &self.orbit) {
+            return Attachment::Orbit;
+        }
+        if inside_polygon([p[0], p[1]], &self.nose) {
+            return Attachment::NasalCartilage;
+        }
         Attachment::Skull
     }
 
@@ -108,5 +166,45 @@ impl AttachmentRules {
             let t = ((x - cx) / (rx - cx)).clamp(0.0, 1.0);
             cy + t * (ry - cy)
         }
+    }
+}
+
+/// Whether `p` lies inside the closed polygon (even-odd rule; x, y).
+fn inside_polygon(p: [f64; 2], polygon: &[[f64; 2]]) -> bool {
+    let mut inside = false;
+    let n = polygon.len();
+    for i in 0..n {
+        let (a, b) = (polygon[i], polygon[(i + 1) % n]);
+        if (a[1] > p[1]) != (b[1] > p[1]) {
+            let x = a[0] + (p[1] - a[1]) / (b[1] - a[1]) * (b[0] - a[0]);
+            if p[0] < x {
+                inside = !inside;
+            }
+        }
+    }
+    inside
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn polygon_test_counts_crossings() {
+        let square = [[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]];
+        assert!(inside_polygon([1.0, 1.0], &square));
+        assert!(!inside_polygon([3.0, 1.0], &square));
+        assert!(!inside_polygon([1.0, -0.5], &square));
+        // A concave one (an L).
+        let l = [
+            [0.0, 0.0],
+            [2.0, 0.0],
+            [2.0, 1.0],
+            [1.0, 1.0],
+            [1.0, 2.0],
+            [0.0, 2.0],
+        ];
+        assert!(inside_polygon([0.5, 1.5], &l));
+        assert!(!inside_polygon([1.5, 1.5], &l));
     }
 }

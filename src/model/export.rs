@@ -3,7 +3,8 @@
 //! Cell data: `element_id`, `layer` (0 skin, 1 dermis, 2 hypodermis, 3 muscle), `muscle` (index
 //! into the model's `muscles`, -1 outside every muscle), `fibre` (unit vector or zero) and
 //! `scaled_jacobian`. Point data: `node_id` and `attachment` (0 not on the bone surface,
-//! 1 skull, 2 maxilla, 3 mandible, 4 free). Positions in mm.
+//! 1 skull, 2 maxilla, 3 mandible, 4 free, 5 held over the orbit, 6 held over the nasal
+//! cartilage). Positions in mm.
 //!
 //! Kept here until the FE stage's VTU writer exists; the two should then be merged.
 
@@ -48,6 +49,8 @@ pub fn vtu_text(model: &FaceModel) -> String {
         ("maxilla_attached", 2),
         ("mandible_attached", 3),
         ("free", 4),
+        ("orbit_held", 5),
+        ("nasal_cartilage_held", 6),
     ] {
         for &n in mesh.node_sets.get(set).map(Vec::as_slice).unwrap_or(&[]) {
             attachment[n as usize] = code;

@@ -412,8 +412,8 @@ fn add_muscles(
     fibres
 }
 
-/// `skin_surface`, `bone_attached`, `mandible_attached`, `maxilla_attached`, `free`; the bone
-/// is node layer `element_layers` (the deepest).
+/// `skin_surface`, `bone_attached`, `mandible_attached`, `maxilla_attached`, `orbit_held`,
+/// `nasal_cartilage_held`, `free`; the bone is node layer `element_layers` (the deepest).
 fn add_node_sets(mesh: &mut VolumeMesh, grid: &FaceGrid, vertices: &[Vec3], element_layers: usize) {
     let s = grid.positions.len() as u32;
     let deep = element_layers as u32 * s;
@@ -424,6 +424,10 @@ fn add_node_sets(mesh: &mut VolumeMesh, grid: &FaceGrid, vertices: &[Vec3], elem
         let node = deep + n;
         match rules.classify(grid.positions[n as usize]) {
             Attachment::Free => sets.entry("free").or_default().push(node),
+            Attachment::Orbit => sets.entry("orbit_held").or_default().push(node),
+            Attachment::NasalCartilage => {
+                sets.entry("nasal_cartilage_held").or_default().push(node)
+            }
             kind => {
                 sets.entry("bone_attached").or_default().push(node);
                 match kind {
@@ -439,6 +443,8 @@ fn add_node_sets(mesh: &mut VolumeMesh, grid: &FaceGrid, vertices: &[Vec3], elem
         "bone_attached",
         "mandible_attached",
         "maxilla_attached",
+        "orbit_held",
+        "nasal_cartilage_held",
         "free",
     ] {
         mesh.node_sets

@@ -19,9 +19,17 @@
 //! pulled onto the rim or the far wall of the orbit; where there is no bone near it, the bone node goes to the predicted depth
 //! along its column (a smooth continuation of the bone around the opening) and is reported as
 //! over an opening.
+//!
+//! Columns ending on a node held like bone but not on bone (the model's `orbit_held` and
+//! `nasal_cartilage_held`: over the eye and the orbital fat, over the nasal cartilage) are not
+//! paired with the bone at all: their bone node goes to the depth their paired neighbours predict
+//! along the column, with the same convergence limit as the columns over an opening, and the
+//! report counts them by set ([`BonePairingReport::held_not_bone`]), apart from the
+//! bone-attached columns.
 
 use rayon::prelude::*;
 
+use crate::mesh::face_model::HELD_NOT_BONE_SETS;
 use crate::mesh::Vec3;
 
 use super::closest::SurfaceIndex;
@@ -89,10 +97,42 @@ pub struct BoneTarget {
     pub position: Vec3,
 }
 
+/// What a column's deepest node is, for the pairing (per node).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ColumnBottom {
+    /// Not paired (outside the scanned region, or not a held node).
+    #[default]
+    Ignored,
+    /// A bone-attached node inside the scanned region: paired with the bone.
+    Bone,
+    /// A node of the held-but-not-bone set `HELD_NOT_BONE_SETS[k]` (k below its length) inside
+    /// the scanned region: placed at its neighbours' depth, never paired with the bone.
+    Held(u8),
+}
+
+/// The columns of one held-but-not-bone node set, for the report.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct HeldPairing {
+    /// The node set (`orbit_held`, `nasal_cartilage_held`).
+    pub set: String,
+    /// What it is, e.g. "held over the orbit: not bone".
+    pub description: String,
+    /// Its columns inside the scanned region.
+    pub columns: usize,
+    /// Placed at the depth their paired neighbours predict, along the column.
+    pub at_neighbour_depth: usize,
+    /// Of those, continued shallower than predicted so that the columns do not cross.
+    pub capped: usize,
+    /// The ray left the scanned region within the model's depth + reach: not placed (carried
+    /// by the column extension).
+    pub ray_left_scan: usize,
+}
+
 /// What the pairing found, for the report.
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct BonePairingReport {
-    /// Columns ending on a bone-attached node inside the scanned region.
+    /// Columns ending on a bone-attached node inside the scanned region (the held-but-not-bone
+    /// columns are counted apart, in `held_not_bone`).
     pub columns: usize,
     /// Columns whose bone node was put on the bone (the three kinds below).
     pub paired: usize,
@@ -123,6 +163,9 @@ pub struct BonePairingReport {
     pub clamped_to_min_tissue: usize,
     /// Patient tissue depth over the model's, over the paired columns: 5th, 50th, 95th percentile.
     pub depth_ratio_p05_p50_p95: [f64; 3],
+    /// The columns of the nodes held like bone but not on bone (over the orbits, over the nasal
+    /// cartilage), one entry per set that has columns: not paired with the bone.
+    pub held_not_bone: Vec<HeldPairing>,
 }
 
 /// How one column was paired.
@@ -137,6 +180,9 @@ pub enum Pairing {
     /// No bone near the neighbours' depth: placed at that depth along the column (`capped`:
     /// shallower, where the columns converge).
     OverOpening { ratio: f64, capped: bool },
+    /// Held like bone, not on bone (node set `HELD_NOT_BONE_SETS[set]`): placed at the
+    /// neighbours' depth along the column (`capped` as for `OverOpening`).
+    Held { set: u8, ratio: f64, capped: bool },
     /// The ray left the scanned region first.
     LeftScan,
     /// Not paired yet (the ray missed within the model's reach); no column keeps this at the end.
@@ -160,7 +206,8 @@ impl Pairing {
             Pairing::AlongColumn { ratio, .. }
             | Pairing::AlongColumnAtNeighbourDepth { ratio }
             | Pairing::ClosestPoint { ratio }
-            | Pairing::OverOpening { ratio, .. } => Some(ratio),
+            | Pairing::OverOpening { ratio, .. }
+            | Pairing::Held { ratio, .. } => Some(ratio),
             Pairing::LeftScan | Pairing::NoBone => None,
         }
     }
@@ -172,22 +219,25 @@ impl Pairing {
 #[derive(Clone, Copy, Debug)]
 struct Column {
     bottom: u32,
+    /// The held-but-not-bone set of the bottom node, if it is one.
+    held: Option<u8>,
     origin: Vec3,
     direction: Vec3,
     depth: f64,
     anchor: Vec3,
 }
 
-/// Pairs every column whose bone node is `covered` with the bone; see the module documentation.
-/// `start` holds the positions after the global start (the columns' directions), `fitted` those
-/// after the skin registration (the rays' origins are the fitted skin nodes). Returns the
-/// targets (every covered column's but those whose ray left the scan), each column's pairing
-/// (by bone node) and the summary.
+/// Pairs every column whose bottom node is [`ColumnBottom::Bone`] with the bone and places those
+/// whose bottom is [`ColumnBottom::Held`] at their neighbours' depth; see the module
+/// documentation. `start` holds the positions after the global start (the columns' directions),
+/// `fitted` those after the skin registration (the rays' origins are the fitted skin nodes).
+/// Returns the targets (every such column's but those whose ray left the scan), each column's
+/// pairing (by bottom node) and the summary.
 pub fn pair_columns_with_bone(
     columns: &[Vec<u32>],
     start: &[Vec3],
     fitted: &[Vec3],
-    covered: &[bool],
+    bottoms: &[ColumnBottom],
     bone: &SurfaceIndex,
     region: Option<(Vec3, Vec3)>,
     params: &BonePairingParams,
@@ -196,12 +246,17 @@ pub fn pair_columns_with_bone(
         .iter()
         .filter(|c| c.len() > 1)
         .filter_map(|c| Some((c[0], *c.last()?)))
-        .filter(|&(_, bottom)| covered[bottom as usize])
+        .filter(|&(_, bottom)| bottoms[bottom as usize] != ColumnBottom::Ignored)
         .filter_map(|(top, bottom)| {
             let axis = sub(start[bottom as usize], start[top as usize]);
             let depth = norm(axis);
+            let held = match bottoms[bottom as usize] {
+                ColumnBottom::Held(k) => Some(k),
+                _ => None,
+            };
             (depth > 0.0).then(|| Column {
                 bottom,
+                held,
                 origin: fitted[top as usize],
                 direction: scale(axis, 1.0 / depth),
                 depth,
@@ -213,17 +268,48 @@ pub fn pair_columns_with_bone(
         .par_iter()
         .map(|c| pair_one(c, bone, region, params))
         .collect();
-    let missed = found.iter().filter(|f| f.1 == Pairing::NoBone).count();
+    let missed = candidates
+        .iter()
+        .zip(&found)
+        .filter(|(c, f)| c.held.is_none() && f.1 == Pairing::NoBone)
+        .count();
     pair_by_neighbours(&candidates, &mut found, bone, params);
     let mut report = BonePairingReport {
-        columns: candidates.len(),
+        columns: candidates.iter().filter(|c| c.held.is_none()).count(),
         ray_missed_within_model_reach: missed,
         ..BonePairingReport::default()
     };
+    let mut held: Vec<HeldPairing> = HELD_NOT_BONE_SETS
+        .iter()
+        .map(|(set, description)| HeldPairing {
+            set: set.to_string(),
+            description: description.to_string(),
+            ..HeldPairing::default()
+        })
+        .collect();
     let mut ratios = Vec::new();
     let mut targets = Vec::new();
     let mut pairings = Vec::with_capacity(found.len());
     for (column, (target, pairing)) in candidates.iter().zip(found) {
+        if let Some(k) = column.held {
+            let entry = &mut held[k as usize];
+            entry.columns += 1;
+            match pairing {
+                Pairing::Held { capped, .. } => {
+                    entry.at_neighbour_depth += 1;
+                    entry.capped += usize::from(capped);
+                }
+                _ => entry.ray_left_scan += 1,
+            }
+            if let Some(position) = target {
+                targets.push(BoneTarget {
+                    node: column.bottom,
+                    position,
+                });
+            }
+            pairings.push((column.bottom, pairing));
+            continue;
+        }
         match pairing {
             Pairing::AlongColumn { clamped, .. } => {
                 report.clamped_to_min_tissue += usize::from(clamped);
@@ -237,7 +323,7 @@ pub fn pair_columns_with_bone(
                 report.over_opening += 1;
                 report.over_opening_capped += usize::from(capped);
             }
-            Pairing::NoBone => report.over_opening += 1,
+            Pairing::NoBone | Pairing::Held { .. } => report.over_opening += 1,
             Pairing::LeftScan => report.ray_left_scan += 1,
         }
         if pairing.on_bone() {
@@ -257,6 +343,7 @@ pub fn pair_columns_with_bone(
         let at = |q: f64| ratios[((q * (ratios.len() - 1) as f64).round()) as usize];
         report.depth_ratio_p05_p50_p95 = [at(0.05), at(0.5), at(0.95)];
     }
+    report.held_not_bone = held.into_iter().filter(|h| h.columns > 0).collect();
     (targets, pairings, report)
 }
 
@@ -272,7 +359,12 @@ fn pair_one(
     params: &BonePairingParams,
 ) -> (Option<Vec3>, Pairing) {
     let reach = c.depth + params.reach_beyond_model_mm;
-    if let Some((t, _)) = bone.first_hit(c.origin, c.direction, 0.0, reach) {
+    let hit = match c.held {
+        // Held like bone but not on bone: never paired with the bone.
+        Some(_) => None,
+        None => bone.first_hit(c.origin, c.direction, 0.0, reach),
+    };
+    if let Some((t, _)) = hit {
         let clamped = t < params.min_tissue_mm;
         let t = t.max(params.min_tissue_mm);
         let ratio = t / c.depth;
@@ -319,8 +411,15 @@ fn pair_by_neighbours(
             .par_iter()
             .filter_map(|&i| {
                 let c = &candidates[i];
+                if c.held.is_some() && !last {
+                    // Placed in the last round, from every pair the rounds found.
+                    return None;
+                }
                 let ratio = predicted_ratio(c.anchor, &known, params.neighbour_sigma_mm);
-                let result = pair_at_predicted_depth(c, ratio, bone, params);
+                let result = match c.held {
+                    Some(_) => None,
+                    None => pair_at_predicted_depth(c, ratio, bone, params),
+                };
                 match result {
                     Some(hit) => Some((i, hit)),
                     None if last => {
@@ -330,7 +429,11 @@ fn pair_by_neighbours(
                         let depth = (ratio.min(limit) * c.depth).max(params.min_tissue_mm);
                         let at = add(c.origin, scale(c.direction, depth));
                         let ratio = depth / c.depth;
-                        Some((i, (Some(at), Pairing::OverOpening { ratio, capped })))
+                        let pairing = match c.held {
+                            Some(set) => Pairing::Held { set, ratio, capped },
+                            None => Pairing::OverOpening { ratio, capped },
+                        };
+                        Some((i, (Some(at), pairing)))
                     }
                     None => None,
                 }
@@ -502,7 +605,7 @@ mod tests {
             &columns,
             &start,
             &fitted,
-            &[true, true],
+            &[ColumnBottom::Bone; 2],
             &index,
             None,
             &BonePairingParams::default(),
@@ -520,7 +623,7 @@ mod tests {
             &columns,
             &away,
             &away,
-            &[true, true],
+            &[ColumnBottom::Bone; 2],
             &index,
             None,
             &BonePairingParams::default(),
@@ -540,7 +643,7 @@ mod tests {
             &columns,
             &away,
             &away,
-            &[true, true],
+            &[ColumnBottom::Bone; 2],
             &index,
             Some(([-50.0; 3], [40.0, 50.0, 50.0])),
             &BonePairingParams::default(),
@@ -584,7 +687,7 @@ mod tests {
                 directions.push(d);
             }
         }
-        let covered = vec![true; start.len()];
+        let covered = vec![ColumnBottom::Bone; start.len()];
         let params = BonePairingParams::default();
         let (targets, pairings, report) =
             pair_columns_with_bone(&columns, &start, &start, &covered, &index, None, &params);
@@ -640,5 +743,83 @@ mod tests {
             report.columns - report.paired_along_column,
             "{report:?}"
         );
+    }
+
+    /// The cap of columns over the shell with the opening: the columns over the opening and a
+    /// ring over the bone beside it end on held-but-not-bone nodes. They must not be paired with
+    /// the bone (not even the ring over it): every one is placed at the depth its paired
+    /// neighbours predict along its column (r = 40 here), reported under its set, apart from the
+    /// bone-attached columns, whose counts add up without them.
+    #[test]
+    fn held_columns_are_placed_at_their_neighbours_depth_and_counted_apart() {
+        let hole = 0.25;
+        let mut shell = sphere(40.0, 96);
+        let angle = |p: Vec3| (p[2] / norm(p)).clamp(-1.0, 1.0).acos();
+        let positions = shell.positions.clone();
+        shell.triangles.retain(|t| {
+            let centroid = t
+                .iter()
+                .fold([0.0; 3], |acc, &v| add(acc, positions[v as usize]));
+            angle(centroid) > hole
+        });
+        let index = SurfaceIndex::new(&shell).unwrap();
+        let (mut start, mut columns, mut bottoms) = (Vec::new(), Vec::new(), Vec::new());
+        for i in -8..=8 {
+            for j in -8..=8 {
+                let (a, b) = (0.075 * i as f64, 0.075 * j as f64);
+                let d = [a.tan(), b.tan(), 1.0];
+                let d = scale(d, 1.0 / norm(d));
+                let top = start.len() as u32;
+                start.push(scale(d, 50.0));
+                start.push(scale(d, 38.0));
+                columns.push(vec![top, top + 1]);
+                // Held: within 0.35 rad of the axis (the opening and a ring over the bone).
+                let bottom = if angle(d) < 0.35 {
+                    ColumnBottom::Held(1)
+                } else {
+                    ColumnBottom::Bone
+                };
+                bottoms.extend([ColumnBottom::Ignored, bottom]);
+            }
+        }
+        let held_count = bottoms
+            .iter()
+            .filter(|b| matches!(b, ColumnBottom::Held(_)))
+            .count();
+        let params = BonePairingParams::default();
+        let (targets, pairings, report) =
+            pair_columns_with_bone(&columns, &start, &start, &bottoms, &index, None, &params);
+        assert_eq!(targets.len(), columns.len(), "{report:?}");
+        assert_eq!(report.columns, columns.len() - held_count, "{report:?}");
+        assert_eq!(
+            report.paired + report.over_opening + report.ray_left_scan,
+            report.columns,
+            "{report:?}"
+        );
+        assert_eq!(report.held_not_bone.len(), 1, "{report:?}");
+        let held = &report.held_not_bone[0];
+        assert_eq!(held.set, HELD_NOT_BONE_SETS[1].0);
+        assert_eq!(held.columns, held_count);
+        assert_eq!(held.at_neighbour_depth, held_count);
+        let mut over_bone = 0;
+        for (target, (node, pairing)) in targets.iter().zip(&pairings) {
+            assert_eq!(target.node, *node);
+            if bottoms[*node as usize] == ColumnBottom::Bone {
+                assert!(!matches!(pairing, Pairing::Held { .. }), "{pairing:?}");
+                continue;
+            }
+            assert!(
+                matches!(pairing, Pairing::Held { set: 1, .. }),
+                "{pairing:?}"
+            );
+            // On its column at the neighbours' depth (their ratio is 10 / 12 everywhere).
+            let d = scale(start[*node as usize], 1.0 / 38.0);
+            let off_column = norm(sub(target.position, scale(d, dot(target.position, d))));
+            assert!(off_column < 1e-9, "{off_column}");
+            assert!((norm(target.position) - 40.0).abs() < 0.05, "{target:?}");
+            over_bone += usize::from(angle(d) > hole + std::f64::consts::PI / 96.0);
+        }
+        // The ring over the bone was held too, not paired.
+        assert!(over_bone >= 20, "{over_bone}");
     }
 }

@@ -4,17 +4,20 @@
 //! trimmed ICP), the elastic surface registration of the skin nodes (matched only inside the
 //! scanned region), the bone pairing of each column along its own direction when a bone surface
 //! is given (`bone.rs`; the columns that miss from their neighbours' depth, continued over the
-//! openings), the column extension to the inner nodes (harmonic where a node is on no
-//! column), the repair of bad elements and the quality report. Units: mm.
+//! openings; the columns of the nodes held like bone but not on bone, over the orbits and the
+//! nasal cartilage, placed at their neighbours' depth without a pairing), the column extension
+//! to the inner nodes (harmonic where a node is on no column), the repair of bad elements and the
+//! quality report. Units: mm.
 
 use std::time::Instant;
 
+use crate::mesh::face_model::HELD_NOT_BONE_SETS;
 use crate::mesh::{Landmarks, TriSurface, Vec3, VolumeMesh};
 
 use super::align::{
     anatomical_start, fit_similarity, icp, principal_axes_start, IcpOutcome, MODEL_TO_RAS,
 };
-use super::bone::{pair_columns_with_bone, BonePairingParams, Pairing};
+use super::bone::{pair_columns_with_bone, BonePairingParams, ColumnBottom, Pairing};
 use super::closest::SurfaceIndex;
 use super::qa::{distances, summarize, within_percent, QaReport};
 use super::repair::{jacobian_stats, repair, RepairParams};
@@ -29,7 +32,10 @@ pub struct FitModel<'a> {
     pub mesh: &'a VolumeMesh,
     /// Nodes on the outer skin surface.
     pub skin_nodes: &'a [u32],
-    /// Nodes attached to bone (the inner boundary).
+    /// Nodes attached to bone (the inner boundary on the bone), paired with a CT's bone. The
+    /// nodes of the mesh's held-but-not-bone node sets ([`HELD_NOT_BONE_SETS`]: over the orbits,
+    /// over the nasal cartilage), when it has them, are placed at their paired neighbours' depth
+    /// instead and reported apart (a node in both is taken as bone-attached).
     pub bone_nodes: &'a [u32],
     /// Named landmarks on the model (e.g. ibug_01..ibug_68), mm in the model's frame.
     pub landmarks: Option<&'a Landmarks>,
@@ -74,6 +80,9 @@ pub struct Fit {
     pub report: QaReport,
     /// Distance of each node to the patient's skin (mm; NaN for non-skin or unmeasured nodes).
     pub node_distance: Vec<f64>,
+    /// How each column's deepest node was placed by the bone pairing (by node; empty without a
+    /// bone surface).
+    pub bone_pairings: Vec<(u32, Pairing)>,
 }
 
 fn flags(n: usize, nodes: &[u32]) -> crate::Result<Vec<bool>> {
@@ -135,6 +144,17 @@ pub fn fit_with_progress(
     }
     let skin_flag = flags(n, model.skin_nodes)?;
     let bone_flag = flags(n, model.bone_nodes)?;
+    let mut held_set: Vec<Option<u8>> = vec![None; n];
+    for (k, (name, _)) in HELD_NOT_BONE_SETS.iter().enumerate() {
+        let Some(set) = model.mesh.node_sets.get(*name) else {
+            continue;
+        };
+        for (v, &f) in flags(n, set)?.iter().enumerate() {
+            if f && !bone_flag[v] {
+                held_set[v] = Some(k as u8);
+            }
+        }
+    }
     let skin_index = SurfaceIndex::new(patient.skin)?;
     let mut mesh = model.mesh.clone();
     let mut warnings = Vec::new();
@@ -172,6 +192,7 @@ pub fn fit_with_progress(
     let mut known = skin_flag.clone();
     let mut bone_fit = None;
     let mut bone_pairing = None;
+    let mut bone_pairings = Vec::new();
     stages.elastic_skin = laps.lap();
     let columns = skin_columns(&mesh, model.skin_nodes);
     let mut displacement: Vec<Vec3> = mesh
@@ -184,14 +205,19 @@ pub fn fit_with_progress(
     if let Some(bone) = patient.bone {
         progress("bone pairing along the columns");
         let bone_index = SurfaceIndex::new(bone)?;
-        let covered_flag: Vec<bool> = (0..n)
-            .map(|v| bone_flag[v] && inside(region, after_start[v]))
+        let bottoms: Vec<ColumnBottom> = (0..n)
+            .map(|v| match (bone_flag[v], held_set[v]) {
+                _ if !inside(region, after_start[v]) => ColumnBottom::Ignored,
+                (true, _) => ColumnBottom::Bone,
+                (false, Some(k)) => ColumnBottom::Held(k),
+                (false, None) => ColumnBottom::Ignored,
+            })
             .collect();
         let (targets, pairings, report) = pair_columns_with_bone(
             &columns,
             &after_start,
             &mesh.positions,
-            &covered_flag,
+            &bottoms,
             &bone_index,
             region,
             &params.bone,
@@ -203,11 +229,18 @@ pub fn fit_with_progress(
         }
         if report.over_opening > 0 {
             warnings.push(format!(
-                "{} of {} bone-attached nodes inside the scanned region found no bone (+300 HU) within {} mm of the depth their paired neighbours predict (over the orbits' openings, the nasal aperture, the nose's cartilage, a defect of the skull): they lie at that depth along their column, not on the bone (see bone_distance_over_openings_mm)",
+                "{} of {} bone-attached nodes inside the scanned region found no bone (+300 HU) within {} mm of the depth their paired neighbours predict (bone thinner than the threshold shows, a defect of the skull, an opening outside the model's held-but-not-bone sets): they lie at that depth along their column, not on the bone (see bone_distance_over_openings_mm)",
                 report.over_opening, report.columns, params.bone.neighbour_reach_mm
             ));
         }
+        for held in &report.held_not_bone {
+            warnings.push(format!(
+                "{} nodes of {} ({}) were not paired with the bone: they lie at the depth their paired neighbours predict along their column (see bone_distance_held_not_bone_mm)",
+                held.columns, held.set, held.description
+            ));
+        }
         bone_fit = Some((bone_index, BoneNodes::of(&pairings)));
+        bone_pairings = pairings;
         bone_pairing = Some(report);
     }
     stages.bone_pairing = laps.lap();
@@ -286,9 +319,16 @@ pub fn fit_with_progress(
         node_distance[v as usize] = dv;
     }
     // Measured after the repair, over every covered bone-attached node (dropped matches too).
-    let bone_distance = |index: &SurfaceIndex, nodes: &[u32]| {
+    let bone_distances = |index: &SurfaceIndex, nodes: &[u32]| {
         let points: Vec<Vec3> = nodes.iter().map(|&v| mesh.positions[v as usize]).collect();
-        summarize(&distances(&points, index))
+        distances(&points, index)
+    };
+    let bone_distance =
+        |index: &SurfaceIndex, nodes: &[u32]| summarize(&bone_distances(index, nodes));
+    let [bone_within, bone_paired_within] = match &bone_fit {
+        Some((index, nodes)) => [&nodes.covered, &nodes.on_bone]
+            .map(|set| Some(within_percent(&bone_distances(index, set), 2.0))),
+        None => [None, None],
     };
     let [bone_all, bone_paired, bone_along, bone_near, bone_openings] = match &bone_fit {
         Some((index, nodes)) => [
@@ -300,6 +340,19 @@ pub fn fit_with_progress(
         ]
         .map(|set| Some(bone_distance(index, set))),
         None => [None, None, None, None, None],
+    };
+    let held_distance: Vec<super::qa::HeldDistance> = match &bone_fit {
+        Some((index, nodes)) => HELD_NOT_BONE_SETS
+            .iter()
+            .zip(&nodes.held)
+            .filter(|(_, set)| !set.is_empty())
+            .map(|((set, description), nodes)| super::qa::HeldDistance {
+                set: set.to_string(),
+                description: description.to_string(),
+                distance_mm: bone_distance(index, nodes),
+            })
+            .collect(),
+        None => Vec::new(),
     };
     let patient_to_model =
         patient_skin_to_model(&mesh, model, patient, &skin_index, &skin_triangles);
@@ -315,6 +368,9 @@ pub fn fit_with_progress(
         bone_distance_along_column_mm: bone_along,
         bone_distance_near_predicted_depth_mm: bone_near,
         bone_distance_over_openings_mm: bone_openings,
+        bone_distance_held_not_bone_mm: held_distance,
+        bone_within_2mm_percent: bone_within,
+        bone_paired_within_2mm_percent: bone_paired_within,
         patient_skin_to_model: Some(patient_to_model),
         skin_hausdorff_both_ways_mm: hausdorff,
         bone_pairing,
@@ -335,13 +391,14 @@ pub fn fit_with_progress(
         mesh,
         report,
         node_distance,
+        bone_pairings,
     })
 }
 
 /// The covered bone-attached nodes by how they were placed, for the bone distances.
 struct BoneNodes {
-    /// Every column's bone node whose ray did not leave the scan first: the CT shows the bone
-    /// (or the opening) under it.
+    /// Every bone-attached column's bone node whose ray did not leave the scan first: the CT
+    /// shows the bone (or the opening) under it.
     covered: Vec<u32>,
     /// Put on the bone (the next two together).
     on_bone: Vec<u32>,
@@ -351,6 +408,9 @@ struct BoneNodes {
     near_predicted_depth: Vec<u32>,
     /// Over an opening: at the depth the neighbours predict.
     over_opening: Vec<u32>,
+    /// The nodes held like bone but not on bone, placed at the neighbours' depth, per
+    /// [`HELD_NOT_BONE_SETS`] entry (not in `covered`).
+    held: Vec<Vec<u32>>,
 }
 
 impl BoneNodes {
@@ -363,13 +423,16 @@ impl BoneNodes {
                 .collect()
         };
         BoneNodes {
-            covered: select(&|p| *p != Pairing::LeftScan),
+            covered: select(&|p| !matches!(p, Pairing::LeftScan | Pairing::Held { .. })),
             on_bone: select(&|p| p.on_bone()),
             along_column: select(&|p| matches!(p, Pairing::AlongColumn { .. })),
             near_predicted_depth: select(&|p| {
                 p.on_bone() && !matches!(p, Pairing::AlongColumn { .. })
             }),
             over_opening: select(&|p| matches!(p, Pairing::OverOpening { .. })),
+            held: (0..HELD_NOT_BONE_SETS.len())
+                .map(|k| select(&|p| matches!(p, Pairing::Held { set, .. } if *set as usize == k)))
+                .collect(),
         }
     }
 }

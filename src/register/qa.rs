@@ -55,7 +55,9 @@ pub struct QaReport {
     pub skin_distance_mm: DistanceStats,
     /// Share of the measured skin nodes within 2 mm of the patient's skin (%).
     pub within_2mm_percent: f64,
-    /// Bone-attached nodes to the bone surface, when a CT gave one.
+    /// Bone-attached nodes to the bone surface, when a CT gave one: every covered one, on the
+    /// bone or over an opening (the held-but-not-bone nodes are apart, in
+    /// `bone_distance_held_not_bone_mm`).
     pub bone_distance_mm: Option<DistanceStats>,
     /// The same over the nodes put on the bone (the next two groups together; see
     /// `bone_pairing`).
@@ -69,6 +71,15 @@ pub struct QaReport {
     /// The same over the nodes over an opening of the bone (no bone near their neighbours'
     /// depth): they are not on the bone, and this says how far they are from it.
     pub bone_distance_over_openings_mm: Option<DistanceStats>,
+    /// Share of the covered bone-attached nodes (on the bone or over an opening) within 2 mm of
+    /// the bone surface (%), the target; when a CT gave a bone surface.
+    pub bone_within_2mm_percent: Option<f64>,
+    /// The same over the nodes put on the bone (%).
+    pub bone_paired_within_2mm_percent: Option<f64>,
+    /// The nodes held like bone but not on bone (over the orbits, over the nasal cartilage; not
+    /// in the figures above), per node set: their distance to the nearest bone, for information
+    /// (they are not meant to be on it).
+    pub bone_distance_held_not_bone_mm: Vec<HeldDistance>,
     /// The patient's skin to the model's skin over the face (the reverse of `skin_distance_mm`).
     pub patient_skin_to_model: Option<ReverseSkinDistance>,
     /// The larger of the two directions' maxima: the symmetric Hausdorff distance over the face
@@ -96,6 +107,16 @@ pub struct QaReport {
     /// Wall time of each stage of the fit.
     pub stage_seconds: super::fit::StageSeconds,
     pub seconds: f64,
+}
+
+/// One held-but-not-bone node set's distances to the bone.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct HeldDistance {
+    /// The node set, e.g. `orbit_held`.
+    pub set: String,
+    /// E.g. "held over the orbit: not bone".
+    pub description: String,
+    pub distance_mm: DistanceStats,
 }
 
 /// The patient's skin to the fitted model's skin, and which patient points were left out.
@@ -274,9 +295,31 @@ pub fn within_percent(distances: &[f64], limit: f64) -> f64 {
     100.0 * distances.iter().filter(|&&d| d <= limit).count() as f64 / distances.len().max(1) as f64
 }
 
-/// Writes the mesh as a VTK XML unstructured grid with the point field `skin_distance_mm`
-/// (NaN where not measured), atomically.
-pub fn write_vtu(path: &Path, mesh: &VolumeMesh, node_distance: &[f64]) -> crate::Result<()> {
+/// The code of a bone pairing in the fit's VTU (point field `bone_pairing`): -1 no column's
+/// deepest node or not paired, 0 first crossing along the column, 1 along the column at the
+/// neighbours' depth, 2 closest bone point near that depth, 3 over an opening, 4 ray left the
+/// scan, 10 + k held like bone but not on bone (`HELD_NOT_BONE_SETS[k]`: 10 over the orbit,
+/// 11 over the nasal cartilage).
+pub fn pairing_code(pairing: &super::bone::Pairing) -> i64 {
+    use super::bone::Pairing;
+    match pairing {
+        Pairing::AlongColumn { .. } => 0,
+        Pairing::AlongColumnAtNeighbourDepth { .. } => 1,
+        Pairing::ClosestPoint { .. } => 2,
+        Pairing::OverOpening { .. } | Pairing::NoBone => 3,
+        Pairing::LeftScan => 4,
+        Pairing::Held { set, .. } => 10 + i64::from(*set),
+    }
+}
+
+/// Writes the mesh as a VTK XML unstructured grid with the point fields `skin_distance_mm`
+/// (NaN where not measured) and `bone_pairing` (see [`pairing_code`]), atomically.
+pub fn write_vtu(
+    path: &Path,
+    mesh: &VolumeMesh,
+    node_distance: &[f64],
+    pairings: &[(u32, super::bone::Pairing)],
+) -> crate::Result<()> {
     let mut text = String::new();
     let n = mesh.node_count();
     let e = mesh.element_count();
@@ -291,6 +334,16 @@ pub fn write_vtu(path: &Path, mesh: &VolumeMesh, node_distance: &[f64]) -> crate
         } else {
             "NaN ".into()
         });
+    }
+    text.push_str(
+        "\n</DataArray>\n<DataArray type=\"Int32\" Name=\"bone_pairing\" format=\"ascii\">\n",
+    );
+    let mut codes = vec![-1i64; n];
+    for (v, p) in pairings {
+        codes[*v as usize] = pairing_code(p);
+    }
+    for c in codes {
+        text.push_str(&format!("{c} "));
     }
     text.push_str("\n</DataArray>\n</PointData>\n<Points>\n<DataArray type=\"Float64\" NumberOfComponents=\"3\" format=\"ascii\">\n");
     for p in &mesh.positions {

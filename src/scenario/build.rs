@@ -2,7 +2,9 @@
 //!
 //! * Materials: one per layer (the model's defaults or the scenario's overrides), muscle fibres
 //!   from the model, activations from the scenario's muscles and paralysis tone.
-//! * Bone: the `bone_attached` nodes are held; those over a moved bone follow its rigid move.
+//! * Bone: the `bone_attached` nodes are held, and with them the deep nodes held like bone over
+//!   the orbits and the nasal cartilage (`orbit_held`, `nasal_cartilage_held`, when the model has
+//!   them: [`FaceModel::held_nodes`]); those over a moved bone follow its rigid move.
 //! * Gravity: density times g over every layer.
 //! * Threads: cone nodes tied to the hypodermis, wire trusses, the pull at the uppermost cone.
 
@@ -162,7 +164,8 @@ fn activations(
     Ok(activation)
 }
 
-/// Holds the bone-attached nodes; those over a moved bone follow its rigid move.
+/// Holds the bone-attached nodes and the nodes held like bone ([`FaceModel::held_nodes`]); those
+/// over a moved bone follow its rigid move.
 fn add_bone_boundaries(
     scenario: &Scenario,
     model: &FaceModel,
@@ -184,7 +187,7 @@ fn add_bone_boundaries(
             moved.insert(n, rigid_displacement(bone_move, pivot, p).to_array());
         }
     }
-    for &n in model.mesh.node_set("bone_attached")? {
+    for n in model.held_nodes()? {
         let value = moved.get(&n).copied().unwrap_or([0.0; 3]);
         for dof in 0..3u8 {
             problem.boundaries.push(Boundary {
