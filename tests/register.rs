@@ -360,9 +360,7 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
 #[test]
 fn ct_fit_places_held_nodes_at_their_neighbours_depth_on_a_synthetic_skull() {
     use facetwin::cli::fit::ct_patient_of;
-    use facetwin::mesh::Landmarks;
     use facetwin::register::bone::Pairing;
-    use facetwin::register::fit::{fit, FitModel, FitParams, Patient};
 
     let ct = ct_patient_of(&synthetic_skull_ct()).unwrap();
     let (mut mesh, skin, all_bone) = layered_cap();
@@ -379,28 +377,7 @@ fn ct_fit_places_held_nodes_at_their_neighbours_depth_on_a_synthetic_skull() {
         .filter(|v| held.binary_search(v).is_err())
         .collect();
     mesh.node_sets.insert("orbit_held".into(), held.clone());
-    let landmarks = Landmarks {
-        names: (0..6).map(|i| format!("lm{i}")).collect(),
-        positions: [20, 60, 100, 140, 180, 200]
-            .map(|i| mesh.positions[skin[i] as usize])
-            .to_vec(),
-    };
-    let fitted = fit(
-        &FitModel {
-            mesh: &mesh,
-            skin_nodes: &skin,
-            bone_nodes: &bone,
-            landmarks: Some(&landmarks),
-        },
-        &Patient {
-            skin: &ct.skin,
-            bone: Some(&ct.bone),
-            landmarks: Some(&landmarks),
-            scanned_region: Some(ct.region),
-        },
-        &FitParams::default(),
-    )
-    .unwrap();
+    let fitted = fit_cap_to_skull(&mesh, &skin, &bone, &ct);
     let r = &fitted.report;
     let pairing = r.bone_pairing.as_ref().unwrap();
     assert_eq!(pairing.columns, 10 * 17 - held.len(), "{pairing:?}");
@@ -427,6 +404,40 @@ fn ct_fit_places_held_nodes_at_their_neighbours_depth_on_a_synthetic_skull() {
         assert!((got - 52.0).abs() < 0.35, "node {v}: r = {got:.2}");
     }
     assert_eq!(r.jacobian_after_repair.non_positive, 0, "{r:?}");
+}
+
+/// The layered cap `mesh` (skin nodes `skin`, bone-paired nodes `bone`) fitted to the synthetic
+/// skull CT `ct`, from six of its own skin nodes as landmarks on both sides.
+fn fit_cap_to_skull(
+    mesh: &facetwin::mesh::VolumeMesh,
+    skin: &[u32],
+    bone: &[u32],
+    ct: &facetwin::cli::fit::CtPatient,
+) -> facetwin::register::fit::Fit {
+    use facetwin::mesh::Landmarks;
+    use facetwin::register::fit::{fit, FitModel, FitParams, Patient};
+    let landmarks = Landmarks {
+        names: (0..6).map(|i| format!("lm{i}")).collect(),
+        positions: [20, 60, 100, 140, 180, 200]
+            .map(|i| mesh.positions[skin[i] as usize])
+            .to_vec(),
+    };
+    fit(
+        &FitModel {
+            mesh,
+            skin_nodes: skin,
+            bone_nodes: bone,
+            landmarks: Some(&landmarks),
+        },
+        &Patient {
+            skin: &ct.skin,
+            bone: Some(&ct.bone),
+            landmarks: Some(&landmarks),
+            scanned_region: Some(ct.region),
+        },
+        &FitParams::default(),
+    )
+    .unwrap()
 }
 
 /// Radius (mm) of a point from the origin.
@@ -499,9 +510,7 @@ fn ct_fit_pairs_the_bone_along_the_columns_on_a_synthetic_skull() {
     use facetwin::cli::fit::ct_patient_of;
     use facetwin::imaging::components::triangle_components;
     use facetwin::imaging::extract_isosurface;
-    use facetwin::mesh::Landmarks;
     use facetwin::register::closest::SurfaceIndex;
-    use facetwin::register::fit::{fit, FitModel, FitParams, Patient};
 
     let volume = synthetic_skull_ct();
     let ct = ct_patient_of(&volume).unwrap();
@@ -523,28 +532,7 @@ fn ct_fit_pairs_the_bone_along_the_columns_on_a_synthetic_skull() {
         let nearest = bone_index.closest(mesh.positions[v as usize]);
         assert!((radius(nearest.point) - 45.0).abs() < 0.1, "{nearest:?}");
     }
-    let landmarks = Landmarks {
-        names: (0..6).map(|i| format!("lm{i}")).collect(),
-        positions: [20, 60, 100, 140, 180, 200]
-            .map(|i| mesh.positions[skin[i] as usize])
-            .to_vec(),
-    };
-    let fitted = fit(
-        &FitModel {
-            mesh: &mesh,
-            skin_nodes: &skin,
-            bone_nodes: &bone,
-            landmarks: Some(&landmarks),
-        },
-        &Patient {
-            skin: &ct.skin,
-            bone: Some(&ct.bone),
-            landmarks: Some(&landmarks),
-            scanned_region: Some(ct.region),
-        },
-        &FitParams::default(),
-    )
-    .unwrap();
+    let fitted = fit_cap_to_skull(&mesh, &skin, &bone, &ct);
     let r = &fitted.report;
     assert_eq!(r.start, "landmarks_tps");
     // The three rows of nodes with y below -18 mm are outside the scan; the fourth leaves it as

@@ -652,29 +652,32 @@ mod tests {
         assert_eq!(report.ray_left_scan, 1);
     }
 
-    /// A bone shell (r = 40) with a round opening (angular radius 0.25 rad, 10 mm at r = 40)
-    /// under a cap of radial columns 3 mm apart, skin at r = 50, the model's bone at r = 38
-    /// (depth 12 mm; the patient's is 10 mm). The columns over the opening pass through it (the
-    /// far side of the shell is out of reach): they must be continued at the depth their paired
-    /// neighbours predict (r = 40) along their own column and reported as over an opening, not
-    /// pulled onto the rim (a closest-point pairing within 5 mm would pull the ones 1.5 to 5 mm
-    /// inside the rim onto it); those around it end on the bone along their column.
-    #[test]
-    fn continues_the_columns_over_an_opening() {
-        let hole = 0.25;
+    /// The angular radius (rad) of the opening of [`shell_with_opening`].
+    const OPENING: f64 = 0.25;
+
+    /// The angle of `p` from the +z axis (rad).
+    fn polar_angle(p: Vec3) -> f64 {
+        (p[2] / norm(p)).clamp(-1.0, 1.0).acos()
+    }
+
+    /// A bone shell (r = 40) with a round opening of [`OPENING`] about +z.
+    fn shell_with_opening() -> crate::mesh::TriSurface {
         let mut shell = sphere(40.0, 96);
-        let angle = |p: Vec3| (p[2] / norm(p)).clamp(-1.0, 1.0).acos();
         let positions = shell.positions.clone();
         shell.triangles.retain(|t| {
             let centroid = t
                 .iter()
                 .fold([0.0; 3], |acc, &v| add(acc, positions[v as usize]));
-            angle(centroid) > hole
+            polar_angle(centroid) > OPENING
         });
-        let index = SurfaceIndex::new(&shell).unwrap();
-        let mut start = Vec::new();
-        let mut columns = Vec::new();
-        let mut directions = Vec::new();
+        shell
+    }
+
+    /// A cap of 17 x 17 radial columns about +z, 0.075 rad apart (3 mm at r = 40): per column
+    /// its skin node (r = 50) and its bone node (r = 38); the node positions, the columns (skin
+    /// node first) and the unit directions.
+    fn radial_cap() -> (Vec<Vec3>, Vec<Vec<u32>>, Vec<Vec3>) {
+        let (mut start, mut columns, mut directions) = (Vec::new(), Vec::new(), Vec::new());
         for i in -8..=8 {
             for j in -8..=8 {
                 let (a, b) = (0.075 * i as f64, 0.075 * j as f64);
@@ -687,6 +690,21 @@ mod tests {
                 directions.push(d);
             }
         }
+        (start, columns, directions)
+    }
+
+    /// A bone shell (r = 40) with a round opening (angular radius 0.25 rad, 10 mm at r = 40)
+    /// under a cap of radial columns 3 mm apart, skin at r = 50, the model's bone at r = 38
+    /// (depth 12 mm; the patient's is 10 mm). The columns over the opening pass through it (the
+    /// far side of the shell is out of reach): they must be continued at the depth their paired
+    /// neighbours predict (r = 40) along their own column and reported as over an opening, not
+    /// pulled onto the rim (a closest-point pairing within 5 mm would pull the ones 1.5 to 5 mm
+    /// inside the rim onto it); those around it end on the bone along their column.
+    #[test]
+    fn continues_the_columns_over_an_opening() {
+        let (hole, angle) = (OPENING, polar_angle);
+        let index = SurfaceIndex::new(&shell_with_opening()).unwrap();
+        let (start, columns, directions) = radial_cap();
         let covered = vec![ColumnBottom::Bone; start.len()];
         let params = BonePairingParams::default();
         let (targets, pairings, report) =
@@ -752,35 +770,18 @@ mod tests {
     /// bone-attached columns, whose counts add up without them.
     #[test]
     fn held_columns_are_placed_at_their_neighbours_depth_and_counted_apart() {
-        let hole = 0.25;
-        let mut shell = sphere(40.0, 96);
-        let angle = |p: Vec3| (p[2] / norm(p)).clamp(-1.0, 1.0).acos();
-        let positions = shell.positions.clone();
-        shell.triangles.retain(|t| {
-            let centroid = t
-                .iter()
-                .fold([0.0; 3], |acc, &v| add(acc, positions[v as usize]));
-            angle(centroid) > hole
-        });
-        let index = SurfaceIndex::new(&shell).unwrap();
-        let (mut start, mut columns, mut bottoms) = (Vec::new(), Vec::new(), Vec::new());
-        for i in -8..=8 {
-            for j in -8..=8 {
-                let (a, b) = (0.075 * i as f64, 0.075 * j as f64);
-                let d = [a.tan(), b.tan(), 1.0];
-                let d = scale(d, 1.0 / norm(d));
-                let top = start.len() as u32;
-                start.push(scale(d, 50.0));
-                start.push(scale(d, 38.0));
-                columns.push(vec![top, top + 1]);
-                // Held: within 0.35 rad of the axis (the opening and a ring over the bone).
-                let bottom = if angle(d) < 0.35 {
-                    ColumnBottom::Held(1)
-                } else {
-                    ColumnBottom::Bone
-                };
-                bottoms.extend([ColumnBottom::Ignored, bottom]);
-            }
+        let (hole, angle) = (OPENING, polar_angle);
+        let index = SurfaceIndex::new(&shell_with_opening()).unwrap();
+        let (start, columns, directions) = radial_cap();
+        let mut bottoms = Vec::new();
+        for &d in &directions {
+            // Held: within 0.35 rad of the axis (the opening and a ring over the bone).
+            let bottom = if angle(d) < 0.35 {
+                ColumnBottom::Held(1)
+            } else {
+                ColumnBottom::Bone
+            };
+            bottoms.extend([ColumnBottom::Ignored, bottom]);
         }
         let held_count = bottoms
             .iter()
