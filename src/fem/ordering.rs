@@ -1,11 +1,13 @@
 //! Geometric nested dissection of the reduced unknowns, for meshes where a plane split gives
-//! small separators (thin layered soft tissue, slabs). Nodes are split at the median along the
-//! part's principal direction (the curved face shell is cut across its own long axis, not a
-//! coordinate axis'); the nodes of one half that touch the other half form the separator, the
-//! smaller of the two sides' such sets, ordered last; both halves are dissected recursively. The
-//! permutation goes to faer as a custom ordering. On the default face (60,936 unknowns) the
-//! factor has 37.6 M entries, where coordinate axes and one fixed side gave 42.0 M, and the
-//! example solve's factorizations take 15 % less time (BENCHMARKS.md, issue 4).
+//! small separators (thin layered soft tissue, slabs). Each part is cut by a plane across its
+//! principal direction or a coordinate axis, near the median (see [`CUT_QUANTILES`]), whichever
+//! gives the best ratio of separator to part sizes; the nodes of one side that touch the other
+//! form the separator, the smaller of the two sides' such sets, ordered last; both parts are
+//! dissected recursively. The permutation goes to faer as a custom ordering. On the default
+//! face (60,936 unknowns) the factor has 30.4 M entries, where the median across the principal
+//! direction alone gave 37.7 M (coordinate axes alone, 42.0 M): the curved shell's principal
+//! direction is not always the cheapest cut, and the median is not always the place
+//! (BENCHMARKS.md, issue 4).
 
 use super::assembly::Model;
 
@@ -68,32 +70,65 @@ struct Dissection<'a> {
 }
 
 impl Dissection<'_> {
-    fn dissect(&mut self, mut part: Vec<u32>) {
+    fn dissect(&mut self, part: Vec<u32>) {
         if part.len() <= LEAF_NODES {
             self.order.extend(part);
             return;
         }
-        let direction = self.principal_direction(&part);
-        let coordinate = |n: u32| dot(self.positions[n as usize], direction);
-        part.sort_by(|&a, &b| coordinate(a).total_cmp(&coordinate(b)));
-        let median = coordinate(part[part.len() / 2]);
-        let split = part.partition_point(|&n| coordinate(n) < median);
-        if split == 0 {
-            // All nodes on one plane across the split direction: nothing to split geometrically.
+        let Some(cut) = self.best_cut(&part) else {
+            // All nodes on one plane across every split direction: nothing to split.
             self.order.extend(part);
             return;
+        };
+        self.dissect(cut.first);
+        self.dissect(cut.second);
+        self.order.extend(cut.separator);
+    }
+
+    /// The plane cut of `part` of lowest [`Cut::ratio`], over the candidate directions (the
+    /// principal one and the coordinate axes) and positions ([`CUT_QUANTILES`]).
+    fn best_cut(&mut self, part: &[u32]) -> Option<Cut> {
+        let mut directions = vec![self.principal_direction(part)];
+        directions.extend([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]);
+        let mut best: Option<Cut> = None;
+        for direction in directions {
+            let coordinate = |n: u32| dot(self.positions[n as usize], direction);
+            let mut sorted = part.to_vec();
+            sorted.sort_by(|&a, &b| coordinate(a).total_cmp(&coordinate(b)));
+            for q in CUT_QUANTILES {
+                let at = coordinate(sorted[(q * sorted.len() as f64) as usize]);
+                let split = sorted.partition_point(|&n| coordinate(n) < at);
+                if split == 0 {
+                    continue;
+                }
+                let cut = self.cut(&sorted, split);
+                if best.as_ref().is_none_or(|b| cut.ratio() < b.ratio()) {
+                    best = Some(cut);
+                }
+            }
         }
-        let (low, high) = part.split_at(split);
+        best
+    }
+
+    /// The cut of `sorted` before index `split`: the separator is the smaller of the two
+    /// sides' sets of nodes touching the other side.
+    fn cut(&mut self, sorted: &[u32], split: usize) -> Cut {
+        let (low, high) = sorted.split_at(split);
         let (high_separator, high_rest) = self.touching(high, low);
         let (low_separator, low_rest) = self.touching(low, high);
-        let (separator, first, second) = if low_separator.len() < high_separator.len() {
-            (low_separator, low_rest, high.to_vec())
+        if low_separator.len() < high_separator.len() {
+            Cut {
+                separator: low_separator,
+                first: low_rest,
+                second: high.to_vec(),
+            }
         } else {
-            (high_separator, low.to_vec(), high_rest)
-        };
-        self.dissect(first);
-        self.dissect(second);
-        self.order.extend(separator);
+            Cut {
+                separator: high_separator,
+                first: low.to_vec(),
+                second: high_rest,
+            }
+        }
     }
 
     /// Splits `side` into its nodes adjacent to `other` (a separator) and the rest.
@@ -158,6 +193,26 @@ impl Dissection<'_> {
             .unwrap_or(0)
     }
 }
+
+/// One plane cut of a part: the separator (ordered last) and the two parts it separates.
+struct Cut {
+    separator: Vec<u32>,
+    first: Vec<u32>,
+    second: Vec<u32>,
+}
+
+impl Cut {
+    /// Separator size over the product of the parts' sizes (a ratio cut): small separators that
+    /// leave two large parts. On the default face it gave 30.4 M factor entries where the
+    /// smallest separator alone gave 31.0 M.
+    fn ratio(&self) -> f64 {
+        self.separator.len() as f64 / (self.first.len().max(1) * self.second.len().max(1)) as f64
+    }
+}
+
+/// Where a part may be cut along each direction, as quantiles of its nodes' coordinates: off
+/// the median by up to a tenth (0.3 to 0.7 in finer steps gave 30.6 M entries, no better).
+const CUT_QUANTILES: [f64; 5] = [0.4, 0.45, 0.5, 0.55, 0.6];
 
 /// Power iterations for a part's principal direction: the covariance is 3x3 and a split needs
 /// only a good plane, not the exact eigenvector.

@@ -163,8 +163,11 @@ fn radical_inverse(mut index: usize, base: usize) -> f64 {
 
 const PRIMES: [usize; 16] = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53];
 
-/// The whole plan: the initial points, then the Halton sequence (van der Corput for one input)
-/// without points already in the plan, `count` points in all.
+/// Points on each face of the box for two or three inputs (see [`face_points`]).
+pub const FACE_POINTS_PER_FACE: usize = 3;
+
+/// The whole plan: the initial points, the face points, then the Halton sequence (van der
+/// Corput for one input) without points already in the plan, `count` points in all.
 pub fn plan(inputs: &[InputSpec], count: usize) -> Vec<Vec<f64>> {
     let d = inputs.len();
     let mut unit: Vec<Vec<f64>> = initial_points(inputs)
@@ -176,25 +179,65 @@ pub fn plan(inputs: &[InputSpec], count: usize) -> Vec<Vec<f64>> {
                 .collect()
         })
         .collect();
+    for candidate in face_points(d) {
+        push_new(&mut unit, candidate);
+    }
     let mut index = 1;
     while unit.len() < count {
         let candidate: Vec<f64> = (0..d)
             .map(|k| radical_inverse(index, PRIMES[k % 16]))
             .collect();
         index += 1;
-        let taken = unit.iter().any(|p: &Vec<f64>| {
-            p.iter()
-                .zip(&candidate)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f64::max)
-                < 1e-9
-        });
-        if !taken {
-            unit.push(candidate);
-        }
+        push_new(&mut unit, candidate);
     }
     unit.truncate(count);
     unit.iter().map(|u| scale(inputs, u)).collect()
+}
+
+/// Points on the faces of the unit box (one input at its minimum or maximum, the others from
+/// the Halton sequence of one dimension less), [`FACE_POINTS_PER_FACE`] per face, the faces
+/// taken in turn; none for one input or more than three. Why: a thread's response is steepest
+/// near 0 N, and the interior Halton points leave the faces bare, so the interpolant was
+/// worst there (three threads, 68 solves: 0.51 mm at thread1 = 0.14 N, against 0.03 mm p95
+/// over the box; BENCHMARKS.md, issue 5).
+fn face_points(d: usize) -> Vec<Vec<f64>> {
+    if !(2..=3).contains(&d) {
+        return Vec::new();
+    }
+    let faces: Vec<(usize, f64)> = (0..d).flat_map(|k| [(k, 0.0), (k, 1.0)]).collect();
+    let mut points = Vec::new();
+    for j in 0..FACE_POINTS_PER_FACE {
+        for (f, &(fixed, end)) in faces.iter().enumerate() {
+            let index = 1 + f * FACE_POINTS_PER_FACE + j;
+            let mut others = (0..d - 1).map(|k| radical_inverse(index, PRIMES[k]));
+            points.push(
+                (0..d)
+                    .map(|k| {
+                        if k == fixed {
+                            end
+                        } else {
+                            others.next().unwrap_or(0.5)
+                        }
+                    })
+                    .collect(),
+            );
+        }
+    }
+    points
+}
+
+/// Adds `candidate` (unit box) unless the plan already has it.
+fn push_new(unit: &mut Vec<Vec<f64>>, candidate: Vec<f64>) {
+    let taken = unit.iter().any(|p| {
+        p.iter()
+            .zip(&candidate)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max)
+            < 1e-9
+    });
+    if !taken {
+        unit.push(candidate);
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -672,4 +715,55 @@ pub fn now_utc() -> String {
         rest % 3600 / 60,
         rest % 60
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn forces(ranges: &[f64]) -> Vec<InputSpec> {
+        ranges
+            .iter()
+            .enumerate()
+            .map(|(k, &max)| InputSpec {
+                name: format!("thread{}.force", k + 1),
+                unit: "N".into(),
+                min: 0.0,
+                max,
+                default: 0.0,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn three_inputs_plan_points_on_every_face_after_the_corners() {
+        let inputs = forces(&[20.0, 20.0, 5.0]);
+        let points = plan(&inputs, 40);
+        let initial = initial_points(&inputs).len();
+        assert_eq!(&points[..initial], &initial_points(&inputs)[..]);
+        let faces = 6 * FACE_POINTS_PER_FACE;
+        let on_bound = |p: &[f64], k: usize| p[k] == inputs[k].min || p[k] == inputs[k].max;
+        for k in 0..3 {
+            for end in [inputs[k].min, inputs[k].max] {
+                let on_face = points[initial..initial + faces]
+                    .iter()
+                    .filter(|p| p[k] == end && (0..3).all(|j| j == k || !on_bound(p, j)))
+                    .count();
+                assert_eq!(on_face, FACE_POINTS_PER_FACE, "input {k} at {end}");
+            }
+        }
+        for p in &points[initial + faces..] {
+            assert!((0..3).all(|k| !on_bound(p, k)), "{p:?} is not interior");
+        }
+        for (i, p) in points.iter().enumerate() {
+            assert!(!points[..i].contains(p), "{p:?} twice");
+        }
+    }
+
+    #[test]
+    fn one_input_plans_its_ends_its_middle_then_van_der_corput() {
+        let points = plan(&forces(&[20.0]), 6);
+        let values: Vec<f64> = points.iter().map(|p| p[0]).collect();
+        assert_eq!(values, vec![0.0, 20.0, 10.0, 5.0, 15.0, 2.5]);
+    }
 }
