@@ -163,7 +163,8 @@ fn radical_inverse(mut index: usize, base: usize) -> f64 {
 
 const PRIMES: [usize; 16] = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53];
 
-/// Points on each face of the box for two or three inputs (see [`face_points`]).
+/// Points on each face of the box and near each lower face, for two or three inputs (see
+/// [`face_points`]).
 pub const FACE_POINTS_PER_FACE: usize = 3;
 
 /// The whole plan: the initial points, the face points, then the Halton sequence (van der
@@ -194,17 +195,23 @@ pub fn plan(inputs: &[InputSpec], count: usize) -> Vec<Vec<f64>> {
     unit.iter().map(|u| scale(inputs, u)).collect()
 }
 
+/// A plane just above each lower face (unit box), planned like a face: a thread's response is
+/// steepest in its first newton, where the tissue takes up the pull; with the faces alone the
+/// worst of 50 random samples still had one force at 0.2 to 0.4 N (BENCHMARKS.md, issue 5).
+const NEAR_LOWER_FACE: f64 = 0.025;
+
 /// Points on the faces of the unit box (one input at its minimum or maximum, the others from
-/// the Halton sequence of one dimension less), [`FACE_POINTS_PER_FACE`] per face, the faces
-/// taken in turn; none for one input or more than three. Why: a thread's response is steepest
-/// near 0 N, and the interior Halton points leave the faces bare, so the interpolant was
-/// worst there (three threads, 68 solves: 0.51 mm at thread1 = 0.14 N, against 0.03 mm p95
-/// over the box; BENCHMARKS.md, issue 5).
+/// the Halton sequence of one dimension less), and on the planes [`NEAR_LOWER_FACE`] above the
+/// lower faces, [`FACE_POINTS_PER_FACE`] each, taken in turn; none for one input or more than
+/// three. Why: a thread's response is steepest near 0 N, and the interior Halton points leave
+/// the faces bare, so the interpolant was worst there (three threads, 68 solves: 0.51 mm at
+/// thread1 = 0.14 N, against 0.03 mm p95 over the box; BENCHMARKS.md, issue 5).
 fn face_points(d: usize) -> Vec<Vec<f64>> {
     if !(2..=3).contains(&d) {
         return Vec::new();
     }
-    let faces: Vec<(usize, f64)> = (0..d).flat_map(|k| [(k, 0.0), (k, 1.0)]).collect();
+    let mut faces: Vec<(usize, f64)> = (0..d).flat_map(|k| [(k, 0.0), (k, 1.0)]).collect();
+    faces.extend((0..d).map(|k| (k, NEAR_LOWER_FACE)));
     let mut points = Vec::new();
     for j in 0..FACE_POINTS_PER_FACE {
         for (f, &(fixed, end)) in faces.iter().enumerate() {
@@ -560,7 +567,8 @@ pub(crate) fn interpolation_candidates(inputs: usize) -> Vec<InterpolationKind> 
     if inputs != 1 {
         let mut kinds = vec![InterpolationKind::RbfCubicLinear];
         kinds.extend(
-            [1.0, 0.3, 0.1].map(|scale| InterpolationKind::RbfCubicLinearLogWarped { scale }),
+            [1.0, 0.3, 0.1, 0.05, 0.02, 0.01]
+                .map(|scale| InterpolationKind::RbfCubicLinearLogWarped { scale }),
         );
         return kinds;
     }
@@ -736,15 +744,17 @@ mod tests {
     }
 
     #[test]
-    fn three_inputs_plan_points_on_every_face_after_the_corners() {
+    fn three_inputs_plan_points_on_and_near_every_face_after_the_corners() {
         let inputs = forces(&[20.0, 20.0, 5.0]);
         let points = plan(&inputs, 40);
         let initial = initial_points(&inputs).len();
         assert_eq!(&points[..initial], &initial_points(&inputs)[..]);
-        let faces = 6 * FACE_POINTS_PER_FACE;
-        let on_bound = |p: &[f64], k: usize| p[k] == inputs[k].min || p[k] == inputs[k].max;
+        let faces = 9 * FACE_POINTS_PER_FACE;
+        let near = |k: usize| inputs[k].min + NEAR_LOWER_FACE * (inputs[k].max - inputs[k].min);
+        let on_bound =
+            |p: &[f64], k: usize| p[k] == inputs[k].min || p[k] == inputs[k].max || p[k] == near(k);
         for k in 0..3 {
-            for end in [inputs[k].min, inputs[k].max] {
+            for end in [inputs[k].min, inputs[k].max, near(k)] {
                 let on_face = points[initial..initial + faces]
                     .iter()
                     .filter(|p| p[k] == end && (0..3).all(|j| j == k || !on_bound(p, j)))
