@@ -51,6 +51,7 @@ pub fn nested_dissection(model: &Model) -> Vec<usize> {
         adjacency: &adjacency,
         stamp: vec![0; nodes],
         next_stamp: 0,
+        rank: vec![0; nodes],
         order: Vec::with_capacity(active.len()),
     };
     dissection.dissect(active);
@@ -66,6 +67,8 @@ struct Dissection<'a> {
     adjacency: &'a [Vec<u32>],
     stamp: Vec<u32>,
     next_stamp: u32,
+    /// Each node's position in the part being scored ([`Dissection::score_cuts`]).
+    rank: Vec<u32>,
     order: Vec<u32>,
 }
 
@@ -85,29 +88,67 @@ impl Dissection<'_> {
         self.order.extend(cut.separator);
     }
 
-    /// The plane cut of `part` of lowest [`Cut::ratio`], over the candidate directions (the
-    /// principal one and the coordinate axes) and positions ([`CUT_QUANTILES`]).
+    /// The plane cut of `part` of lowest [`ratio`], over the candidate directions (the
+    /// principal one and the coordinate axes) and positions ([`CUT_QUANTILES`]). The
+    /// candidates are scored by counts ([`Dissection::score_cuts`]); only the best is built.
     fn best_cut(&mut self, part: &[u32]) -> Option<Cut> {
         let mut directions = vec![self.principal_direction(part)];
         directions.extend([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]);
-        let mut best: Option<Cut> = None;
+        let mut best: Option<(f64, Vec<u32>, usize)> = None;
         for direction in directions {
             let coordinate = |n: u32| dot(self.positions[n as usize], direction);
             let mut sorted = part.to_vec();
             sorted.sort_by(|&a, &b| coordinate(a).total_cmp(&coordinate(b)));
-            for q in CUT_QUANTILES {
-                let at = coordinate(sorted[(q * sorted.len() as f64) as usize]);
-                let split = sorted.partition_point(|&n| coordinate(n) < at);
-                if split == 0 {
-                    continue;
-                }
-                let cut = self.cut(&sorted, split);
-                if best.as_ref().is_none_or(|b| cut.ratio() < b.ratio()) {
-                    best = Some(cut);
+            let splits: Vec<usize> = CUT_QUANTILES
+                .iter()
+                .map(|q| {
+                    let at = coordinate(sorted[(q * sorted.len() as f64) as usize]);
+                    sorted.partition_point(|&n| coordinate(n) < at)
+                })
+                .filter(|&split| split > 0)
+                .collect();
+            for (split, ratio) in self.score_cuts(&sorted, &splits) {
+                if best.as_ref().is_none_or(|b| ratio < b.0) {
+                    best = Some((ratio, sorted.clone(), split));
                 }
             }
         }
-        best
+        best.map(|(_, sorted, split)| self.cut(&sorted, split))
+    }
+
+    /// The [`ratio`] of each cut of `sorted` before the indices `splits`, from each node's
+    /// lowest and highest neighbour position in `sorted` (one pass over the adjacency for all
+    /// the splits, where building each cut takes two).
+    fn score_cuts(&mut self, sorted: &[u32], splits: &[usize]) -> Vec<(usize, f64)> {
+        self.next_stamp += 1;
+        let stamp = self.next_stamp;
+        for (i, &n) in sorted.iter().enumerate() {
+            self.stamp[n as usize] = stamp;
+            self.rank[n as usize] = i as u32;
+        }
+        let (mut lowest, mut highest) = (vec![u32::MAX; sorted.len()], vec![0; sorted.len()]);
+        for (i, &n) in sorted.iter().enumerate() {
+            for &m in &self.adjacency[n as usize] {
+                if self.stamp[m as usize] == stamp {
+                    lowest[i] = lowest[i].min(self.rank[m as usize]);
+                    highest[i] = highest[i].max(self.rank[m as usize]);
+                }
+            }
+        }
+        splits
+            .iter()
+            .map(|&split| {
+                let at = split as u32;
+                let low = highest[..split].iter().filter(|&&h| h >= at).count();
+                let high = lowest[split..].iter().filter(|&&l| l < at).count();
+                let (separator, first, second) = if low < high {
+                    (low, split - low, sorted.len() - split)
+                } else {
+                    (high, split, sorted.len() - split - high)
+                };
+                (split, ratio(separator, first, second))
+            })
+            .collect()
     }
 
     /// The cut of `sorted` before index `split`: the separator is the smaller of the two
@@ -201,13 +242,11 @@ struct Cut {
     second: Vec<u32>,
 }
 
-impl Cut {
-    /// Separator size over the product of the parts' sizes (a ratio cut): small separators that
-    /// leave two large parts. On the default face it gave 30.4 M factor entries where the
-    /// smallest separator alone gave 31.0 M.
-    fn ratio(&self) -> f64 {
-        self.separator.len() as f64 / (self.first.len().max(1) * self.second.len().max(1)) as f64
-    }
+/// Separator size over the product of the parts' sizes (a ratio cut): small separators that
+/// leave two large parts. On the default face it gave 30.4 M factor entries where the
+/// smallest separator alone gave 31.0 M.
+fn ratio(separator: usize, first: usize, second: usize) -> f64 {
+    separator as f64 / (first.max(1) * second.max(1)) as f64
 }
 
 /// Where a part may be cut along each direction, as quantiles of its nodes' coordinates: off
