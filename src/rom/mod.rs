@@ -9,6 +9,7 @@
 //! * [`fixture`]: a small synthetic ROM for tests of the page and the command line.
 //! * `pod`, `train` (native only): POD by thin SVD and greedy training over a snapshot source;
 //!   `train_sweep`: one input, greedy choice among the states of one continuation sweep;
+//!   `plan`: the fixed plan of points the multi-input training solves;
 //!   `store`: the work directory of finished solves, and the merge of shards.
 //! * `fe_source` (native only): the snapshot source of real training, FE solves of a scenario.
 //! * `gltf` (native only): the ROM's face as glTF 2.0 with the modes as morph targets.
@@ -24,6 +25,8 @@ pub mod render_mesh;
 pub mod fe_source;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod gltf;
+#[cfg(not(target_arch = "wasm32"))]
+pub mod plan;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod pod;
 #[cfg(not(target_arch = "wasm32"))]

@@ -1,0 +1,190 @@
+//! The fixed plan of a multi-input ROM training: which inputs are solved, in which order.
+//!
+//! The box's corners and centre first (the axis ends for more than three inputs), then points on
+//! and just above its faces, then the Halton sequence. The plan depends on the inputs' ranges
+//! only, so shards on several machines ([`super::train::Shard`]) agree on it, and a work
+//! directory keyed by input values is reused by any later, larger budget. Inputs are in their
+//! own units (N, mm, degrees, 0..1); the points are built in the unit box and scaled.
+
+use super::format::InputSpec;
+
+fn scale(inputs: &[InputSpec], unit: &[f64]) -> Vec<f64> {
+    unit.iter()
+        .zip(inputs)
+        .map(|(u, s)| s.min + u * (s.max - s.min))
+        .collect()
+}
+
+/// The initial training points (input units).
+pub fn initial_points(inputs: &[InputSpec]) -> Vec<Vec<f64>> {
+    let d = inputs.len();
+    let mut unit: Vec<Vec<f64>> = Vec::new();
+    if d == 1 {
+        unit.extend([vec![0.0], vec![1.0], vec![0.5]]);
+    } else if d <= 3 {
+        for corner in 0..(1usize << d) {
+            unit.push((0..d).map(|k| ((corner >> k) & 1) as f64).collect());
+        }
+        unit.push(vec![0.5; d]);
+    } else {
+        unit.push(vec![0.5; d]);
+        for k in 0..d {
+            for end in [0.0, 1.0] {
+                let mut p = vec![0.5; d];
+                p[k] = end;
+                unit.push(p);
+            }
+        }
+    }
+    unit.iter().map(|u| scale(inputs, u)).collect()
+}
+
+fn radical_inverse(mut index: usize, base: usize) -> f64 {
+    let mut result = 0.0;
+    let mut fraction = 1.0 / base as f64;
+    while index > 0 {
+        result += (index % base) as f64 * fraction;
+        index /= base;
+        fraction /= base as f64;
+    }
+    result
+}
+
+const PRIMES: [usize; 16] = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53];
+
+/// Points on each face of the box and near each lower face, for two or three inputs (see
+/// [`face_points`]).
+pub const FACE_POINTS_PER_FACE: usize = 3;
+
+/// The whole plan: the initial points, the face points, then the Halton sequence (van der
+/// Corput for one input) without points already in the plan, `count` points in all.
+pub fn plan(inputs: &[InputSpec], count: usize) -> Vec<Vec<f64>> {
+    let d = inputs.len();
+    let mut unit: Vec<Vec<f64>> = initial_points(inputs)
+        .iter()
+        .map(|p| {
+            p.iter()
+                .zip(inputs)
+                .map(|(x, s)| (x - s.min) / (s.max - s.min))
+                .collect()
+        })
+        .collect();
+    for candidate in face_points(d) {
+        push_new(&mut unit, candidate);
+    }
+    let mut index = 1;
+    while unit.len() < count {
+        let candidate: Vec<f64> = (0..d)
+            .map(|k| radical_inverse(index, PRIMES[k % 16]))
+            .collect();
+        index += 1;
+        push_new(&mut unit, candidate);
+    }
+    unit.truncate(count);
+    unit.iter().map(|u| scale(inputs, u)).collect()
+}
+
+/// A plane just above each lower face (unit box), planned like a face: a thread's response is
+/// steepest in its first newton, where the tissue takes up the pull; with the faces alone the
+/// worst of 50 random samples still had one force at 0.2 to 0.4 N (BENCHMARKS.md, issue 5).
+const NEAR_LOWER_FACE: f64 = 0.025;
+
+/// Points on the faces of the unit box (one input at its minimum or maximum, the others from
+/// the Halton sequence of one dimension less), and on the planes [`NEAR_LOWER_FACE`] above the
+/// lower faces, [`FACE_POINTS_PER_FACE`] each, taken in turn; none for one input or more than
+/// three. Why: a thread's response is steepest near 0 N, and the interior Halton points leave
+/// the faces bare, so the interpolant was worst there (three threads, 68 solves: 0.51 mm at
+/// thread1 = 0.14 N, against 0.03 mm p95 over the box; BENCHMARKS.md, issue 5).
+fn face_points(d: usize) -> Vec<Vec<f64>> {
+    if !(2..=3).contains(&d) {
+        return Vec::new();
+    }
+    let mut faces: Vec<(usize, f64)> = (0..d).flat_map(|k| [(k, 0.0), (k, 1.0)]).collect();
+    faces.extend((0..d).map(|k| (k, NEAR_LOWER_FACE)));
+    let mut points = Vec::new();
+    for j in 0..FACE_POINTS_PER_FACE {
+        for (f, &(fixed, end)) in faces.iter().enumerate() {
+            let index = 1 + f * FACE_POINTS_PER_FACE + j;
+            let mut others = (0..d - 1).map(|k| radical_inverse(index, PRIMES[k]));
+            points.push(
+                (0..d)
+                    .map(|k| {
+                        if k == fixed {
+                            end
+                        } else {
+                            others.next().unwrap_or(0.5)
+                        }
+                    })
+                    .collect(),
+            );
+        }
+    }
+    points
+}
+
+/// Adds `candidate` (unit box) unless the plan already has it.
+fn push_new(unit: &mut Vec<Vec<f64>>, candidate: Vec<f64>) {
+    let taken = unit.iter().any(|p| {
+        p.iter()
+            .zip(&candidate)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max)
+            < 1e-9
+    });
+    if !taken {
+        unit.push(candidate);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn forces(ranges: &[f64]) -> Vec<InputSpec> {
+        ranges
+            .iter()
+            .enumerate()
+            .map(|(k, &max)| InputSpec {
+                name: format!("thread{}.force", k + 1),
+                unit: "N".into(),
+                min: 0.0,
+                max,
+                default: 0.0,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn three_inputs_plan_points_on_and_near_every_face_after_the_corners() {
+        let inputs = forces(&[20.0, 20.0, 5.0]);
+        let points = plan(&inputs, 40);
+        let initial = initial_points(&inputs).len();
+        assert_eq!(&points[..initial], &initial_points(&inputs)[..]);
+        let faces = 9 * FACE_POINTS_PER_FACE;
+        let near = |k: usize| inputs[k].min + NEAR_LOWER_FACE * (inputs[k].max - inputs[k].min);
+        let on_bound =
+            |p: &[f64], k: usize| p[k] == inputs[k].min || p[k] == inputs[k].max || p[k] == near(k);
+        for k in 0..3 {
+            for end in [inputs[k].min, inputs[k].max, near(k)] {
+                let on_face = points[initial..initial + faces]
+                    .iter()
+                    .filter(|p| p[k] == end && (0..3).all(|j| j == k || !on_bound(p, j)))
+                    .count();
+                assert_eq!(on_face, FACE_POINTS_PER_FACE, "input {k} at {end}");
+            }
+        }
+        for p in &points[initial + faces..] {
+            assert!((0..3).all(|k| !on_bound(p, k)), "{p:?} is not interior");
+        }
+        for (i, p) in points.iter().enumerate() {
+            assert!(!points[..i].contains(p), "{p:?} twice");
+        }
+    }
+
+    #[test]
+    fn one_input_plans_its_ends_its_middle_then_van_der_corput() {
+        let points = plan(&forces(&[20.0]), 6);
+        let values: Vec<f64> = points.iter().map(|p| p[0]).collect();
+        assert_eq!(values, vec![0.0, 20.0, 10.0, 5.0, 15.0, 2.5]);
+    }
+}
