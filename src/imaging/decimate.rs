@@ -175,9 +175,9 @@ impl Collapser {
         let mut edge_count: HashMap<(u32, u32), u32> = HashMap::new();
         for (t, tri) in s.triangles.iter().enumerate() {
             let [a, b, c] = tri.map(|i| s.positions[i as usize]);
-            let nrm = super::surface_io::cross(
-                super::surface_io::sub(b, a),
-                super::surface_io::sub(c, a),
+            let nrm = crate::mesh::vec3::cross(
+                crate::mesh::vec3::sub(b, a),
+                crate::mesh::vec3::sub(c, a),
             );
             let len = (nrm[0] * nrm[0] + nrm[1] * nrm[1] + nrm[2] * nrm[2]).sqrt();
             if len > 0.0 {
@@ -292,13 +292,13 @@ impl Collapser {
                         self.positions[i as usize]
                     }
                 });
-                let n0 = super::surface_io::cross(
-                    super::surface_io::sub(before[1], before[0]),
-                    super::surface_io::sub(before[2], before[0]),
+                let n0 = crate::mesh::vec3::cross(
+                    crate::mesh::vec3::sub(before[1], before[0]),
+                    crate::mesh::vec3::sub(before[2], before[0]),
                 );
-                let n1 = super::surface_io::cross(
-                    super::surface_io::sub(after[1], after[0]),
-                    super::surface_io::sub(after[2], after[0]),
+                let n1 = crate::mesh::vec3::cross(
+                    crate::mesh::vec3::sub(after[1], after[0]),
+                    crate::mesh::vec3::sub(after[2], after[0]),
                 );
                 let dot = n0[0] * n1[0] + n0[1] * n1[1] + n0[2] * n1[2];
                 let l0 = (n0[0] * n0[0] + n0[1] * n0[1] + n0[2] * n0[2]).sqrt();
