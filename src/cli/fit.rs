@@ -7,8 +7,8 @@ use clap::Args;
 
 use crate::imaging::components::{largest_component, subset, triangle_components};
 use crate::imaging::{extract_isosurface, read_landmarks, read_nifti_volume, read_surface};
+use crate::mesh::vec3::bounds;
 use crate::mesh::{FaceModel, ImageVolume, Landmarks, TriSurface, Vec3};
-use crate::register::closest::bounds;
 use crate::register::fit::{fit_with_progress, FitModel, FitParams, Patient};
 use crate::register::qa::{write_atomic, write_vtu};
 

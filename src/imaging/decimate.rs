@@ -12,7 +12,7 @@ use crate::mesh::TriSurface;
 
 /// Clusters vertices in cells of edge `cell` mm.
 pub fn cluster_vertices(surface: &TriSurface, cell: f64) -> TriSurface {
-    let (lo, _) = super::surface_io::bounds(&surface.positions);
+    let (lo, _) = crate::mesh::vec3::bounds(&surface.positions);
     let mut cell_of: HashMap<[i64; 3], u32> = HashMap::new();
     let mut sums: Vec<([f64; 3], usize)> = Vec::new();
     let remap: Vec<u32> = surface
@@ -61,7 +61,7 @@ pub fn decimate_to(surface: &TriSurface, target_vertices: usize) -> (TriSurface,
     if target_vertices >= surface.positions.len() || surface.positions.is_empty() {
         return (surface.clone(), 0.0);
     }
-    let (lo, hi) = super::surface_io::bounds(&surface.positions);
+    let (lo, hi) = crate::mesh::vec3::bounds(&surface.positions);
     let diag = (0..3).map(|a| (hi[a] - lo[a]).powi(2)).sum::<f64>().sqrt();
     // Vertex count falls with the cell size; bracket [small, large] then bisect in log scale.
     let (mut small, mut large) = (diag * 1e-5, diag);

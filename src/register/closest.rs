@@ -8,7 +8,7 @@
 
 use crate::mesh::{TriSurface, Vec3};
 
-use super::vec::{add, cross, dot, norm, scale, sub};
+use super::vec::{add, bounds, cross, dot, norm, scale, sub};
 
 /// The closest point of a query on the surface.
 #[derive(Clone, Copy, Debug)]
@@ -314,19 +314,6 @@ fn box_distance_sq(node: &Node, p: Vec3) -> f64 {
             d * d
         })
         .sum()
-}
-
-/// The axis-aligned bounds of a point set.
-pub fn bounds(points: &[Vec3]) -> (Vec3, Vec3) {
-    let mut lo = [f64::INFINITY; 3];
-    let mut hi = [f64::NEG_INFINITY; 3];
-    for p in points {
-        for a in 0..3 {
-            lo[a] = lo[a].min(p[a]);
-            hi[a] = hi[a].max(p[a]);
-        }
-    }
-    (lo, hi)
 }
 
 /// The closest point to `p` on the triangle `t` (Ericson, Real-Time Collision Detection, 5.1.5).

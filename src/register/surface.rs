@@ -18,7 +18,8 @@ use rayon::prelude::*;
 
 use crate::mesh::{ElementKind, TriSurface, Vec3, VolumeMesh};
 
-use super::closest::{bounds, vertex_normals, SurfaceIndex};
+use super::closest::{vertex_normals, SurfaceIndex};
+use super::vec::bounds;
 use super::vec::{add, dot, sub};
 
 /// Settings of the elastic surface registration.

@@ -30,7 +30,7 @@ const INSIDE_TOLERANCE: f64 = 1e-9;
 
 impl<'m> ElementLocator<'m> {
     pub fn new(mesh: &'m VolumeMesh) -> Self {
-        let (lo, hi) = bounding_box(&mesh.positions);
+        let (lo, hi) = crate::mesh::vec3::bounds(&mesh.positions);
         let volume = (0..3).map(|k| (hi[k] - lo[k]).max(1e-9)).product::<f64>();
         // About two elements per bin on average.
         let bin_size = (2.0 * volume / mesh.elements.len().max(1) as f64).cbrt();
@@ -48,7 +48,7 @@ impl<'m> ElementLocator<'m> {
                 .iter()
                 .map(|&n| mesh.positions[n as usize])
                 .collect();
-            let (elo, ehi) = bounding_box(&corners);
+            let (elo, ehi) = crate::mesh::vec3::bounds(&corners);
             let (blo, bhi) = (locator.bin_of(elo), locator.bin_of(ehi));
             for i in blo[0]..=bhi[0] {
                 for j in blo[1]..=bhi[1] {
@@ -104,18 +104,6 @@ impl<'m> ElementLocator<'m> {
     fn bin_index(&self, b: [usize; 3]) -> usize {
         b[0] + self.dims[0] * (b[1] + self.dims[1] * b[2])
     }
-}
-
-fn bounding_box(points: &[Vec3]) -> (Vec3, Vec3) {
-    let mut lo = [f64::INFINITY; 3];
-    let mut hi = [f64::NEG_INFINITY; 3];
-    for p in points {
-        for k in 0..3 {
-            lo[k] = lo[k].min(p[k]);
-            hi[k] = hi[k].max(p[k]);
-        }
-    }
-    (lo, hi)
 }
 
 fn shape_functions(kind: ElementKind, xi: [f64; 3]) -> (Vec<f64>, Vec<[f64; 3]>) {

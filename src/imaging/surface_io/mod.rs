@@ -12,8 +12,8 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use crate::mesh::vec3::{cross, sub};
-use crate::mesh::{TriSurface, Vec3};
+use crate::mesh::vec3::{bounds, cross, sub};
+use crate::mesh::TriSurface;
 use crate::{Error, Result};
 
 mod obj;
@@ -214,18 +214,6 @@ pub fn check_surface(surface: &TriSurface) -> SurfaceReport {
         ));
     }
     report
-}
-
-pub(crate) fn bounds(points: &[Vec3]) -> (Vec3, Vec3) {
-    let mut lo = [f64::INFINITY; 3];
-    let mut hi = [f64::NEG_INFINITY; 3];
-    for p in points {
-        for a in 0..3 {
-            lo[a] = lo[a].min(p[a]);
-            hi[a] = hi[a].max(p[a]);
-        }
-    }
-    (lo, hi)
 }
 
 fn triangle_area(s: &TriSurface, t: &[u32; 3]) -> f64 {
