@@ -499,6 +499,103 @@ fn inverted_element_is_reported_with_its_id() {
     }
 }
 
+/// `u_c = w_a u_a + w_b u_b` in every direction, as three linear constraints.
+fn tie(problem: &mut Problem, c: u32, masters: [(u32, f64); 2]) {
+    for dof in 0..3 {
+        let mut terms = vec![DofTerm {
+            node: c,
+            dof,
+            coefficient: 1.0,
+        }];
+        terms.extend(masters.iter().map(|&(node, weight)| DofTerm {
+            node,
+            dof,
+            coefficient: -weight,
+        }));
+        problem
+            .constraints
+            .push(LinearConstraint { terms, rhs: 0.0 });
+    }
+}
+
+/// The assembled tangent is the derivative of the assembled force when a multi-point
+/// constraint ties a node that elements share (as a thread's cone ties its host element): the
+/// elements around that node scatter through the constraint's terms, the others through their
+/// precomputed plans, and both must land in the same places.
+#[test]
+fn assembled_tangent_matches_finite_differences_with_a_tie_inside_the_mesh() {
+    use facetwin::fem::assembly::Model;
+    let mesh = VolumeMesh::block([3.0, 1.0, 1.0], [3, 1, 1]);
+    let mut problem = problem_on(mesh, 1.0, 10.0, true);
+    let find = |problem: &Problem, x: [f64; 3]| {
+        problem.mesh.positions.iter().position(|p| *p == x).unwrap() as u32
+    };
+    let clamped: Vec<u32> = (0..problem.mesh.node_count() as u32)
+        .filter(|&k| problem.mesh.positions[k as usize][0] == 0.0)
+        .collect();
+    problem.boundaries.extend(clamped.iter().flat_map(|&node| {
+        (0..3).map(move |dof| Boundary {
+            node,
+            dof,
+            value: 0.0,
+        })
+    }));
+    // The shared corner (2, 1, 1) of the second and third elements follows two far nodes.
+    let c = find(&problem, [2.0, 1.0, 1.0]);
+    let a = find(&problem, [3.0, 1.0, 1.0]);
+    let b = find(&problem, [1.0, 0.0, 0.0]);
+    tie(&mut problem, c, [(a, 0.4), (b, 0.6)]);
+    let materials = vec![std::sync::Arc::from(
+        problem.materials[0].model.build().unwrap(),
+    )];
+    let model = Model::new(&problem, materials, Default::default()).unwrap();
+    let n = model.unknowns();
+    let x: Vec<f64> = (0..n).map(|i| 0.02 * ((i * 7 % 11) as f64 - 5.0)).collect();
+    let residual_at = |x: &[f64]| {
+        let mut full = vec![[0.0; 3]; model.map.node_count];
+        model.map.expand(x, 1.0, &mut full);
+        let mut r = vec![0.0; n];
+        model
+            .assemble(&full, Want::Force, TangentTreatment::Exact, &mut r, None)
+            .unwrap();
+        r
+    };
+    let mut full = vec![[0.0; 3]; model.map.node_count];
+    model.map.expand(&x, 1.0, &mut full);
+    let mut r = vec![0.0; n];
+    let mut upper = vec![0.0; model.pattern.nnz()];
+    model
+        .assemble(
+            &full,
+            Want::ForceTangent,
+            TangentTreatment::Exact,
+            &mut r,
+            Some(&mut upper),
+        )
+        .unwrap();
+    let h = 1e-6;
+    let mut worst = 0.0f64;
+    for col in 0..n {
+        let (mut plus, mut minus) = (x.clone(), x.clone());
+        plus[col] += h;
+        minus[col] -= h;
+        let (rp, rm) = (residual_at(&plus), residual_at(&minus));
+        for row in 0..=col {
+            let fd = (rp[row] - rm[row]) / (2.0 * h);
+            // Column `col` of the upper triangle holds rows `row <= col`.
+            let (from, to) = (model.pattern.col_ptr[col], model.pattern.col_ptr[col + 1]);
+            let stored = model.pattern.row_idx[from..to]
+                .binary_search(&row)
+                .map_or(0.0, |k| upper[from + k]);
+            worst = worst.max((stored - fd).abs());
+        }
+    }
+    assert!(
+        worst < 1e-6,
+        "tangent off its finite differences by {worst}"
+    );
+}
+
 /// A node in no element tied to `0.25 a + 0.75 b` carries a force: the same as splitting the
 /// force onto `a` and `b` by the weights.
 #[test]
@@ -526,28 +623,7 @@ fn mpc_tie_transfers_force_and_follows_its_masters() {
     let a = find(&tied, [2.0, 1.0, 1.0]);
     let b = find(&tied, [2.0, 0.0, 1.0]);
     let c = tied.mesh.push_node([2.0, 0.25, 1.0]);
-    for dof in 0..3 {
-        tied.constraints.push(LinearConstraint {
-            terms: vec![
-                DofTerm {
-                    node: c,
-                    dof,
-                    coefficient: 1.0,
-                },
-                DofTerm {
-                    node: a,
-                    dof,
-                    coefficient: -0.25,
-                },
-                DofTerm {
-                    node: b,
-                    dof,
-                    coefficient: -0.75,
-                },
-            ],
-            rhs: 0.0,
-        });
-    }
+    tie(&mut tied, c, [(a, 0.25), (b, 0.75)]);
     tied.forces.push(NodalForce {
         node: c,
         dof: 2,

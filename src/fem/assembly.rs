@@ -111,12 +111,19 @@ impl Model {
             });
         }
         let pattern = build_pattern(&map, &solids, &problem.trusses);
-        let simple = (0..3 * map.node_count).all(|d| map.terms(d).len() <= 1);
-        if simple {
-            solids
-                .par_iter_mut()
-                .for_each(|s| s.plan = scatter_plan(&map, &pattern, s));
-        }
+        // A plan per element whose unknowns each map to at most one reduced unknown: all but
+        // the few elements a multi-point constraint (a thread's cone) ties to others, which
+        // keep the general scatter. (With one plan for all or none, a single thread left
+        // every element on the binary searches: a tenth of a scenario solve.)
+        solids.par_iter_mut().for_each(|s| {
+            let nodes = &s.nodes[..s.geometry.node_count];
+            let simple = nodes
+                .iter()
+                .all(|&n| (0..3).all(|i| map.terms(3 * n as usize + i).len() <= 1));
+            if simple {
+                s.plan = scatter_plan(&map, &pattern, s);
+            }
+        });
         let colours = colour(&map, &solids);
         let external = external_forces(problem, &map, &solids, &element_material)?;
         Ok(Model {

@@ -59,9 +59,32 @@ pub fn cofactor(f: &Matrix3<f64>) -> Matrix3<f64> {
     Matrix3::from_columns(&[c1.cross(&c2), c2.cross(&c0), c0.cross(&c1)])
 }
 
+/// `J^(-2/3)` by a cube root (cheaper than `powf`, which was 2 % of a scenario solve); NaN for
+/// `J <= 0` as `powf` gives, so that an inverted point never yields a finite stress.
+fn j_minus_two_thirds(j: f64) -> f64 {
+    if j > 0.0 {
+        let r = j.cbrt().recip();
+        r * r
+    } else {
+        f64::NAN
+    }
+}
+
 /// Only `I1bar` (cheaper than the full kinematics; for energies). NaN when `det F <= 0`.
 pub fn i1bar(f: &Matrix3<f64>) -> f64 {
-    f.determinant().powf(-2.0 / 3.0) * f.norm_squared()
+    j_minus_two_thirds(f.determinant()) * f.norm_squared()
+}
+
+/// `I1bar` and `G1 = dI1bar/dF = J^(-2/3) (2 F - 2/3 I1 F^-T)` alone: the stress of the
+/// materials with `W2 = 0` (neo-Hookean, Yeoh, the muscle's matrix) is `W1 G1`, without the
+/// second invariant's products that [`IsochoricKinematics::new`] forms for the tangent. NaN
+/// when `det F <= 0`.
+pub fn first_invariant(f: &Matrix3<f64>) -> (f64, Matrix3<f64>) {
+    let j = f.determinant();
+    let h = cofactor(f) / j;
+    let i1 = f.norm_squared();
+    let jm23 = j_minus_two_thirds(j);
+    (jm23 * i1, (f * 2.0 - h * (2.0 / 3.0 * i1)) * jm23)
 }
 
 /// `I1bar` and `I2bar` (for energies). NaN when `det F <= 0`.
@@ -70,7 +93,8 @@ pub fn isochoric_invariants(f: &Matrix3<f64>) -> (f64, f64) {
     let c = f.transpose() * f;
     let i1 = c.trace();
     let i2 = 0.5 * (i1 * i1 - (c * c).trace());
-    (j.powf(-2.0 / 3.0) * i1, j.powf(-4.0 / 3.0) * i2)
+    let jm23 = j_minus_two_thirds(j);
+    (jm23 * i1, jm23 * jm23 * i2)
 }
 
 impl IsochoricKinematics {
@@ -82,7 +106,7 @@ impl IsochoricKinematics {
         let b = f * f.transpose();
         let i1 = c.trace();
         let i2 = 0.5 * (i1 * i1 - (c * c).trace());
-        let jm23 = j.powf(-2.0 / 3.0);
+        let jm23 = j_minus_two_thirds(j);
         let jm43 = jm23 * jm23;
         let g1 = (f * 2.0 - h * (2.0 / 3.0 * i1)) * jm23;
         let b2 = (f * i1 - f * c) * 2.0;
@@ -119,7 +143,7 @@ impl IsochoricKinematics {
     /// dB2/dF = 2 [2 F (x) F + I1 I - kron(C, I) - T(F) - kron(I, b)]
     /// ```
     pub fn tangent(&self, d: &InvariantDerivatives) -> Tangent {
-        let jm23 = self.j.powf(-2.0 / 3.0);
+        let jm23 = j_minus_two_thirds(self.j);
         let jm43 = jm23 * jm23;
         let (g1, g2, h, f) = (vec9(&self.g1), vec9(&self.g2), vec9(&self.h), vec9(&self.f));
         let mut a = g1 * (g1 * d.w11 - h * (2.0 / 3.0 * d.w1)).transpose()

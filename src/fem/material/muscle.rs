@@ -234,8 +234,8 @@ impl Hyperelastic for Muscle {
     }
 
     fn iso_stress(&self, f: &Matrix3<f64>, at: &MaterialPoint) -> Matrix3<f64> {
-        let k = IsochoricKinematics::new(f);
-        let mut p = k.stress(&self.matrix_derivatives());
+        // The matrix is neo-Hookean (`W2 = 0`): its stress is `W1 G1`.
+        let mut p = invariants::first_invariant(f).1 * self.matrix_derivatives().w1;
         if let Some(a0) = unit_fibre(at) {
             let fa0 = f * a0;
             let fib = self.fibre_energy(fa0.norm_squared(), at.activation);

@@ -51,8 +51,7 @@ impl Hyperelastic for NeoHookean {
     }
 
     fn iso_stress(&self, f: &Matrix3<f64>, _at: &MaterialPoint) -> Matrix3<f64> {
-        let k = IsochoricKinematics::new(f);
-        k.stress(&self.derivatives(&k))
+        invariants::first_invariant(f).1 * self.c10
     }
 
     fn volumetric(&self, j: f64) -> [f64; 3] {

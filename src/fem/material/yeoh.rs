@@ -61,8 +61,8 @@ impl Hyperelastic for Yeoh {
     }
 
     fn iso_stress(&self, f: &Matrix3<f64>, _at: &MaterialPoint) -> Matrix3<f64> {
-        let k = IsochoricKinematics::new(f);
-        k.stress(&self.derivatives(&k))
+        let (i1bar, g1) = invariants::first_invariant(f);
+        g1 * self.polynomial(i1bar - 3.0)[1]
     }
 
     fn volumetric(&self, j: f64) -> [f64; 3] {
