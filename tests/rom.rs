@@ -7,8 +7,8 @@ use facetwin::rom::format::read_preamble;
 use facetwin::rom::interp::Interpolant;
 use facetwin::rom::quantize::{assemble, error_bound, RomParts};
 use facetwin::rom::train::{
-    merge_stores, solve_shard, train, train_from_store, Shard, SnapshotStore, SurfaceInfo,
-    TrainConfig,
+    merge_stores, solve_shard, train, train_from_store, Shard, SnapshotSource, SnapshotStore,
+    SurfaceInfo, TrainConfig,
 };
 use facetwin::rom::train_sweep::{
     sweep_shard, train_sweep, SweepConfig, SweepOutcome, SweepSource,
@@ -771,6 +771,121 @@ fn the_log_warped_rbf_is_exact_for_a_response_linear_in_the_warped_inputs() {
     );
 }
 
+/// Three thread forces over 0..20 N, as in `examples/three-threads.json`.
+fn three_forces() -> Vec<InputSpec> {
+    (0..3)
+        .map(|k| InputSpec {
+            name: format!("thread{}.force", k + 1),
+            unit: "N".into(),
+            min: 0.0,
+            max: 20.0,
+            default: 0.0,
+        })
+        .collect()
+}
+
+/// A stiffening response of three forces that is not linear in any warp, and its gradient.
+fn stiffening(p: &[f64]) -> (f64, [f64; 3]) {
+    let g = |x: f64| (x / 4.0).ln_1p();
+    let dg = |x: f64| 0.25 / (1.0 + x / 4.0);
+    let value = g(p[0]) + 0.5 * g(p[1]) * g(p[2]) + 0.02 * p[0] * p[2];
+    let gradient = [
+        dg(p[0]) + 0.02 * p[2],
+        0.5 * dg(p[1]) * g(p[2]),
+        0.5 * g(p[1]) * dg(p[2]) + 0.02 * p[0],
+    ];
+    (value, gradient)
+}
+
+#[test]
+fn the_hermite_rbf_matches_values_and_gradients_and_beats_the_value_only_rbf() {
+    let spec = three_forces();
+    let mut rng = Rng(21);
+    let points: Vec<f64> = (0..20 * 3).map(|_| 20.0 * rng.uniform()).collect();
+    let values: Vec<f64> = points.chunks(3).map(|p| stiffening(p).0).collect();
+    let slopes: Vec<f64> = points.chunks(3).flat_map(|p| stiffening(p).1).collect();
+    for kind in [
+        InterpolationKind::RbfCubicHermite,
+        InterpolationKind::RbfCubicHermiteLogWarped { scale: 0.1 },
+    ] {
+        let hermite = Interpolant::hermite(kind, &spec, &points, &values, &slopes, 1).unwrap();
+        let mut out = [0.0];
+        for p in points.chunks(3) {
+            let (value, gradient) = stiffening(p);
+            hermite.evaluate(p, &mut out);
+            assert!((out[0] - value).abs() < 1e-8, "{kind:?} value at {p:?}");
+            // Central differences of the interpolant along each force: its gradient there.
+            for k in 0..3 {
+                let h = 1e-4;
+                let (mut plus, mut minus) = (p.to_vec(), p.to_vec());
+                plus[k] += h;
+                minus[k] -= h;
+                let (mut up, mut down) = ([0.0], [0.0]);
+                hermite.evaluate(&plus, &mut up);
+                hermite.evaluate(&minus, &mut down);
+                let slope = (up[0] - down[0]) / (2.0 * h);
+                assert!(
+                    (slope - gradient[k]).abs() < 1e-5 * (1.0 + gradient[k].abs()),
+                    "{kind:?} d/dx{k} at {p:?}: {slope} vs {}",
+                    gradient[k]
+                );
+            }
+        }
+    }
+    // Off the samples: the same 20 samples with their gradients against the value-only RBF.
+    let kind = InterpolationKind::RbfCubicHermiteLogWarped { scale: 0.1 };
+    let hermite = Interpolant::hermite(kind, &spec, &points, &values, &slopes, 1).unwrap();
+    let plain = Interpolant::new(
+        InterpolationKind::RbfCubicLinearLogWarped { scale: 0.1 },
+        &spec,
+        &points,
+        &values,
+        1,
+    )
+    .unwrap();
+    let (mut worst_hermite, mut worst_plain) = (0.0f64, 0.0f64);
+    let mut out = [0.0];
+    for _ in 0..500 {
+        let p: Vec<f64> = (0..3).map(|_| 20.0 * rng.uniform()).collect();
+        let exact = stiffening(&p).0;
+        hermite.evaluate(&p, &mut out);
+        worst_hermite = worst_hermite.max((out[0] - exact).abs());
+        plain.evaluate(&p, &mut out);
+        worst_plain = worst_plain.max((out[0] - exact).abs());
+    }
+    assert!(
+        worst_hermite < 0.5 * worst_plain,
+        "Hermite {worst_hermite} vs value-only {worst_plain}"
+    );
+    assert_eq!(
+        serde_json::to_string(&kind).unwrap(),
+        r#"{"rbf_cubic_hermite_log_warped":{"scale":0.1}}"#
+    );
+}
+
+#[test]
+fn a_hermite_rbf_rom_round_trips_and_needs_one_slope_per_input() {
+    let mut rom = fixture::synthetic(120, 3);
+    let k = rom.mode_count();
+    let s = rom.interpolation.sample_count(3);
+    rom.interpolation.slopes = (0..s * 3 * k).map(|i| 0.01 * (i % 7) as f64).collect();
+    rom.header.interpolation = InterpolationKind::RbfCubicHermite;
+    let bytes = encode(&rom).unwrap();
+    let back = decode(&bytes).unwrap();
+    assert_eq!(back, rom);
+    let mut u = vec![0.0f32; 3 * rom.vertex_count()];
+    Evaluator::new(&back)
+        .unwrap()
+        .evaluate(&[5.0, 10.0, 15.0], &mut u)
+        .unwrap();
+    assert!(u.iter().all(|v| v.is_finite()));
+    // One slope per sample (the one-input count) is not enough for three inputs.
+    let mut short = rom.clone();
+    short.interpolation.slopes.truncate(s * k);
+    let e = encode(&short).unwrap_err().to_string();
+    assert!(e.contains("ISLP"), "{e}");
+}
+
 // ---------------------------------------------------------------------------------------------
 // Training
 
@@ -852,6 +967,68 @@ fn three_inputs_within_a_tenth_of_a_millimetre() {
         outcome.history
     );
     assert!(v.training_solves as usize <= config.max_solves);
+}
+
+/// The analytic family with its derivatives by central differences (for the Hermite kinds).
+struct AnalyticWithSlopes {
+    skin: facetwin::rom::Skin,
+    spans: Vec<f64>,
+    slope_calls: std::rc::Rc<std::cell::Cell<usize>>,
+}
+
+impl SnapshotSource for AnalyticWithSlopes {
+    fn solve(&mut self, x: &[f64]) -> facetwin::Result<Vec<f64>> {
+        Ok(fixture::exact_displacement(&self.skin, x))
+    }
+
+    fn slopes(&mut self, x: &[f64]) -> facetwin::Result<Option<Vec<f64>>> {
+        self.slope_calls.set(self.slope_calls.get() + 1);
+        let mut out = Vec::new();
+        for (k, span) in self.spans.iter().enumerate() {
+            let h = 1e-5 * span;
+            let (mut plus, mut minus) = (x.to_vec(), x.to_vec());
+            plus[k] += h;
+            minus[k] -= h;
+            let (up, down) = (
+                fixture::exact_displacement(&self.skin, &plus),
+                fixture::exact_displacement(&self.skin, &minus),
+            );
+            out.extend(up.iter().zip(&down).map(|(a, b)| (a - b) / (2.0 * h)));
+        }
+        Ok(Some(out))
+    }
+}
+
+#[test]
+fn three_inputs_with_slopes_do_better_than_values_alone_on_the_same_solves() {
+    let surface = surface(200);
+    let mut config = TrainConfig::new(specs(3));
+    // A tolerance out of reach: both spend the same budget of 30 solves.
+    config.tolerance_mm = 1e-7;
+    config.max_solves = 30;
+    config.held_out = 8;
+    let skin = surface.skin.clone();
+    let values_only = train(&config, &surface, &provenance(), None, |x: &[f64]| {
+        Ok(fixture::exact_displacement(&skin, x))
+    })
+    .unwrap();
+    config.slopes = true;
+    let calls = std::rc::Rc::new(std::cell::Cell::new(0));
+    let source = AnalyticWithSlopes {
+        skin: skin.clone(),
+        spans: config.inputs.iter().map(|i| i.max - i.min).collect(),
+        slope_calls: calls.clone(),
+    };
+    let with_slopes = train(&config, &surface, &provenance(), None, source).unwrap();
+    assert!(with_slopes.rom.header.interpolation.has_slopes());
+    // Derivatives only where training needs them: each training point once.
+    assert_eq!(calls.get(), with_slopes.training_points.len());
+    let plain = held_out_error(&values_only.rom, &surface, 50, 3);
+    let hermite = held_out_error(&with_slopes.rom, &surface, 50, 3);
+    assert!(
+        hermite < 0.5 * plain,
+        "with slopes {hermite} mm, values alone {plain} mm on 50 random inputs"
+    );
 }
 
 #[test]
@@ -1550,6 +1727,27 @@ fn cli_trains_from_fe_solves_resumes_validates_and_exports_gltf() {
         report["max_error_mm"].as_f64().unwrap() <= 0.002,
         "{report}"
     );
+    // With --work the solves are kept: the second run solves nothing and finds the same errors.
+    let validation_work = dir.join("validation");
+    let validation_s = validation_work.display().to_string();
+    let validate_kept = || {
+        run_ok(&[
+            "rom",
+            "validate",
+            rom_s,
+            scenario_s,
+            "--samples",
+            "3",
+            "--work",
+            &validation_s,
+            "--json",
+        ])
+    };
+    let (first, again) = (validate_kept(), validate_kept());
+    assert_eq!(first["fresh_solves"], 3, "{first}");
+    assert_eq!(again["fresh_solves"], 0, "{again}");
+    assert_eq!(first["max_error_mm"], report["max_error_mm"]);
+    assert_eq!(again["per_sample"], first["per_sample"]);
 
     // Shards and merge give the same ROM as the one machine.
     let shard_dirs: Vec<String> = (1..=2)

@@ -34,35 +34,39 @@ pub struct LoadSensitivity {
 /// double-precision factorization takes over.
 const CG_ITERATIONS: usize = 100;
 
-/// `K x = b` by conjugate gradients on the double-precision `K`, preconditioned by its own
-/// single-precision factorization: a factorization with half the memory traffic, and CG wins
-/// back the digits f32 loses (on the cheek thread the derivative solves took 2.2-4.0 s each
-/// with the double-precision factor). `None` when `K` is not positive definite (LDLT needed:
-/// CG would not apply) or CG does not reach the tolerance; the caller then factorizes in
-/// double precision.
-fn solve_on_single_precision(
+/// `K x = b` for every `b` of `rhs` by conjugate gradients on the double-precision `K`,
+/// preconditioned by its own single-precision factorization: a factorization with half the
+/// memory traffic, and CG wins back the digits f32 loses (on the cheek thread the derivative
+/// solves took 2.2-4.0 s each with the double-precision factor). `None` when `K` is not positive
+/// definite (LDLT needed: CG would not apply) or CG does not reach the tolerance for some `b`;
+/// the caller then factorizes in double precision.
+fn solve_all_on_single_precision(
     cholesky: &mut super::linear::Cholesky,
     model: &super::assembly::Model,
     values: &[f64],
-    rhs: &[f64],
-) -> Option<(Vec<f64>, f64)> {
+    rhs: &[Vec<f64>],
+) -> Option<Vec<(Vec<f64>, f64)>> {
     let factored = cholesky
         .factorize(&model.pattern, values, Precision::Single)
         .is_ok();
     if !factored || cholesky.indefinite {
         return None;
     }
-    let mut x = vec![0.0; rhs.len()];
-    let outcome = super::linear::pcg(
-        &model.pattern,
-        values,
-        cholesky,
-        rhs,
-        &mut x,
-        LINEAR_TOLERANCE,
-        CG_ITERATIONS,
-    );
-    outcome.converged.then_some((x, outcome.relative_residual))
+    rhs.iter()
+        .map(|b| {
+            let mut x = vec![0.0; b.len()];
+            let outcome = super::linear::pcg(
+                &model.pattern,
+                values,
+                cholesky,
+                b,
+                &mut x,
+                LINEAR_TOLERANCE,
+                CG_ITERATIONS,
+            );
+            outcome.converged.then_some((x, outcome.relative_residual))
+        })
+        .collect()
 }
 
 /// Refinement steps allowed on the linear solve (each is one extra triangular solve pair).
@@ -78,6 +82,18 @@ impl Solver<'_> {
         state: &[[f64; 3]],
         d_forces: &[NodalForce],
     ) -> Result<LoadSensitivity, SolveError> {
+        let mut all = self.load_sensitivities(state, &[d_forces])?;
+        Ok(all.remove(0))
+    }
+
+    /// `du/dp_k` for several parameters at once (`d_forces[k]` the derivatives of the nodal
+    /// forces towards `p_k`), from one assembly and one factorization of the exact tangent. Each
+    /// result's `seconds` is the whole call's, and `relative_residual` its own solve's.
+    pub fn load_sensitivities(
+        &self,
+        state: &[[f64; 3]],
+        d_forces: &[&[NodalForce]],
+    ) -> Result<Vec<LoadSensitivity>, SolveError> {
         let start = Instant::now();
         let model = &self.model;
         if state.len() != model.map.node_count {
@@ -87,18 +103,10 @@ impl Solver<'_> {
                 model.map.node_count
             )));
         }
-        let mut rhs = vec![0.0; model.unknowns()];
-        for f in d_forces {
-            if f.node as usize >= model.map.node_count || f.dof > 2 {
-                return Err(SolveError::Input(format!(
-                    "force derivative at node index {} dof {}: outside the mesh",
-                    f.node, f.dof
-                )));
-            }
-            model
-                .map
-                .scatter(3 * f.node as usize + f.dof as usize, f.value, &mut rhs);
-        }
+        let rhs: Vec<Vec<f64>> = d_forces
+            .iter()
+            .map(|forces| self.force_vector(forces))
+            .collect::<Result<_, _>>()?;
         let mut values = vec![0.0; model.pattern.nnz()];
         let mut residual = vec![0.0; model.unknowns()];
         model
@@ -115,25 +123,51 @@ impl Solver<'_> {
             })?;
         // A factorization of its own: the Newton solver's may be a reused one it relies on.
         let mut cholesky = self.newton.cholesky.sibling();
-        let (solution, relative_residual) =
-            match solve_on_single_precision(&mut cholesky, model, &values, &rhs) {
-                Some(solved) => solved,
-                None => {
-                    cholesky
-                        .factorize(&model.pattern, &values, Precision::Double)
-                        .map_err(|p| self.singular_error(p.unknown))?;
-                    refine(&mut cholesky, model, &values, &rhs)
+        let single = solve_all_on_single_precision(&mut cholesky, model, &values, &rhs);
+        let solutions = match single {
+            Some(solved) => solved,
+            None => {
+                cholesky
+                    .factorize(&model.pattern, &values, Precision::Double)
+                    .map_err(|p| self.singular_error(p.unknown))?;
+                rhs.iter()
+                    .map(|b| refine(&mut cholesky, model, &values, b))
+                    .collect()
+            }
+        };
+        let seconds = start.elapsed().as_secs_f64();
+        Ok(solutions
+            .into_iter()
+            .map(|(solution, relative_residual)| {
+                let mut displacement = vec![[0.0; 3]; model.map.node_count];
+                // lambda 0: the prescribed values do not move with the parameter.
+                model.map.expand(&solution, 0.0, &mut displacement);
+                LoadSensitivity {
+                    displacement,
+                    indefinite: cholesky.indefinite,
+                    relative_residual,
+                    seconds,
                 }
-            };
-        let mut displacement = vec![[0.0; 3]; model.map.node_count];
-        // lambda 0: the prescribed values do not move with the parameter.
-        model.map.expand(&solution, 0.0, &mut displacement);
-        Ok(LoadSensitivity {
-            displacement,
-            indefinite: cholesky.indefinite,
-            relative_residual,
-            seconds: start.elapsed().as_secs_f64(),
-        })
+            })
+            .collect())
+    }
+
+    /// The reduced right-hand side of nodal force derivatives.
+    fn force_vector(&self, d_forces: &[NodalForce]) -> Result<Vec<f64>, SolveError> {
+        let model = &self.model;
+        let mut rhs = vec![0.0; model.unknowns()];
+        for f in d_forces {
+            if f.node as usize >= model.map.node_count || f.dof > 2 {
+                return Err(SolveError::Input(format!(
+                    "force derivative at node index {} dof {}: outside the mesh",
+                    f.node, f.dof
+                )));
+            }
+            model
+                .map
+                .scatter(3 * f.node as usize + f.dof as usize, f.value, &mut rhs);
+        }
+        Ok(rhs)
     }
 }
 

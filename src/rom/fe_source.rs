@@ -184,6 +184,42 @@ impl ScenarioSnapshots {
         Ok(values)
     }
 
+    /// The derivatives of the skin displacement at `x` towards every input (mm per input unit,
+    /// input after input, RAS), from one exact-tangent factorization at the state solved there
+    /// (solved again, from the nearest held state, when this run has not solved it). Thread
+    /// forces only.
+    pub fn gradient(&mut self, x: &[f64]) -> Result<Vec<f64>> {
+        let unit = self.to_unit(x)?;
+        let held = self
+            .solved
+            .iter()
+            .position(|(p, _)| p.iter().zip(&unit).all(|(a, b)| a.to_bits() == b.to_bits()));
+        let index = match held {
+            Some(i) => i,
+            None => {
+                self.solve(x)?;
+                self.solved.len() - 1
+            }
+        };
+        for (input, &value) in self.inputs.iter().zip(x) {
+            self.case.scenario.set(&input.name, value)?;
+        }
+        let names: Vec<&str> = self.inputs.iter().map(|i| i.name.as_str()).collect();
+        let state = &self.solved[index].1;
+        let derivatives = self
+            .case
+            .force_sensitivities(&names, state, &self.options)
+            .map_err(|e| Error::Invalid(format!("derivatives at {}: {e}", self.describe(x))))?;
+        // (An indefinite exact tangent, solved by LDLT, still gives the derivatives.)
+        if let Some(first) = derivatives.first() {
+            self.slope_seconds.push(first.seconds);
+        }
+        Ok(derivatives
+            .iter()
+            .flat_map(|d| self.skin_values(&d.displacement))
+            .collect())
+    }
+
     /// Continuation from the solved state `from` to `x` (input units; `unit`, scaled to [0, 1]):
     /// the node displacements there (mm).
     fn solve_along(&mut self, from: usize, unit: &[f64], x: &[f64]) -> Result<Vec<[f64; 3]>> {

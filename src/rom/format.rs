@@ -46,7 +46,7 @@
 //! MODE  i8 / i16 / f32  k*3n   modes, mode after mode, x y z per vertex (header.modes.encoding)
 //! IKNT  f64   s*d              interpolation samples in input units, sample after sample
 //! ICOF  f64   s*k              reduced coordinates at each sample, sample after sample
-//! ISLP  f64   s*k              their derivatives per unit of input (Hermite kinds only)
+//! ISLP  f64   s*d*k            their derivatives per unit of each input (Hermite kinds only)
 //! ```
 //!
 //! Texture seams: one UV per vertex cannot show a texture atlas whose charts meet along an edge
@@ -198,6 +198,14 @@ pub enum InterpolationKind {
     /// `scale` for all): thread forces each stiffen the tissue, so the response is closer to
     /// linear in the warped forces. JSON: `{"rbf_cubic_linear_log_warped": {"scale": 0.1}}`.
     RbfCubicLinearLogWarped { scale: f64 },
+    /// Any number of inputs: the cubic RBF of [`Self::RbfCubicLinear`] through the values and
+    /// the gradients at the samples (section `ISLP`: per sample, input after input, the
+    /// derivatives of the reduced coordinates per unit of that input, from load sensitivities of
+    /// the full model). JSON: `"rbf_cubic_hermite"`.
+    RbfCubicHermite,
+    /// The Hermite RBF over the log-warped inputs of [`Self::RbfCubicLinearLogWarped`]. JSON:
+    /// `{"rbf_cubic_hermite_log_warped": {"scale": 0.1}}`.
+    RbfCubicHermiteLogWarped { scale: f64 },
 }
 
 impl InterpolationKind {
@@ -205,7 +213,10 @@ impl InterpolationKind {
     pub fn is_rbf(self) -> bool {
         matches!(
             self,
-            InterpolationKind::RbfCubicLinear | InterpolationKind::RbfCubicLinearLogWarped { .. }
+            InterpolationKind::RbfCubicLinear
+                | InterpolationKind::RbfCubicLinearLogWarped { .. }
+                | InterpolationKind::RbfCubicHermite
+                | InterpolationKind::RbfCubicHermiteLogWarped { .. }
         )
     }
 
@@ -213,7 +224,10 @@ impl InterpolationKind {
     pub fn has_slopes(self) -> bool {
         matches!(
             self,
-            InterpolationKind::CubicHermite | InterpolationKind::CubicHermiteLogWarped { .. }
+            InterpolationKind::CubicHermite
+                | InterpolationKind::CubicHermiteLogWarped { .. }
+                | InterpolationKind::RbfCubicHermite
+                | InterpolationKind::RbfCubicHermiteLogWarped { .. }
         )
     }
 }
@@ -426,7 +440,8 @@ fn validate_header(header: &RomHeader) -> Result<(), RomError> {
     }
     if let InterpolationKind::CubicSplineLogWarped { scale }
     | InterpolationKind::CubicHermiteLogWarped { scale }
-    | InterpolationKind::RbfCubicLinearLogWarped { scale } = header.interpolation
+    | InterpolationKind::RbfCubicLinearLogWarped { scale }
+    | InterpolationKind::RbfCubicHermiteLogWarped { scale } = header.interpolation
     {
         if !(scale.is_finite() && scale > 0.0) {
             return Err(inconsistent(format!(
@@ -579,10 +594,14 @@ fn validate_reduced(rom: &RomFile) -> Result<(), RomError> {
     check_finite("reduced coordinates (ICOF)", &rom.interpolation.coordinates)?;
     let slopes = &rom.interpolation.slopes;
     if header.interpolation.has_slopes() {
+        // One derivative per input at every sample.
+        let derivatives = coefficients
+            .checked_mul(d)
+            .ok_or_else(|| inconsistent("slope count overflows"))?;
         check_len(
             "slopes of the reduced coordinates (ISLP)",
             slopes.len(),
-            coefficients,
+            derivatives,
         )?;
         check_finite("slopes of the reduced coordinates (ISLP)", slopes)?;
     } else if !slopes.is_empty() {

@@ -18,6 +18,13 @@
 //!   warp. A value-only cubic through 7 samples of the stiffening thread response misses the
 //!   tolerance whatever the warp; with the slopes each piece is fixed by its own two ends.
 //!
+//! * Several inputs with slopes: the same cubic RBF, **Hermite-Birkhoff** (gradient-enhanced):
+//!   besides the values, the interpolant matches the gradient at every sample (one load
+//!   sensitivity per input and sample from the full model), with one more basis function per
+//!   sample and input, the kernel's derivative towards that input, `-3 r (x_k - c_k)`. With the
+//!   `d + 1` data per sample a sample does the work of several in the far corners of the box
+//!   where few samples lie.
+//!
 //! All are built once (a small dense solve, `samples + inputs + 1` unknowns at most) by
 //! [`Interpolant::new`] and evaluated in `O(samples * outputs)` without allocation.
 
@@ -92,6 +99,13 @@ enum Method {
         weights: Vec<f64>,
         tail: Vec<f64>,
     },
+    /// As [`Method::Rbf`], with per centre `1 + inputs` blocks of `outputs` weights: the
+    /// kernel's, then the kernel's derivative towards each input's.
+    HermiteRbf {
+        centres: Vec<f64>,
+        weights: Vec<f64>,
+        tail: Vec<f64>,
+    },
 }
 
 impl Interpolant {
@@ -131,6 +145,13 @@ impl Interpolant {
             | InterpolationKind::RbfCubicLinearLogWarped { .. } => {
                 let warped: Vec<f64> = scaled.iter().map(|&s| warp_of(warp, s)).collect();
                 rbf(&warped, d, values, outputs)?
+            }
+            InterpolationKind::RbfCubicHermite
+            | InterpolationKind::RbfCubicHermiteLogWarped { .. } => {
+                return Err(RomError::Usage(
+                    "the Hermite RBF needs the slopes at the samples: use Interpolant::hermite"
+                        .into(),
+                ))
             }
             _ if d != 1 => {
                 return Err(RomError::Usage(format!(
@@ -178,9 +199,10 @@ impl Interpolant {
         }
     }
 
-    /// The piecewise cubic Hermite interpolant of one input through `values` and `slopes`
-    /// (derivatives per input unit; `samples * outputs` each) at `samples` (input units), two
-    /// samples at least (one interval).
+    /// The Hermite interpolant through `values` (`samples * outputs`) and `slopes` (derivatives
+    /// per input unit: per sample, input after input, `outputs` each) at `samples` (`samples *
+    /// inputs`, input units): the piecewise cubic for one input (two samples at least), the
+    /// Hermite RBF for any number (`inputs + 1` samples at least).
     pub fn hermite(
         kind: InterpolationKind,
         inputs: &[InputSpec],
@@ -189,39 +211,55 @@ impl Interpolant {
         slopes: &[f64],
         outputs: usize,
     ) -> Result<Self, RomError> {
-        if !kind.has_slopes() || inputs.len() != 1 {
+        let d = inputs.len();
+        if !kind.has_slopes() || d == 0 || (d != 1 && !kind.is_rbf()) {
             return Err(RomError::Usage(format!(
-                "Hermite interpolation of {} inputs as {kind:?}: one input, a Hermite kind",
-                inputs.len()
+                "Hermite interpolation of {d} inputs as {kind:?}: a Hermite kind, the cubic for one input"
             )));
         }
-        let count = samples.len();
-        if count < 2 || values.len() != count * outputs || slopes.len() != count * outputs {
+        let count = samples.len() / d;
+        let least = if kind.is_rbf() { d + 1 } else { 2 };
+        if count < least
+            || samples.len() != count * d
+            || values.len() != count * outputs
+            || slopes.len() != count * d * outputs
+        {
             return Err(RomError::Usage(format!(
-                "{count} samples (two at least), {} values and {} slopes for {outputs} outputs",
+                "{count} samples ({least} at least), {} values and {} slopes for {d} inputs and {outputs} outputs",
                 values.len(),
                 slopes.len()
             )));
         }
-        let (low, span) = (inputs[0].min, inputs[0].max - inputs[0].min);
+        let lows: Vec<f64> = inputs.iter().map(|i| i.min).collect();
+        let spans: Vec<f64> = inputs.iter().map(|i| i.max - i.min).collect();
         let warp = warp_for(kind)?;
-        let scaled: Vec<f64> = samples.iter().map(|&x| (x - low) / span).collect();
+        let scaled: Vec<f64> = samples
+            .iter()
+            .enumerate()
+            .map(|(i, &x)| (x - lows[i % d]) / spans[i % d])
+            .collect();
         let warped: Vec<f64> = scaled.iter().map(|&s| warp_of(warp, s)).collect();
-        // dy/dw = dy/dx * dx/ds / (dw/ds): the slopes in the variable the cubic is built in.
-        let per_w: Vec<f64> = (0..count)
-            .flat_map(|i| {
-                let dw_ds = warp.map_or(1.0, |w| w.derivative(scaled[i]));
-                slopes[i * outputs..(i + 1) * outputs]
+        // dy/dw = dy/dx * dx/ds / (dw/ds): the slopes in the variables the interpolant is built in.
+        let per_w: Vec<f64> = (0..count * d)
+            .flat_map(|ik| {
+                let dw_ds = warp.map_or(1.0, |w| w.derivative(scaled[ik]));
+                let factor = spans[ik % d] / dw_ds;
+                slopes[ik * outputs..(ik + 1) * outputs]
                     .iter()
-                    .map(move |&m| m * span / dw_ds)
+                    .map(move |&m| m * factor)
             })
             .collect();
+        let method = if kind.is_rbf() {
+            hermite_rbf(&warped, d, values, &per_w, outputs)?
+        } else {
+            hermite(&warped, values, &per_w, outputs)?
+        };
         Ok(Interpolant {
             outputs,
-            lows: vec![low],
-            spans: vec![span],
+            lows,
+            spans,
             warp,
-            method: hermite(&warped, values, &per_w, outputs)?,
+            method,
         })
     }
 
@@ -257,11 +295,7 @@ impl Interpolant {
                     *o = c[0] + t * (c[1] + t * (c[2] + t * c[3]));
                 }
             }
-            Method::Rbf {
-                centres,
-                weights,
-                tail,
-            } => {
+            Method::Rbf { .. } | Method::HermiteRbf { .. } => {
                 let mut scaled = [0.0f64; 16];
                 let scaled = if d <= 16 {
                     &mut scaled[..d]
@@ -271,8 +305,25 @@ impl Interpolant {
                 for (k, s) in scaled.iter_mut().enumerate() {
                     *s = warp_of(self.warp, (x[k] - self.lows[k]) / self.spans[k]);
                 }
-                rbf_evaluate(scaled, centres, weights, tail, self.outputs, out);
+                self.rbf_at(scaled, out);
             }
+        }
+    }
+
+    /// Either RBF at the warped scaled inputs `w`.
+    fn rbf_at(&self, w: &[f64], out: &mut [f64]) {
+        match &self.method {
+            Method::Rbf {
+                centres,
+                weights,
+                tail,
+            } => rbf_evaluate(w, centres, weights, tail, self.outputs, out),
+            Method::HermiteRbf {
+                centres,
+                weights,
+                tail,
+            } => hermite_rbf_evaluate(w, centres, weights, tail, self.outputs, out),
+            Method::Spline { .. } => {}
         }
     }
 
@@ -310,7 +361,7 @@ impl Interpolant {
                     }
                 }
             }
-            Method::Rbf { centres, .. } => {
+            Method::Rbf { centres, .. } | Method::HermiteRbf { centres, .. } => {
                 let d = self.lows.len();
                 let per_axis = ((20_000f64).powf(1.0 / d as f64).floor() as usize).clamp(2, 200);
                 let total = per_axis.saturating_pow(d as u32).min(1 << 20);
@@ -352,16 +403,54 @@ impl Interpolant {
 
     /// The RBF path for more than 16 inputs (allocates).
     fn evaluate_many(&self, x: &[f64], out: &mut [f64]) {
-        if let Method::Rbf {
-            centres,
-            weights,
-            tail,
-        } = &self.method
-        {
-            let scaled: Vec<f64> = (0..self.lows.len())
-                .map(|k| warp_of(self.warp, (x[k] - self.lows[k]) / self.spans[k]))
-                .collect();
-            rbf_evaluate(&scaled, centres, weights, tail, self.outputs, out);
+        let scaled: Vec<f64> = (0..self.lows.len())
+            .map(|k| warp_of(self.warp, (x[k] - self.lows[k]) / self.spans[k]))
+            .collect();
+        self.rbf_at(&scaled, out);
+    }
+}
+
+/// The linear tail at `x`: `tail` holds the constant then one row per input, `outputs` each.
+fn tail_evaluate(x: &[f64], tail: &[f64], outputs: usize, out: &mut [f64]) {
+    out[..outputs].copy_from_slice(&tail[..outputs]);
+    for (k, &xk) in x.iter().enumerate() {
+        let row = &tail[(k + 1) * outputs..(k + 2) * outputs];
+        for (o, &t) in out.iter_mut().zip(row) {
+            *o += t * xk;
+        }
+    }
+}
+
+fn squared_distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(p, q)| (p - q) * (p - q)).sum()
+}
+
+/// The Hermite RBF at `x`: per centre the kernel `r^3` and its derivative towards each centre
+/// coordinate `-3 r (x_k - c_k)`, each with its block of weights.
+fn hermite_rbf_evaluate(
+    x: &[f64],
+    centres: &[f64],
+    weights: &[f64],
+    tail: &[f64],
+    outputs: usize,
+    out: &mut [f64],
+) {
+    let d = x.len();
+    tail_evaluate(x, tail, outputs, out);
+    for (centre, w) in centres
+        .chunks_exact(d)
+        .zip(weights.chunks_exact((d + 1) * outputs))
+    {
+        let r = squared_distance(centre, x).sqrt();
+        let (kernel, towards) = w.split_at(outputs);
+        for (o, &wi) in out.iter_mut().zip(kernel) {
+            *o += wi * r * r * r;
+        }
+        for (k, block) in towards.chunks_exact(outputs).enumerate() {
+            let psi = -3.0 * r * (x[k] - centre[k]);
+            for (o, &wi) in out.iter_mut().zip(block) {
+                *o += wi * psi;
+            }
         }
     }
 }
@@ -375,19 +464,9 @@ fn rbf_evaluate(
     out: &mut [f64],
 ) {
     let d = x.len();
-    out[..outputs].copy_from_slice(&tail[..outputs]);
-    for (k, &xk) in x.iter().enumerate() {
-        let row = &tail[(k + 1) * outputs..(k + 2) * outputs];
-        for (o, &t) in out.iter_mut().zip(row) {
-            *o += t * xk;
-        }
-    }
+    tail_evaluate(x, tail, outputs, out);
     for (centre, w) in centres.chunks_exact(d).zip(weights.chunks_exact(outputs)) {
-        let r2: f64 = centre
-            .iter()
-            .zip(x)
-            .map(|(c, xi)| (c - xi) * (c - xi))
-            .sum();
+        let r2 = squared_distance(centre, x);
         let phi = r2 * r2.sqrt();
         for (o, &wi) in out.iter_mut().zip(w) {
             *o += wi * phi;
@@ -427,7 +506,8 @@ fn warp_for(kind: InterpolationKind) -> Result<Option<LogWarp>, RomError> {
     match kind {
         InterpolationKind::CubicSplineLogWarped { scale }
         | InterpolationKind::CubicHermiteLogWarped { scale }
-        | InterpolationKind::RbfCubicLinearLogWarped { scale } => Ok(Some(LogWarp::new(scale)?)),
+        | InterpolationKind::RbfCubicLinearLogWarped { scale }
+        | InterpolationKind::RbfCubicHermiteLogWarped { scale } => Ok(Some(LogWarp::new(scale)?)),
         _ => Ok(None),
     }
 }
@@ -556,21 +636,8 @@ fn rbf(centres: &[f64], d: usize, values: &[f64], outputs: usize) -> Result<Meth
             d + 1
         )));
     }
+    check_distinct(centres, d)?;
     let point = |i: usize| &centres[i * d..(i + 1) * d];
-    for i in 0..s {
-        for j in 0..i {
-            let r2: f64 = point(i)
-                .iter()
-                .zip(point(j))
-                .map(|(a, b)| (a - b) * (a - b))
-                .sum();
-            if r2 <= 1e-24 {
-                return Err(degenerate(format!(
-                    "samples {j} and {i} are at the same inputs"
-                )));
-            }
-        }
-    }
     let size = s + d + 1;
     let mut a = DMatrix::<f64>::zeros(size, size);
     let mut rhs = DMatrix::<f64>::zeros(size, outputs);
@@ -594,15 +661,110 @@ fn rbf(centres: &[f64], d: usize, values: &[f64], outputs: usize) -> Result<Meth
         }
     }
     let solution = solve_checked(a, rhs, "radial basis function")?;
-    let mut weights = Vec::with_capacity(s * outputs);
-    for i in 0..s {
-        weights.extend((0..outputs).map(|o| solution[(i, o)]));
-    }
-    let mut tail = Vec::with_capacity((d + 1) * outputs);
-    for k in 0..=d {
-        tail.extend((0..outputs).map(|o| solution[(s + k, o)]));
-    }
+    let (weights, tail) = weights_and_tail(&solution, s, d);
     Ok(Method::Rbf {
+        centres: centres.to_vec(),
+        weights,
+        tail,
+    })
+}
+
+/// The RBF system's solution as its `rows` weights (row after row, every output) and the linear
+/// tail after them (`inputs + 1` rows).
+fn weights_and_tail(solution: &DMatrix<f64>, rows: usize, inputs: usize) -> (Vec<f64>, Vec<f64>) {
+    let outputs = solution.ncols();
+    let row = |r: usize| (0..outputs).map(move |o| solution[(r, o)]);
+    let weights = (0..rows).flat_map(row).collect();
+    let tail = (rows..=rows + inputs).flat_map(row).collect();
+    (weights, tail)
+}
+
+/// An error naming two samples at the same inputs, which no interpolant can tell apart.
+fn check_distinct(centres: &[f64], d: usize) -> Result<(), RomError> {
+    let point = |i: usize| &centres[i * d..(i + 1) * d];
+    for i in 0..centres.len() / d {
+        for j in 0..i {
+            let r2: f64 = point(i)
+                .iter()
+                .zip(point(j))
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum();
+            if r2 <= 1e-24 {
+                return Err(degenerate(format!(
+                    "samples {j} and {i} are at the same inputs"
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The Hermite-Birkhoff RBF through values and gradients (in the warped scaled inputs): the
+/// symmetric system of the functionals "value at c_i" and "derivative along x_l at c_i"
+/// applied to the kernel `phi(x - y) = |x - y|^3` in both arguments, bordered by the linear
+/// tail and its side conditions (the weights annihilate linear functions), so that the
+/// interpolant is unique for distinct samples. Unknowns and rows per sample: the value, then
+/// the `d` derivatives; then the tail's constant and `d` slopes.
+fn hermite_rbf(
+    centres: &[f64],
+    d: usize,
+    values: &[f64],
+    slopes: &[f64],
+    outputs: usize,
+) -> Result<Method, RomError> {
+    let s = centres.len() / d;
+    if s < d + 1 {
+        return Err(degenerate(format!(
+            "{s} samples for {d} inputs: radial basis functions with a linear tail need at least {}",
+            d + 1
+        )));
+    }
+    check_distinct(centres, d)?;
+    let point = |i: usize| &centres[i * d..(i + 1) * d];
+    let block = d + 1;
+    let tail_row = s * block;
+    let size = tail_row + d + 1;
+    let mut a = DMatrix::<f64>::zeros(size, size);
+    let mut rhs = DMatrix::<f64>::zeros(size, outputs);
+    for i in 0..s {
+        for j in 0..s {
+            let z: Vec<f64> = point(i).iter().zip(point(j)).map(|(p, q)| p - q).collect();
+            let r = z.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let (vi, vj) = (i * block, j * block);
+            a[(vi, vj)] = r * r * r;
+            for k in 0..d {
+                // Value at c_i of the derivative basis of c_j, and its mirror.
+                a[(vi, vj + 1 + k)] = -3.0 * r * z[k];
+                a[(vi + 1 + k, vj)] = 3.0 * r * z[k];
+                for l in 0..d {
+                    let hessian = if r > 0.0 {
+                        3.0 * (z[l] * z[k] / r + if l == k { r } else { 0.0 })
+                    } else {
+                        0.0
+                    };
+                    a[(vi + 1 + l, vj + 1 + k)] = -hessian;
+                }
+            }
+        }
+        let vi = i * block;
+        a[(vi, tail_row)] = 1.0;
+        a[(tail_row, vi)] = 1.0;
+        for k in 0..d {
+            a[(vi, tail_row + 1 + k)] = point(i)[k];
+            a[(tail_row + 1 + k, vi)] = point(i)[k];
+            a[(vi + 1 + k, tail_row + 1 + k)] = 1.0;
+            a[(tail_row + 1 + k, vi + 1 + k)] = 1.0;
+        }
+        for o in 0..outputs {
+            rhs[(vi, o)] = values[i * outputs + o];
+            for k in 0..d {
+                rhs[(vi + 1 + k, o)] = slopes[(i * d + k) * outputs + o];
+            }
+        }
+    }
+    let solution = solve_checked(a, rhs, "Hermite radial basis function")?;
+    let (weights, tail) = weights_and_tail(&solution, tail_row, d);
+    Ok(Method::HermiteRbf {
         centres: centres.to_vec(),
         weights,
         tail,

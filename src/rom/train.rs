@@ -28,11 +28,31 @@ use super::format::{
     InputSpec, InterpolationData, InterpolationKind, ModeEncoding, ModesInfo, Provenance, RomFile,
     RomHeader, Skin, StopReason, ValidationReport,
 };
+use super::interp::Interpolant;
 use super::plan::{initial_points, plan};
-use super::pod::{pod, Pod, Truncation};
+use super::pod::{pod, pod_with_directions, Pod, Truncation};
 use super::quantize::{assemble, RomParts};
 pub use super::store::{merge_stores, SnapshotStore};
 use crate::{Error, Result};
+
+/// Where the trainer's full-order data come from. Any `FnMut(&[f64]) -> Result<Vec<f64>>` is a
+/// source of values only.
+pub trait SnapshotSource {
+    /// The skin displacement at the inputs `x` (mm, `3n`: x y z per skin vertex).
+    fn solve(&mut self, x: &[f64]) -> Result<Vec<f64>>;
+
+    /// Its derivatives at `x` towards every input (mm per input unit, input after input, `3n`
+    /// each), for the Hermite interpolants; `None` when this source has none.
+    fn slopes(&mut self, _x: &[f64]) -> Result<Option<Vec<f64>>> {
+        Ok(None)
+    }
+}
+
+impl<F: FnMut(&[f64]) -> Result<Vec<f64>>> SnapshotSource for F {
+    fn solve(&mut self, x: &[f64]) -> Result<Vec<f64>> {
+        self(x)
+    }
+}
 
 /// The skin and the names that go with it into the file.
 #[derive(Clone, Debug, Default)]
@@ -56,6 +76,9 @@ pub struct TrainConfig {
     /// Mode truncation; `None` keeps the fewest modes projecting every training snapshot within
     /// a tenth of the tolerance.
     pub truncation: Option<Truncation>,
+    /// Compare the Hermite RBFs (values and gradients) as well: the source's
+    /// [`SnapshotSource::slopes`] are fetched at every training point.
+    pub slopes: bool,
 }
 
 impl TrainConfig {
@@ -70,6 +93,7 @@ impl TrainConfig {
             max_solves,
             held_out,
             truncation: None,
+            slopes: false,
         }
     }
 
@@ -156,15 +180,14 @@ pub struct ShardReport {
 }
 
 /// Solves this shard's part of the whole plan (`config.max_solves` points) into `store`.
-pub fn solve_shard<F>(
+/// With `config.slopes`, each point's derivatives too: which points the greedy loop will train
+/// on is not known before the merge.
+pub fn solve_shard<F: SnapshotSource>(
     config: &TrainConfig,
     store: &SnapshotStore,
     shard: Shard,
-    mut solve: F,
-) -> Result<ShardReport>
-where
-    F: FnMut(&[f64]) -> Result<Vec<f64>>,
-{
+    mut source: F,
+) -> Result<ShardReport> {
     config.check()?;
     let points = plan(&config.inputs, config.max_solves);
     let mine: Vec<&Vec<f64>> = points
@@ -183,9 +206,17 @@ where
         if store.load(x)?.is_some() {
             report.reused += 1;
         } else {
-            let values = solve(x)?;
+            let values = source.solve(x)?;
             store.save(x, &values)?;
             report.solved += 1;
+        }
+        if config.slopes && store.load_slope(x)?.is_none() {
+            let slopes = source.slopes(x)?.ok_or_else(|| {
+                Error::Invalid(format!(
+                    "derivatives at {x:?} asked for, but this snapshot source gives none"
+                ))
+            })?;
+            store.save_slope(x, &slopes)?;
         }
         bar.inc(1);
     }
@@ -248,16 +279,13 @@ pub(crate) fn progress(total: usize, what: &str) -> indicatif::ProgressBar {
 // The greedy loop
 
 /// Trains a ROM, solving with `solve` whatever the store (if any) does not already hold.
-pub fn train<F>(
+pub fn train<F: SnapshotSource>(
     config: &TrainConfig,
     surface: &SurfaceInfo,
     provenance: &Provenance,
     store: Option<&SnapshotStore>,
     solve: F,
-) -> Result<TrainOutcome>
-where
-    F: FnMut(&[f64]) -> Result<Vec<f64>>,
-{
+) -> Result<TrainOutcome> {
     train_observed(config, surface, provenance, store, solve, |_| {})
 }
 
@@ -272,7 +300,7 @@ pub fn train_observed<F, S>(
     mut on_step: S,
 ) -> Result<TrainOutcome>
 where
-    F: FnMut(&[f64]) -> Result<Vec<f64>>,
+    F: SnapshotSource,
     S: FnMut(&GreedyStep),
 {
     config.check()?;
@@ -280,8 +308,9 @@ where
     let mut snapshots = Snapshots {
         points: &points,
         values: vec![None; points.len()],
+        slopes: vec![None; points.len()],
         store,
-        solve,
+        source: solve,
         fresh: 0,
         expected_len: 3 * surface.skin.vertex_count(),
         bar: progress(config.max_solves, "full-order solves"),
@@ -295,18 +324,28 @@ where
         for &i in training.iter().chain(&held_out) {
             snapshots.fetch(i)?;
         }
-        let mut best: Option<(RomFile, HeldOutErrors, f64)> = None;
-        for kind in interpolation_candidates(config.inputs.len()) {
-            let rom = build_rom(
-                config, surface, provenance, &points, &training, &snapshots, kind,
-            )?;
-            let errors = held_out_errors(&rom, &points, &held_out, &snapshots)?;
-            let max = errors.per_point.iter().fold(0.0f64, |a, &b| a.max(b));
-            if best.as_ref().is_none_or(|b| max < b.2) {
-                best = Some((rom, errors, max));
+        if config.slopes {
+            for &i in &training {
+                snapshots.fetch_slopes(i)?;
             }
         }
-        let (rom, errors, _) = best.expect("at least one interpolation");
+        let bases = Bases::new(config, &points, &training, &snapshots)?;
+        // The kinds are compared before quantization (which adds at most a tenth of the
+        // tolerance, and costs a sweep of the input box per kind); only the best is quantized.
+        let mut best: Option<(InterpolationKind, f64)> = None;
+        let mut first_failure = None;
+        for kind in interpolation_candidates(config.inputs.len(), config.slopes) {
+            match bases.unquantized_max_error(config, kind, &points, &held_out, &snapshots) {
+                Ok(max) if best.is_none_or(|b| max < b.1) => best = Some((kind, max)),
+                Ok(_) => {}
+                Err(e) => first_failure = first_failure.or(Some(e)),
+            }
+        }
+        let Some((kind, _)) = best else {
+            return Err(first_failure.unwrap_or_else(|| Error::Invalid("no interpolation".into())));
+        };
+        let rom = build_rom(config, surface, provenance, &bases, kind)?;
+        let errors = held_out_errors(&rom, &points, &held_out, &snapshots)?;
         let (worst, max_error) = record_step(
             &errors.per_point,
             training.len(),
@@ -354,25 +393,47 @@ pub fn train_from_store(
     provenance: &Provenance,
     store: &SnapshotStore,
 ) -> Result<TrainOutcome> {
-    train(config, surface, provenance, Some(store), |x: &[f64]| {
+    train(
+        config,
+        surface,
+        provenance,
+        Some(store),
+        MissingFromStore(store),
+    )
+}
+
+/// The source of a training from merged shards: everything should be in the store already.
+struct MissingFromStore<'a>(&'a SnapshotStore);
+
+impl SnapshotSource for MissingFromStore<'_> {
+    fn solve(&mut self, x: &[f64]) -> Result<Vec<f64>> {
         Err(Error::Invalid(format!(
             "no snapshot for inputs {x:?} in {} or its merged shards: run the missing shard",
-            store.dir().display()
+            self.0.dir().display()
         )))
-    })
+    }
+
+    fn slopes(&mut self, x: &[f64]) -> Result<Option<Vec<f64>>> {
+        Err(Error::Invalid(format!(
+            "no derivatives for inputs {x:?} in {} or its merged shards: run the missing shard, with the same --no-slopes setting as this merge",
+            self.0.dir().display()
+        )))
+    }
 }
 
 struct Snapshots<'a, F> {
     points: &'a [Vec<f64>],
     values: Vec<Option<Vec<f64>>>,
+    /// The derivatives at the training points (input after input), fetched when needed.
+    slopes: Vec<Option<Vec<f64>>>,
     store: Option<&'a SnapshotStore>,
-    solve: F,
+    source: F,
     fresh: usize,
     expected_len: usize,
     bar: indicatif::ProgressBar,
 }
 
-impl<F: FnMut(&[f64]) -> Result<Vec<f64>>> Snapshots<'_, F> {
+impl<F: SnapshotSource> Snapshots<'_, F> {
     fn fetch(&mut self, i: usize) -> Result<()> {
         if self.values[i].is_some() {
             return Ok(());
@@ -385,7 +446,7 @@ impl<F: FnMut(&[f64]) -> Result<Vec<f64>>> Snapshots<'_, F> {
         let values = match stored {
             Some(values) => values,
             None => {
-                let values = (self.solve)(x)?;
+                let values = self.source.solve(x)?;
                 if let Some(store) = self.store {
                     store.save(x, &values)?;
                 }
@@ -393,28 +454,69 @@ impl<F: FnMut(&[f64]) -> Result<Vec<f64>>> Snapshots<'_, F> {
                 values
             }
         };
-        if values.len() != self.expected_len {
-            return Err(Error::Invalid(format!(
-                "the snapshot for inputs {x:?} has {} values, 3 x {} skin vertices = {} expected",
-                values.len(),
-                self.expected_len / 3,
-                self.expected_len
-            )));
-        }
-        if let Some(bad) = values.iter().position(|v| !v.is_finite()) {
-            return Err(Error::Invalid(format!(
-                "the snapshot for inputs {x:?} has a non-finite value at {bad} (vertex {}): the solve diverged",
-                bad / 3
-            )));
-        }
+        check_field(x, "snapshot", &values, 1, self.expected_len / 3)?;
         self.values[i] = Some(values);
         self.bar.inc(1);
+        Ok(())
+    }
+
+    /// The derivatives at point `i`: from the store, else from the source (then stored).
+    fn fetch_slopes(&mut self, i: usize) -> Result<()> {
+        if self.slopes[i].is_some() {
+            return Ok(());
+        }
+        let x = &self.points[i];
+        let stored = match self.store {
+            Some(store) => store.load_slope(x)?,
+            None => None,
+        };
+        let slopes = match stored {
+            Some(slopes) => slopes,
+            None => {
+                let slopes = self.source.slopes(x)?.ok_or_else(|| {
+                    Error::Invalid(format!(
+                        "the Hermite interpolants need derivatives at {x:?}, which this snapshot source cannot give: train without slopes"
+                    ))
+                })?;
+                if let Some(store) = self.store {
+                    store.save_slope(x, &slopes)?;
+                }
+                slopes
+            }
+        };
+        check_field(
+            x,
+            "derivative snapshot",
+            &slopes,
+            x.len(),
+            self.expected_len / 3,
+        )?;
+        self.slopes[i] = Some(slopes);
         Ok(())
     }
 
     fn get(&self, i: usize) -> &[f64] {
         self.values[i].as_deref().unwrap_or(&[])
     }
+}
+
+/// A snapshot (or its derivatives, one block of `3n` per input) at `x` of `blocks * 3n` finite
+/// values, `n` the skin's vertex count.
+fn check_field(x: &[f64], what: &str, values: &[f64], blocks: usize, n: usize) -> Result<()> {
+    let expected = blocks * 3 * n;
+    if values.len() != expected {
+        return Err(Error::Invalid(format!(
+            "the {what} for inputs {x:?} has {} values, {blocks} x 3 x {n} skin vertices = {expected} expected",
+            values.len(),
+        )));
+    }
+    if let Some(bad) = values.iter().position(|v| !v.is_finite()) {
+        return Err(Error::Invalid(format!(
+            "the {what} for inputs {x:?} has a non-finite value at {bad} (vertex {}): the solve diverged",
+            bad / 3 % n.max(1)
+        )));
+    }
+    Ok(())
 }
 
 pub(crate) fn validation_placeholder() -> ValidationReport {
@@ -430,53 +532,185 @@ pub(crate) fn validation_placeholder() -> ValidationReport {
 /// The interpolations the trainer compares on its held-out solves at every greedy step: for one
 /// input the plain cubic spline and the spline over log-warped inputs, from a mild warp to a
 /// strong one (scale 0.05 of the range is `ln(1 + F / 1 N)` over 0..20 N); for several the RBF
-/// over the inputs and over the inputs log-warped, from a mild warp to `ln(1 + F / 2 N)`.
+/// over the inputs and over the inputs log-warped, from a mild warp to `ln(1 + F / 0.2 N)`, and
+/// `with_slopes` the Hermite RBFs over the same warps as well.
 /// On the default cheek thread over 0..20 N with 7 training solves the plain spline is off by
 /// 0.127 mm and `ln(1 + F / 1 N)` by 0.015 mm (BENCHMARKS.md, issue 5).
-pub(crate) fn interpolation_candidates(inputs: usize) -> Vec<InterpolationKind> {
+pub(crate) fn interpolation_candidates(inputs: usize, with_slopes: bool) -> Vec<InterpolationKind> {
+    const SCALES: [f64; 6] = [1.0, 0.3, 0.1, 0.05, 0.02, 0.01];
     if inputs != 1 {
         let mut kinds = vec![InterpolationKind::RbfCubicLinear];
-        kinds.extend(
-            [1.0, 0.3, 0.1, 0.05, 0.02, 0.01]
-                .map(|scale| InterpolationKind::RbfCubicLinearLogWarped { scale }),
-        );
+        kinds.extend(SCALES.map(|scale| InterpolationKind::RbfCubicLinearLogWarped { scale }));
+        if with_slopes {
+            kinds.push(InterpolationKind::RbfCubicHermite);
+            kinds.extend(SCALES.map(|scale| InterpolationKind::RbfCubicHermiteLogWarped { scale }));
+        }
         return kinds;
     }
     let mut kinds = vec![InterpolationKind::CubicSplineNotAKnot];
-    kinds.extend(
-        [1.0, 0.3, 0.1, 0.05, 0.02, 0.01]
-            .map(|scale| InterpolationKind::CubicSplineLogWarped { scale }),
-    );
+    kinds.extend(SCALES.map(|scale| InterpolationKind::CubicSplineLogWarped { scale }));
     kinds
 }
 
-fn build_rom<F: FnMut(&[f64]) -> Result<Vec<f64>>>(
+/// One greedy step's training data and the POD bases built from them once for all the kinds
+/// compared: of the snapshots alone, and (with slopes) of the snapshots and their derivatives.
+struct Bases {
+    samples: Vec<f64>,
+    fields: Vec<Vec<f64>>,
+    /// Per training point, input after input, `3n` each (empty without slopes).
+    slopes: Vec<Vec<f64>>,
+    values_only: Pod,
+    with_slopes: Option<Pod>,
+}
+
+impl Bases {
+    fn new<F: SnapshotSource>(
+        config: &TrainConfig,
+        points: &[Vec<f64>],
+        training: &[usize],
+        snapshots: &Snapshots<'_, F>,
+    ) -> Result<Self> {
+        let fields: Vec<Vec<f64>> = training
+            .iter()
+            .map(|&i| snapshots.get(i).to_vec())
+            .collect();
+        let samples: Vec<f64> = training
+            .iter()
+            .flat_map(|&i| points[i].iter().copied())
+            .collect();
+        let values_only = pod(&fields, config.truncation())?;
+        if !config.slopes {
+            return Ok(Bases {
+                samples,
+                fields,
+                slopes: Vec::new(),
+                values_only,
+                with_slopes: None,
+            });
+        }
+        let slopes: Vec<Vec<f64>> = training
+            .iter()
+            .map(|&i| snapshots.slopes[i].clone().unwrap_or_default())
+            .collect();
+        let with_slopes = Some(pod_with_directions(
+            &fields,
+            &slope_directions(config, &slopes),
+            config.truncation(),
+        )?);
+        Ok(Bases {
+            samples,
+            fields,
+            slopes,
+            values_only,
+            with_slopes,
+        })
+    }
+}
+
+/// The derivatives as displacement changes over a typical spacing of the training points
+/// (each input's range over `points^(1/d)`), so that their projection error counts in mm in the
+/// SVD like the snapshots'.
+fn slope_directions(config: &TrainConfig, slopes: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    let d = config.inputs.len();
+    let per_axis = (slopes.len().max(1) as f64).powf(1.0 / d as f64).max(1.0);
+    let mut directions = Vec::with_capacity(slopes.len() * d);
+    for point in slopes {
+        let n = point.len() / d.max(1);
+        for (input, slope) in config.inputs.iter().zip(point.chunks_exact(n.max(1))) {
+            let spacing = (input.max - input.min) / per_axis;
+            directions.push(slope.iter().map(|v| v * spacing).collect());
+        }
+    }
+    directions
+}
+
+impl Bases {
+    /// The basis the kind is built on.
+    fn basis_for(&self, kind: InterpolationKind) -> &Pod {
+        match (&self.with_slopes, kind.has_slopes()) {
+            (Some(basis), true) => basis,
+            _ => &self.values_only,
+        }
+    }
+
+    /// The samples, the reduced coordinates there and (Hermite kinds) their derivatives
+    /// towards each input, on `basis`.
+    fn interpolation_data(
+        &self,
+        basis: &Pod,
+        kind: InterpolationKind,
+        inputs: usize,
+    ) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        let coordinates: Vec<f64> = self.fields.iter().flat_map(|f| basis.project(f)).collect();
+        let slopes: Vec<f64> = if kind.has_slopes() {
+            self.slopes
+                .iter()
+                .flat_map(|point| point.chunks_exact(point.len() / inputs))
+                .flat_map(|slope| basis.project_direction(slope))
+                .collect()
+        } else {
+            Vec::new()
+        };
+        (self.samples.clone(), coordinates, slopes)
+    }
+
+    /// The largest per-node error (mm) at the held-out points of the ROM of `kind` before its
+    /// modes are quantized.
+    fn unquantized_max_error<F: SnapshotSource>(
+        &self,
+        config: &TrainConfig,
+        kind: InterpolationKind,
+        points: &[Vec<f64>],
+        held_out: &[usize],
+        snapshots: &Snapshots<'_, F>,
+    ) -> Result<f64> {
+        let basis = self.basis_for(kind);
+        let (samples, coordinates, slopes) =
+            self.interpolation_data(basis, kind, config.inputs.len());
+        let k = basis.mode_count();
+        let data = InterpolationData {
+            samples,
+            coordinates,
+            slopes,
+        };
+        let interpolant = Interpolant::from_data(kind, &config.inputs, &data, k)
+            .map_err(|e| Error::Invalid(format!("{kind:?}: {e}")))?;
+        let n3 = basis.mean.len();
+        let mut q = vec![0.0; k];
+        let mut u = vec![0.0; n3];
+        let mut worst = 0.0f64;
+        for &i in held_out {
+            interpolant.evaluate(&points[i], &mut q);
+            u.copy_from_slice(&basis.mean);
+            for (mode, &qm) in basis.modes.chunks_exact(n3).zip(&q) {
+                for (ui, phi) in u.iter_mut().zip(mode) {
+                    *ui += qm * phi;
+                }
+            }
+            for (a, b) in u.chunks_exact(3).zip(snapshots.get(i).chunks_exact(3)) {
+                let e = (0..3).map(|c| (a[c] - b[c]).powi(2)).sum::<f64>();
+                worst = worst.max(e.sqrt());
+            }
+        }
+        Ok(worst)
+    }
+}
+
+fn build_rom(
     config: &TrainConfig,
     surface: &SurfaceInfo,
     provenance: &Provenance,
-    points: &[Vec<f64>],
-    training: &[usize],
-    snapshots: &Snapshots<'_, F>,
+    bases: &Bases,
     interpolation: InterpolationKind,
 ) -> Result<RomFile> {
-    let fields: Vec<Vec<f64>> = training
-        .iter()
-        .map(|&i| snapshots.get(i).to_vec())
-        .collect();
-    let basis = pod(&fields, config.truncation())?;
-    let samples: Vec<f64> = training
-        .iter()
-        .flat_map(|&i| points[i].iter().copied())
-        .collect();
-    let coordinates: Vec<f64> = fields.iter().flat_map(|f| basis.project(f)).collect();
     rom_from_basis(
         config.inputs.clone(),
         config.tolerance_mm,
         surface,
         provenance,
-        basis,
+        bases.basis_for(interpolation).clone(),
         interpolation,
-        |_| (samples, coordinates, Vec::new()),
+        |basis| bases.interpolation_data(basis, interpolation, config.inputs.len()),
     )
 }
 
@@ -529,7 +763,7 @@ pub(crate) struct HeldOutErrors {
     pub(crate) per_node: Vec<f64>,
 }
 
-fn held_out_errors<F: FnMut(&[f64]) -> Result<Vec<f64>>>(
+fn held_out_errors<F: SnapshotSource>(
     rom: &RomFile,
     points: &[Vec<f64>],
     held_out: &[usize],

@@ -459,7 +459,7 @@ fn best_rom(
     training: &[usize],
     held_out: &[usize],
 ) -> Result<Candidate> {
-    let mut kinds = interpolation_candidates(1);
+    let mut kinds = interpolation_candidates(1, false);
     if config.slopes {
         kinds.extend(hermite_candidates());
     }

@@ -156,32 +156,25 @@ impl Case {
         state: &[[f64; 3]],
         options: &SolverOptions,
     ) -> Result<fem::LoadSensitivity> {
-        let thread_name = input.strip_suffix(".force").ok_or_else(|| {
-            crate::Error::Invalid(format!(
-                "{input}: derivatives are only available for a thread's force (THREAD.force)"
-            ))
-        })?;
+        let mut all = self.force_sensitivities(&[input], state, options)?;
+        Ok(all.remove(0))
+    }
+
+    /// [`Case::force_sensitivity`] for several thread forces at once, from one factorization.
+    pub fn force_sensitivities(
+        &mut self,
+        inputs: &[&str],
+        state: &[[f64; 3]],
+        options: &SolverOptions,
+    ) -> Result<Vec<fem::LoadSensitivity>> {
         let built = build::build(&self.scenario, &self.model)?;
-        let thread = built
-            .threads
+        let d_forces: Vec<Vec<fem::problem::NodalForce>> = inputs
             .iter()
-            .find(|t| t.name == thread_name)
-            .ok_or_else(|| {
-                crate::Error::Invalid(format!("{input}: the scenario has no thread {thread_name}"))
-            })?;
-        let node = *thread
-            .cone_nodes
-            .last()
-            .ok_or_else(|| crate::Error::Invalid(format!("thread {thread_name} has no cone")))?;
-        let d_forces: Vec<fem::problem::NodalForce> = (0..3)
-            .map(|k| fem::problem::NodalForce {
-                node,
-                dof: k as u8,
-                value: thread.pull_direction[k],
-            })
-            .collect();
+            .map(|input| pull_derivative(&built, input))
+            .collect::<Result<_>>()?;
+        let slices: Vec<&[fem::problem::NodalForce]> = d_forces.iter().map(Vec::as_slice).collect();
         let solver = self.solver_for(&built.problem, options)?;
-        Ok(solver.load_sensitivity(state, &d_forces)?)
+        Ok(solver.load_sensitivities(state, &slices)?)
     }
 
     /// The last solve's solver reloaded with `problem` when only its loads changed, else a
@@ -278,6 +271,37 @@ pub fn parse_range(text: &str) -> std::result::Result<Vec<f64>, String> {
     }
     Ok((0..count)
         .map(|i| from + (to - from) * i as f64 / (count - 1) as f64)
+        .collect())
+}
+
+/// The derivative of the nodal forces towards `THREAD.force`: the pull direction at the
+/// thread's last cone node.
+fn pull_derivative(
+    built: &build::BuiltScenario,
+    input: &str,
+) -> Result<Vec<fem::problem::NodalForce>> {
+    let thread_name = input.strip_suffix(".force").ok_or_else(|| {
+        crate::Error::Invalid(format!(
+            "{input}: derivatives are only available for a thread's force (THREAD.force)"
+        ))
+    })?;
+    let thread = built
+        .threads
+        .iter()
+        .find(|t| t.name == thread_name)
+        .ok_or_else(|| {
+            crate::Error::Invalid(format!("{input}: the scenario has no thread {thread_name}"))
+        })?;
+    let node = *thread
+        .cone_nodes
+        .last()
+        .ok_or_else(|| crate::Error::Invalid(format!("thread {thread_name} has no cone")))?;
+    Ok((0..3)
+        .map(|k| fem::problem::NodalForce {
+            node,
+            dof: k as u8,
+            value: thread.pull_direction[k],
+        })
         .collect())
 }
 

@@ -10,8 +10,8 @@ use crate::cli::scenario::parse_sets;
 use crate::files::write_atomically as write_atomic;
 use crate::rom::fe_source::{self, ScenarioSnapshots};
 use crate::rom::train::{
-    merge_stores, solve_shard, train_from_store, train_observed, GreedyStep, Shard, SnapshotStore,
-    TrainConfig, TrainOutcome,
+    merge_stores, solve_shard, train_from_store, train_observed, GreedyStep, Shard, SnapshotSource,
+    SnapshotStore, TrainConfig, TrainOutcome,
 };
 use crate::rom::train_sweep::{sweep_shard, train_sweep, SweepConfig, SweepStep};
 use crate::rom::{encode, InputSpec};
@@ -55,7 +55,10 @@ pub struct TrainSetup {
     /// for more held-out states than the sweep leaves).
     #[arg(long, value_name = "STATES")]
     pub max_training: Option<usize>,
-    /// One input: value-only splines, no derivative (Hermite) snapshots.
+    /// Value-only interpolation, no derivative (Hermite) snapshots. By default every training
+    /// point of thread forces also gets its load sensitivities (one factorization, about 2 s)
+    /// and the Hermite interpolants are compared with the value-only ones; other inputs
+    /// (activations, bone moves) always train on values only.
     #[arg(long)]
     pub no_slopes: bool,
     /// Train with the fixed plan of separate solves even for one input (the multi-input
@@ -147,6 +150,8 @@ fn prepare(setup: &TrainSetup) -> Result<Prepared> {
     if let Some(h) = setup.held_out {
         config.held_out = h;
     }
+    // Derivatives (Hermite interpolants) come from load sensitivities: thread forces only.
+    config.slopes = !setup.no_slopes && inputs.iter().all(|i| i.name.ends_with(".force"));
     let budget = setup.budget.or(rom_block.map(|r| r.budget));
     let sweep = if setup.sweeps(&inputs) {
         let sweep = sweep_config(setup, &mut config, budget)?;
@@ -372,17 +377,16 @@ pub fn train_to_file(
             continuation_states: source.continuation_states,
         });
     }
+    let observed = ObservedSource {
+        source: &mut source,
+        solving: &mut observer.solving,
+    };
     let outcome = train_observed(
         &prepared.config,
         &surface,
         &prepared.provenance,
         Some(&store),
-        |x| {
-            if let Some(solving) = observer.solving.as_mut() {
-                solving(&source.describe(x));
-            }
-            source.solve(x)
-        },
+        observed,
         |step| {
             if let Some(on_step) = observer.step.as_mut() {
                 on_step(step);
@@ -395,11 +399,30 @@ pub fn train_to_file(
         outcome,
         size,
         solve_seconds: source.solve_seconds,
-        slope_seconds: Vec::new(),
+        slope_seconds: source.slope_seconds,
         indefinite_slopes: Vec::new(),
         sweep_steps: Vec::new(),
         continuation_states: source.continuation_states,
     })
+}
+
+/// The FE snapshots, telling the observer of each full solve before it starts.
+struct ObservedSource<'s, 'o, 'a> {
+    source: &'s mut ScenarioSnapshots,
+    solving: &'o mut Option<Callback<'a, str>>,
+}
+
+impl SnapshotSource for ObservedSource<'_, '_, '_> {
+    fn solve(&mut self, x: &[f64]) -> Result<Vec<f64>> {
+        if let Some(solving) = self.solving.as_mut() {
+            solving(&self.source.describe(x));
+        }
+        self.source.solve(x)
+    }
+
+    fn slopes(&mut self, x: &[f64]) -> Result<Option<Vec<f64>>> {
+        self.source.gradient(x).map(Some)
+    }
 }
 
 fn run_shard(setup: &TrainSetup, work: &Path, shard: &str, json: bool) -> Result<()> {
@@ -414,7 +437,13 @@ fn run_shard(setup: &TrainSetup, work: &Path, shard: &str, json: bool) -> Result
     let shard: Shard = shard.parse()?;
     let report = match &prepared.sweep {
         Some(sweep) => sweep_shard(sweep, &store, shard, &mut source)?,
-        None => solve_shard(&prepared.config, &store, shard, |x| source.solve(x))?,
+        None => {
+            let observed = ObservedSource {
+                source: &mut source,
+                solving: &mut None,
+            };
+            solve_shard(&prepared.config, &store, shard, observed)?
+        }
     };
     let summary = serde_json::json!({
         "shard": format!("{}/{}", shard.index, shard.count),

@@ -8,7 +8,7 @@ use clap::Args;
 
 use crate::cli::scenario::parse_sets;
 use crate::rom::fe_source::ScenarioSnapshots;
-use crate::rom::train::percentile;
+use crate::rom::train::{percentile, SnapshotStore};
 use crate::rom::{Evaluator, InputSpec};
 use crate::scenario::Case;
 use crate::{Error, Result};
@@ -30,6 +30,11 @@ pub struct ValidateArgs {
     /// Scenario numbers fixed during training, NAME=VALUE (repeatable).
     #[arg(long = "set", value_name = "NAME=VALUE")]
     pub set: Vec<String>,
+    /// Keep every validation solve in DIR (one file per sample, written atomically) and reuse
+    /// the ones already there: a stopped validation resumes where it was, and another ROM of the
+    /// same scenario and inputs is checked against the same solves without solving again.
+    #[arg(long, value_name = "DIR")]
+    pub work: Option<PathBuf>,
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
@@ -72,14 +77,43 @@ pub fn run_validate(args: &ValidateArgs) -> Result<()> {
     let mut per_node = Vec::new();
     let mut samples = Vec::new();
     let mut rom_u = vec![0.0f32; 3 * rom.vertex_count()];
-    if inputs.len() > 1 {
+    let store = match &args.work {
+        Some(dir) => Some(SnapshotStore::open(dir, &inputs, &rom.header.provenance)?),
+        None => None,
+    };
+    let order = solving_order(&drawn, &inputs);
+    let stored =
+        |x: &[f64]| -> Result<Option<Vec<f64>>> { store.as_ref().map_or(Ok(None), |s| s.load(x)) };
+    let all_stored = order
+        .iter()
+        .map(|x| stored(x).map(|s| s.is_some()))
+        .collect::<Result<Vec<bool>>>()?
+        .into_iter()
+        .all(|s| s);
+    if inputs.len() > 1 && !all_stored {
         // The lower corner (no pull, no activation) ramps from rest cheaply; every sample then
         // continues from the solved state nearest to it.
         let lower: Vec<f64> = inputs.iter().map(|i| i.min).collect();
         source.solve(&lower)?;
     }
-    for x in solving_order(&drawn, &inputs) {
-        let exact = source.solve(&x)?;
+    for x in order {
+        let exact = match stored(&x)? {
+            Some(values) => values,
+            None => {
+                let values = source.solve(&x)?;
+                if let Some(store) = &store {
+                    store.save(&x, &values)?;
+                }
+                values
+            }
+        };
+        if exact.len() != rom_u.len() {
+            return Err(Error::Invalid(format!(
+                "a stored validation solve has {} values, this ROM's skin {}: use another --work directory",
+                exact.len(),
+                rom_u.len()
+            )));
+        }
         evaluator.evaluate(&x, &mut rom_u)?;
         let errors: Vec<f64> = rom_u
             .chunks_exact(3)
@@ -103,7 +137,8 @@ pub fn run_validate(args: &ValidateArgs) -> Result<()> {
     bar.finish_and_clear();
     let max = max_of(&samples);
     let p95 = percentile(per_node, 0.95);
-    let mean_solve = source.solve_seconds.iter().sum::<f64>() / source.solve_seconds.len() as f64;
+    let fresh = source.solve_seconds.len();
+    let mean_solve = source.solve_seconds.iter().sum::<f64>() / (fresh.max(1)) as f64;
     if args.json {
         let list: Vec<_> = samples
             .iter()
@@ -114,7 +149,8 @@ pub fn run_validate(args: &ValidateArgs) -> Result<()> {
             serde_json::json!({
                 "file": args.file.display().to_string(), "samples": args.samples, "seed": args.seed,
                 "max_error_mm": max, "p95_error_mm": p95, "tolerance_mm": rom.header.tolerance_mm,
-                "mean_solve_seconds": mean_solve, "seconds": clock.elapsed().as_secs_f64(),
+                "mean_solve_seconds": mean_solve, "fresh_solves": fresh,
+                "seconds": clock.elapsed().as_secs_f64(),
                 "per_sample": list,
             })
         );
