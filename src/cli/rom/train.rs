@@ -150,8 +150,10 @@ fn prepare(setup: &TrainSetup) -> Result<Prepared> {
     if let Some(h) = setup.held_out {
         config.held_out = h;
     }
-    // Derivatives (Hermite interpolants) come from load sensitivities: thread forces only.
-    config.slopes = !setup.no_slopes && inputs.iter().all(|i| i.name.ends_with(".force"));
+    // Derivatives (Hermite RBFs) come from load sensitivities: thread forces only. One input
+    // (`--plan`) compares splines, which take none; its sweep trainer has its own Hermite cubic.
+    config.slopes =
+        !setup.no_slopes && inputs.len() > 1 && inputs.iter().all(|i| i.name.ends_with(".force"));
     let budget = setup.budget.or(rom_block.map(|r| r.budget));
     let sweep = if setup.sweeps(&inputs) {
         let sweep = sweep_config(setup, &mut config, budget)?;
