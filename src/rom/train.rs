@@ -32,6 +32,7 @@ use super::interp::Interpolant;
 use super::plan::{initial_points, plan};
 use super::pod::{pod, pod_with_directions, Pod, Truncation};
 use super::quantize::{assemble, RomParts};
+pub use super::shard::{solve_shard, Shard, ShardReport};
 pub use super::store::{merge_stores, SnapshotStore};
 use crate::{Error, Result};
 
@@ -102,7 +103,7 @@ impl TrainConfig {
             .unwrap_or(Truncation::MaxErrorMm(self.tolerance_mm / 10.0))
     }
 
-    fn check(&self) -> Result<()> {
+    pub(crate) fn check(&self) -> Result<()> {
         if self.inputs.is_empty() {
             return Err(Error::Invalid("training needs at least one input".into()));
         }
@@ -139,89 +140,6 @@ pub struct TrainOutcome {
     pub history: Vec<GreedyStep>,
     /// Solves done by this call (not taken from the store).
     pub fresh_solves: usize,
-}
-
-// ---------------------------------------------------------------------------------------------
-// Shards
-
-/// Part `index` (1-based) of `count` of the plan's solves: points `i` with `i % count == index - 1`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Shard {
-    pub index: usize,
-    pub count: usize,
-}
-
-impl std::str::FromStr for Shard {
-    type Err = Error;
-
-    /// Parses `I/N` with `1 <= I <= N`.
-    fn from_str(text: &str) -> Result<Self> {
-        let bad = || {
-            Error::Invalid(format!(
-                "--shard {text}: expected I/N with 1 <= I <= N, e.g. 2/4"
-            ))
-        };
-        let (i, n) = text.split_once('/').ok_or_else(bad)?;
-        let index: usize = i.trim().parse().map_err(|_| bad())?;
-        let count: usize = n.trim().parse().map_err(|_| bad())?;
-        if index == 0 || index > count {
-            return Err(bad());
-        }
-        Ok(Shard { index, count })
-    }
-}
-
-/// What one shard did.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct ShardReport {
-    pub assigned: usize,
-    pub solved: usize,
-    pub reused: usize,
-}
-
-/// Solves this shard's part of the whole plan (`config.max_solves` points) into `store`.
-/// With `config.slopes`, each point's derivatives too: which points the greedy loop will train
-/// on is not known before the merge.
-pub fn solve_shard<F: SnapshotSource>(
-    config: &TrainConfig,
-    store: &SnapshotStore,
-    shard: Shard,
-    mut source: F,
-) -> Result<ShardReport> {
-    config.check()?;
-    let points = plan(&config.inputs, config.max_solves);
-    let mine: Vec<&Vec<f64>> = points
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| i % shard.count == shard.index - 1)
-        .map(|(_, p)| p)
-        .collect();
-    let bar = progress(mine.len(), "solves");
-    let mut report = ShardReport {
-        assigned: mine.len(),
-        solved: 0,
-        reused: 0,
-    };
-    for x in mine {
-        if store.load(x)?.is_some() {
-            report.reused += 1;
-        } else {
-            let values = source.solve(x)?;
-            store.save(x, &values)?;
-            report.solved += 1;
-        }
-        if config.slopes && store.load_slope(x)?.is_none() {
-            let slopes = source.slopes(x)?.ok_or_else(|| {
-                Error::Invalid(format!(
-                    "derivatives at {x:?} asked for, but this snapshot source gives none"
-                ))
-            })?;
-            store.save_slope(x, &slopes)?;
-        }
-        bar.inc(1);
-    }
-    bar.finish_and_clear();
-    Ok(report)
 }
 
 /// The error (mm) of each skin vertex of an `evaluated` ROM face (`3n`, mm) against the `exact`
@@ -473,11 +391,7 @@ impl<F: SnapshotSource> Snapshots<'_, F> {
         let slopes = match stored {
             Some(slopes) => slopes,
             None => {
-                let slopes = self.source.slopes(x)?.ok_or_else(|| {
-                    Error::Invalid(format!(
-                        "the Hermite interpolants need derivatives at {x:?}, which this snapshot source cannot give: train without slopes"
-                    ))
-                })?;
+                let slopes = required_slopes(&mut self.source, x)?;
                 if let Some(store) = self.store {
                     store.save_slope(x, &slopes)?;
                 }
@@ -498,6 +412,15 @@ impl<F: SnapshotSource> Snapshots<'_, F> {
     fn get(&self, i: usize) -> &[f64] {
         self.values[i].as_deref().unwrap_or(&[])
     }
+}
+
+/// The source's derivatives at `x`, which the Hermite interpolants cannot do without.
+pub(crate) fn required_slopes<F: SnapshotSource>(source: &mut F, x: &[f64]) -> Result<Vec<f64>> {
+    source.slopes(x)?.ok_or_else(|| {
+        Error::Invalid(format!(
+            "the Hermite interpolants need derivatives at {x:?}, which this snapshot source cannot give: train without slopes"
+        ))
+    })
 }
 
 /// A snapshot (or its derivatives, one block of `3n` per input) at `x` of `blocks * 3n` finite

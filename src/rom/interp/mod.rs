@@ -30,6 +30,12 @@
 
 use nalgebra::DMatrix;
 
+mod cubic;
+mod rbf;
+
+use cubic::{cubic_max_abs, hermite, spline};
+use rbf::{hermite_rbf, hermite_rbf_evaluate, rbf, rbf_evaluate};
+
 use super::format::{InputSpec, InterpolationData, InterpolationKind};
 use super::RomError;
 
@@ -132,13 +138,7 @@ impl Interpolant {
                 values.len()
             )));
         }
-        let lows: Vec<f64> = inputs.iter().map(|i| i.min).collect();
-        let spans: Vec<f64> = inputs.iter().map(|i| i.max - i.min).collect();
-        let scaled: Vec<f64> = samples
-            .iter()
-            .enumerate()
-            .map(|(i, &x)| (x - lows[i % d]) / spans[i % d])
-            .collect();
+        let (lows, spans, scaled) = scaled_to_unit(inputs, samples);
         let warp = warp_for(kind)?;
         let method = match kind {
             InterpolationKind::RbfCubicLinear
@@ -230,14 +230,8 @@ impl Interpolant {
                 slopes.len()
             )));
         }
-        let lows: Vec<f64> = inputs.iter().map(|i| i.min).collect();
-        let spans: Vec<f64> = inputs.iter().map(|i| i.max - i.min).collect();
+        let (lows, spans, scaled) = scaled_to_unit(inputs, samples);
         let warp = warp_for(kind)?;
-        let scaled: Vec<f64> = samples
-            .iter()
-            .enumerate()
-            .map(|(i, &x)| (x - lows[i % d]) / spans[i % d])
-            .collect();
         let warped: Vec<f64> = scaled.iter().map(|&s| warp_of(warp, s)).collect();
         // dy/dw = dy/dx * dx/ds / (dw/ds): the slopes in the variables the interpolant is built in.
         let per_w: Vec<f64> = (0..count * d)
@@ -410,92 +404,17 @@ impl Interpolant {
     }
 }
 
-/// The linear tail at `x`: `tail` holds the constant then one row per input, `outputs` each.
-fn tail_evaluate(x: &[f64], tail: &[f64], outputs: usize, out: &mut [f64]) {
-    out[..outputs].copy_from_slice(&tail[..outputs]);
-    for (k, &xk) in x.iter().enumerate() {
-        let row = &tail[(k + 1) * outputs..(k + 2) * outputs];
-        for (o, &t) in out.iter_mut().zip(row) {
-            *o += t * xk;
-        }
-    }
-}
-
-fn squared_distance(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(p, q)| (p - q) * (p - q)).sum()
-}
-
-/// The Hermite RBF at `x`: per centre the kernel `r^3` and its derivative towards each centre
-/// coordinate `-3 r (x_k - c_k)`, each with its block of weights.
-fn hermite_rbf_evaluate(
-    x: &[f64],
-    centres: &[f64],
-    weights: &[f64],
-    tail: &[f64],
-    outputs: usize,
-    out: &mut [f64],
-) {
-    let d = x.len();
-    tail_evaluate(x, tail, outputs, out);
-    for (centre, w) in centres
-        .chunks_exact(d)
-        .zip(weights.chunks_exact((d + 1) * outputs))
-    {
-        let r = squared_distance(centre, x).sqrt();
-        let (kernel, towards) = w.split_at(outputs);
-        for (o, &wi) in out.iter_mut().zip(kernel) {
-            *o += wi * r * r * r;
-        }
-        for (k, block) in towards.chunks_exact(outputs).enumerate() {
-            let psi = -3.0 * r * (x[k] - centre[k]);
-            for (o, &wi) in out.iter_mut().zip(block) {
-                *o += wi * psi;
-            }
-        }
-    }
-}
-
-fn rbf_evaluate(
-    x: &[f64],
-    centres: &[f64],
-    weights: &[f64],
-    tail: &[f64],
-    outputs: usize,
-    out: &mut [f64],
-) {
-    let d = x.len();
-    tail_evaluate(x, tail, outputs, out);
-    for (centre, w) in centres.chunks_exact(d).zip(weights.chunks_exact(outputs)) {
-        let r2 = squared_distance(centre, x);
-        let phi = r2 * r2.sqrt();
-        for (o, &wi) in out.iter_mut().zip(w) {
-            *o += wi * phi;
-        }
-    }
-}
-
-/// `max |a + b t + c t^2 + d t^3|` over `[from, to]`: the ends and the roots of the derivative.
-fn cubic_max_abs(c: &[f64; 4], from: f64, to: f64) -> f64 {
-    let value = |t: f64| (c[0] + t * (c[1] + t * (c[2] + t * c[3]))).abs();
-    let mut best = value(from).max(value(to));
-    // Derivative b + 2c t + 3d t^2.
-    let (qa, qb, qc) = (3.0 * c[3], 2.0 * c[2], c[1]);
-    let mut roots = [f64::NAN; 2];
-    if qa.abs() > 1e-300 {
-        let disc = qb * qb - 4.0 * qa * qc;
-        if disc >= 0.0 {
-            let sq = disc.sqrt();
-            roots = [(-qb - sq) / (2.0 * qa), (-qb + sq) / (2.0 * qa)];
-        }
-    } else if qb.abs() > 1e-300 {
-        roots[0] = -qc / qb;
-    }
-    for t in roots {
-        if t > from && t < to {
-            best = best.max(value(t));
-        }
-    }
-    best
+/// Each input's lower end and span, and the samples (sample after sample) scaled to [0, 1].
+fn scaled_to_unit(inputs: &[InputSpec], samples: &[f64]) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let d = inputs.len();
+    let lows: Vec<f64> = inputs.iter().map(|i| i.min).collect();
+    let spans: Vec<f64> = inputs.iter().map(|i| i.max - i.min).collect();
+    let scaled = samples
+        .iter()
+        .enumerate()
+        .map(|(i, &x)| (x - lows[i % d]) / spans[i % d])
+        .collect();
+    (lows, spans, scaled)
 }
 
 fn degenerate(message: impl Into<String>) -> RomError {
@@ -510,265 +429,6 @@ fn warp_for(kind: InterpolationKind) -> Result<Option<LogWarp>, RomError> {
         | InterpolationKind::RbfCubicHermiteLogWarped { scale } => Ok(Some(LogWarp::new(scale)?)),
         _ => Ok(None),
     }
-}
-
-/// Knots sorted, checked distinct; the order of the samples they came from.
-fn sorted_knots(knots_unsorted: &[f64]) -> Result<(Vec<f64>, Vec<usize>), RomError> {
-    let mut order: Vec<usize> = (0..knots_unsorted.len()).collect();
-    order.sort_by(|&a, &b| knots_unsorted[a].total_cmp(&knots_unsorted[b]));
-    let knots: Vec<f64> = order.iter().map(|&i| knots_unsorted[i]).collect();
-    if let Some(w) = knots.windows(2).find(|w| w[1] - w[0] <= 1e-12) {
-        return Err(degenerate(format!(
-            "two samples at the same input value (scaled {}): a spline needs distinct samples",
-            w[0]
-        )));
-    }
-    Ok((knots, order))
-}
-
-/// Per interval and output, the cubic in `t = w - w_i` with the given values and slopes (in
-/// `w`) at both ends: the same piecewise form as the spline, so evaluation is shared.
-fn hermite(
-    knots_unsorted: &[f64],
-    values: &[f64],
-    slopes: &[f64],
-    outputs: usize,
-) -> Result<Method, RomError> {
-    let (knots, order) = sorted_knots(knots_unsorted)?;
-    let at = |data: &[f64], i: usize, o: usize| data[order[i] * outputs + o];
-    let mut coefficients = Vec::with_capacity((knots.len() - 1) * outputs);
-    for i in 0..knots.len() - 1 {
-        let h = knots[i + 1] - knots[i];
-        for o in 0..outputs {
-            let (y0, y1) = (at(values, i, o), at(values, i + 1, o));
-            let (m0, m1) = (at(slopes, i, o), at(slopes, i + 1, o));
-            let secant = (y1 - y0) / h;
-            coefficients.push([
-                y0,
-                m0,
-                (3.0 * secant - 2.0 * m0 - m1) / h,
-                (m0 + m1 - 2.0 * secant) / (h * h),
-            ]);
-        }
-    }
-    Ok(Method::Spline {
-        knots,
-        coefficients,
-    })
-}
-
-/// Second derivatives of the not-a-knot spline at the knots, one column per output.
-fn spline(knots_unsorted: &[f64], values: &[f64], outputs: usize) -> Result<Method, RomError> {
-    let n = knots_unsorted.len();
-    let (knots, order) = sorted_knots(knots_unsorted)?;
-    let y = |i: usize, o: usize| values[order[i] * outputs + o];
-    if n == 1 {
-        let coefficients = (0..outputs).map(|o| [y(0, o), 0.0, 0.0, 0.0]).collect();
-        return Ok(Method::Spline {
-            knots,
-            coefficients,
-        });
-    }
-    let h: Vec<f64> = knots.windows(2).map(|w| w[1] - w[0]).collect();
-    let curvature = spline_second_derivatives(&h, n, outputs, &y)?;
-    let mut coefficients = Vec::with_capacity((n - 1) * outputs);
-    for i in 0..n - 1 {
-        for o in 0..outputs {
-            let (m0, m1) = (curvature[(i, o)], curvature[(i + 1, o)]);
-            let (y0, y1) = (y(i, o), y(i + 1, o));
-            coefficients.push([
-                y0,
-                (y1 - y0) / h[i] - h[i] * (2.0 * m0 + m1) / 6.0,
-                m0 / 2.0,
-                (m1 - m0) / (6.0 * h[i]),
-            ]);
-        }
-    }
-    Ok(Method::Spline {
-        knots,
-        coefficients,
-    })
-}
-
-fn spline_second_derivatives(
-    h: &[f64],
-    n: usize,
-    outputs: usize,
-    y: &dyn Fn(usize, usize) -> f64,
-) -> Result<DMatrix<f64>, RomError> {
-    if n == 2 {
-        return Ok(DMatrix::zeros(2, outputs));
-    }
-    let mut a = DMatrix::<f64>::zeros(n, n);
-    let mut rhs = DMatrix::<f64>::zeros(n, outputs);
-    for i in 1..n - 1 {
-        a[(i, i - 1)] = h[i - 1];
-        a[(i, i)] = 2.0 * (h[i - 1] + h[i]);
-        a[(i, i + 1)] = h[i];
-        for o in 0..outputs {
-            rhs[(i, o)] =
-                6.0 * ((y(i + 1, o) - y(i, o)) / h[i] - (y(i, o) - y(i - 1, o)) / h[i - 1]);
-        }
-    }
-    if n == 3 {
-        // One cubic through three points is not unique: take the parabola (constant curvature).
-        a[(0, 0)] = 1.0;
-        a[(0, 1)] = -1.0;
-        a[(2, 1)] = -1.0;
-        a[(2, 2)] = 1.0;
-    } else {
-        // Not-a-knot: the third derivative is continuous at the second and the last-but-one knot.
-        a[(0, 0)] = h[1];
-        a[(0, 1)] = -(h[0] + h[1]);
-        a[(0, 2)] = h[0];
-        a[(n - 1, n - 3)] = h[n - 2];
-        a[(n - 1, n - 2)] = -(h[n - 3] + h[n - 2]);
-        a[(n - 1, n - 1)] = h[n - 3];
-    }
-    solve_checked(a, rhs, "spline")
-}
-
-fn rbf(centres: &[f64], d: usize, values: &[f64], outputs: usize) -> Result<Method, RomError> {
-    let s = centres.len() / d;
-    if s < d + 1 {
-        return Err(degenerate(format!(
-            "{s} samples for {d} inputs: radial basis functions with a linear tail need at least {}",
-            d + 1
-        )));
-    }
-    check_distinct(centres, d)?;
-    let point = |i: usize| &centres[i * d..(i + 1) * d];
-    let size = s + d + 1;
-    let mut a = DMatrix::<f64>::zeros(size, size);
-    let mut rhs = DMatrix::<f64>::zeros(size, outputs);
-    for i in 0..s {
-        for j in 0..s {
-            let r2: f64 = point(i)
-                .iter()
-                .zip(point(j))
-                .map(|(a, b)| (a - b) * (a - b))
-                .sum();
-            a[(i, j)] = r2 * r2.sqrt();
-        }
-        a[(i, s)] = 1.0;
-        a[(s, i)] = 1.0;
-        for k in 0..d {
-            a[(i, s + 1 + k)] = point(i)[k];
-            a[(s + 1 + k, i)] = point(i)[k];
-        }
-        for o in 0..outputs {
-            rhs[(i, o)] = values[i * outputs + o];
-        }
-    }
-    let solution = solve_checked(a, rhs, "radial basis function")?;
-    let (weights, tail) = weights_and_tail(&solution, s, d);
-    Ok(Method::Rbf {
-        centres: centres.to_vec(),
-        weights,
-        tail,
-    })
-}
-
-/// The RBF system's solution as its `rows` weights (row after row, every output) and the linear
-/// tail after them (`inputs + 1` rows).
-fn weights_and_tail(solution: &DMatrix<f64>, rows: usize, inputs: usize) -> (Vec<f64>, Vec<f64>) {
-    let outputs = solution.ncols();
-    let row = |r: usize| (0..outputs).map(move |o| solution[(r, o)]);
-    let weights = (0..rows).flat_map(row).collect();
-    let tail = (rows..=rows + inputs).flat_map(row).collect();
-    (weights, tail)
-}
-
-/// An error naming two samples at the same inputs, which no interpolant can tell apart.
-fn check_distinct(centres: &[f64], d: usize) -> Result<(), RomError> {
-    let point = |i: usize| &centres[i * d..(i + 1) * d];
-    for i in 0..centres.len() / d {
-        for j in 0..i {
-            let r2: f64 = point(i)
-                .iter()
-                .zip(point(j))
-                .map(|(a, b)| (a - b) * (a - b))
-                .sum();
-            if r2 <= 1e-24 {
-                return Err(degenerate(format!(
-                    "samples {j} and {i} are at the same inputs"
-                )));
-            }
-        }
-    }
-    Ok(())
-}
-
-/// The Hermite-Birkhoff RBF through values and gradients (in the warped scaled inputs): the
-/// symmetric system of the functionals "value at c_i" and "derivative along x_l at c_i"
-/// applied to the kernel `phi(x - y) = |x - y|^3` in both arguments, bordered by the linear
-/// tail and its side conditions (the weights annihilate linear functions), so that the
-/// interpolant is unique for distinct samples. Unknowns and rows per sample: the value, then
-/// the `d` derivatives; then the tail's constant and `d` slopes.
-fn hermite_rbf(
-    centres: &[f64],
-    d: usize,
-    values: &[f64],
-    slopes: &[f64],
-    outputs: usize,
-) -> Result<Method, RomError> {
-    let s = centres.len() / d;
-    if s < d + 1 {
-        return Err(degenerate(format!(
-            "{s} samples for {d} inputs: radial basis functions with a linear tail need at least {}",
-            d + 1
-        )));
-    }
-    check_distinct(centres, d)?;
-    let point = |i: usize| &centres[i * d..(i + 1) * d];
-    let block = d + 1;
-    let tail_row = s * block;
-    let size = tail_row + d + 1;
-    let mut a = DMatrix::<f64>::zeros(size, size);
-    let mut rhs = DMatrix::<f64>::zeros(size, outputs);
-    for i in 0..s {
-        for j in 0..s {
-            let z: Vec<f64> = point(i).iter().zip(point(j)).map(|(p, q)| p - q).collect();
-            let r = z.iter().map(|v| v * v).sum::<f64>().sqrt();
-            let (vi, vj) = (i * block, j * block);
-            a[(vi, vj)] = r * r * r;
-            for k in 0..d {
-                // Value at c_i of the derivative basis of c_j, and its mirror.
-                a[(vi, vj + 1 + k)] = -3.0 * r * z[k];
-                a[(vi + 1 + k, vj)] = 3.0 * r * z[k];
-                for l in 0..d {
-                    let hessian = if r > 0.0 {
-                        3.0 * (z[l] * z[k] / r + if l == k { r } else { 0.0 })
-                    } else {
-                        0.0
-                    };
-                    a[(vi + 1 + l, vj + 1 + k)] = -hessian;
-                }
-            }
-        }
-        let vi = i * block;
-        a[(vi, tail_row)] = 1.0;
-        a[(tail_row, vi)] = 1.0;
-        for k in 0..d {
-            a[(vi, tail_row + 1 + k)] = point(i)[k];
-            a[(tail_row + 1 + k, vi)] = point(i)[k];
-            a[(vi + 1 + k, tail_row + 1 + k)] = 1.0;
-            a[(tail_row + 1 + k, vi + 1 + k)] = 1.0;
-        }
-        for o in 0..outputs {
-            rhs[(vi, o)] = values[i * outputs + o];
-            for k in 0..d {
-                rhs[(vi + 1 + k, o)] = slopes[(i * d + k) * outputs + o];
-            }
-        }
-    }
-    let solution = solve_checked(a, rhs, "Hermite radial basis function")?;
-    let (weights, tail) = weights_and_tail(&solution, tail_row, d);
-    Ok(Method::HermiteRbf {
-        centres: centres.to_vec(),
-        weights,
-        tail,
-    })
 }
 
 /// Solves `a x = rhs` and checks the residual, so that a nearly singular system (samples on a
