@@ -185,6 +185,14 @@ fn thread_cones_sit_in_the_hypodermis_and_the_pull_reaches_the_bone() {
     let d = thread.pull_direction;
     let moved = state.report.threads[0].cone_displacement_mm.clone();
     assert!(moved.iter().all(|&m| m > 1e-3), "cones move: {moved:?}");
+    // Each cone hands part of the pull to the tissue: the wire's tension grows towards the
+    // pulled cone and stays below the 1 N pull.
+    let tension = &state.report.threads[0].wire_tension_n;
+    assert_eq!(tension.len(), 3);
+    assert!(
+        tension.windows(2).all(|w| 0.0 < w[0] && w[0] < w[1]) && tension[2] < 1.0,
+        "wire tensions {tension:?} N"
+    );
     // The uppermost cone moves along the pull.
     let last = thread.cone_nodes[3] as usize;
     let u = state.solution.displacement[last];

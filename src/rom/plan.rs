@@ -1,8 +1,10 @@
 //! The fixed plan of a multi-input ROM training: which inputs are solved, in which order.
 //!
 //! The box's corners and centre first (the axis ends for more than three inputs), then points on
-//! and just above its faces, then the Halton sequence. The plan depends on the inputs' ranges
-//! only, so shards on several machines ([`super::train::Shard`]) agree on it, and a work
+//! and just above its faces, then the Halton sequence. A thread force's Halton coordinates are
+//! drawn uniform in `ln(1 + u / c)` ([`FORCE_PLAN_WARP`]) rather than in `u`, so that the points
+//! crowd towards 0 N, where a thread takes up its pull. The plan depends on the inputs' names and
+//! ranges only, so shards on several machines ([`super::train::Shard`]) agree on it, and a work
 //! directory keyed by input values is reused by any later, larger budget. Inputs are in their
 //! own units (N, mm, degrees, 0..1); the points are built in the unit box and scaled.
 
@@ -56,10 +58,37 @@ const PRIMES: [usize; 16] = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43,
 /// [`face_points`]).
 pub const FACE_POINTS_PER_FACE: usize = 3;
 
+/// The scale `c` (in the unit range) of the warp `w = ln(1 + u / c) / ln(1 + 1 / c)` in which a
+/// thread force's Halton coordinates are uniform, for two or more inputs. Why: on three threads
+/// a jowl thread moves a node by 11 mm/N at 0 N and 5 mm/N at 0.6 N (the slope falls like
+/// `1 / (1 + F / 0.5 N)`, i.e. c = 0.1 of its 5 N range), and with points uniform in `u` the worst
+/// of 50 random samples stayed at 0.17 mm, at 0.21 N, for every interpolation and up to 94
+/// solves (BENCHMARKS.md, issue 5). The trainer's log-warped RBFs work in the same coordinates.
+pub const FORCE_PLAN_WARP: f64 = 0.1;
+
+/// The unit coordinate whose warped value is `w` (see [`FORCE_PLAN_WARP`]).
+fn unwarp(w: f64, c: f64) -> f64 {
+    c * ((1.0 + 1.0 / c).powf(w) - 1.0)
+}
+
+/// Maps the Halton coordinates of a point (all but those fixed on a face) of `inputs`: thread
+/// forces through [`unwarp`], other inputs unchanged.
+fn warp_for(inputs: &[InputSpec]) -> Vec<Option<f64>> {
+    inputs
+        .iter()
+        .map(|s| (inputs.len() >= 2 && s.name.ends_with(".force")).then_some(FORCE_PLAN_WARP))
+        .collect()
+}
+
+fn warped(u: f64, warp: Option<f64>) -> f64 {
+    warp.map_or(u, |c| unwarp(u, c))
+}
+
 /// The whole plan: the initial points, the face points, then the Halton sequence (van der
 /// Corput for one input) without points already in the plan, `count` points in all.
 pub fn plan(inputs: &[InputSpec], count: usize) -> Vec<Vec<f64>> {
     let d = inputs.len();
+    let warp = warp_for(inputs);
     let mut unit: Vec<Vec<f64>> = initial_points(inputs)
         .iter()
         .map(|p| {
@@ -69,13 +98,13 @@ pub fn plan(inputs: &[InputSpec], count: usize) -> Vec<Vec<f64>> {
                 .collect()
         })
         .collect();
-    for candidate in face_points(d) {
+    for candidate in face_points(&warp) {
         push_new(&mut unit, candidate);
     }
     let mut index = 1;
     while unit.len() < count {
         let candidate: Vec<f64> = (0..d)
-            .map(|k| radical_inverse(index, PRIMES[k % 16]))
+            .map(|k| warped(radical_inverse(index, PRIMES[k % 16]), warp[k]))
             .collect();
         index += 1;
         push_new(&mut unit, candidate);
@@ -90,12 +119,13 @@ pub fn plan(inputs: &[InputSpec], count: usize) -> Vec<Vec<f64>> {
 const NEAR_LOWER_FACE: f64 = 0.025;
 
 /// Points on the faces of the unit box (one input at its minimum or maximum, the others from
-/// the Halton sequence of one dimension less), and on the planes [`NEAR_LOWER_FACE`] above the
-/// lower faces, [`FACE_POINTS_PER_FACE`] each, taken in turn; none for one input or more than
-/// three. Why: a thread's response is steepest near 0 N, and the interior Halton points leave
+/// the Halton sequence of one dimension less, warped by `warp` as in [`plan`]), and on the planes
+/// [`NEAR_LOWER_FACE`] above the lower faces, [`FACE_POINTS_PER_FACE`] each, taken in turn; none
+/// for one input or more than three. Why: a thread's response is steepest near 0 N, and the interior Halton points leave
 /// the faces bare, so the interpolant was worst there (three threads, 68 solves: 0.51 mm at
 /// thread1 = 0.14 N, against 0.03 mm p95 over the box; BENCHMARKS.md, issue 5).
-fn face_points(d: usize) -> Vec<Vec<f64>> {
+fn face_points(warp: &[Option<f64>]) -> Vec<Vec<f64>> {
+    let d = warp.len();
     if !(2..=3).contains(&d) {
         return Vec::new();
     }
@@ -112,7 +142,7 @@ fn face_points(d: usize) -> Vec<Vec<f64>> {
                         if k == fixed {
                             end
                         } else {
-                            others.next().unwrap_or(0.5)
+                            warped(others.next().unwrap_or(0.5), warp[k])
                         }
                     })
                     .collect(),
@@ -179,6 +209,35 @@ mod tests {
         for (i, p) in points.iter().enumerate() {
             assert!(!points[..i].contains(p), "{p:?} twice");
         }
+    }
+
+    #[test]
+    fn force_coordinates_are_uniform_in_the_log_warp_and_others_in_their_range() {
+        let mut inputs = forces(&[20.0, 5.0]);
+        inputs.push(InputSpec {
+            name: "mandible.advance".into(),
+            unit: "mm".into(),
+            min: -5.0,
+            max: 5.0,
+            default: 0.0,
+        });
+        let points = plan(&inputs, 400);
+        let interior = &points[initial_points(&inputs).len() + 9 * FACE_POINTS_PER_FACE..];
+        let below = |k: usize, unit: f64| {
+            let cut = inputs[k].min + unit * (inputs[k].max - inputs[k].min);
+            interior.iter().filter(|p| p[k] < cut).count() as f64 / interior.len() as f64
+        };
+        let warped_median = unwarp(0.5, FORCE_PLAN_WARP);
+        assert!((warped_median - 0.2317).abs() < 1e-3, "{warped_median}");
+        for k in 0..2 {
+            let fraction = below(k, warped_median);
+            assert!((fraction - 0.5).abs() < 0.03, "force {k}: {fraction}");
+            assert!(below(k, 0.5) > 0.7, "force {k} is not crowded towards 0 N");
+        }
+        let fraction = below(2, 0.5);
+        assert!((fraction - 0.5).abs() < 0.03, "the bone move: {fraction}");
+        assert!(unwarp(0.0, FORCE_PLAN_WARP).abs() < 1e-15);
+        assert!((unwarp(1.0, FORCE_PLAN_WARP) - 1.0).abs() < 1e-12);
     }
 
     #[test]

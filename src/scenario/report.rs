@@ -7,6 +7,7 @@ use glam::DVec3;
 use serde::Serialize;
 
 use super::build::BuiltScenario;
+use super::threads::ThreadGeometry;
 use crate::fem::Solution;
 use crate::mesh::face_model::FaceModel;
 use crate::mesh::Vec3;
@@ -38,6 +39,10 @@ pub struct ThreadReport {
     pub name: String,
     /// Displacement of each cone (mm).
     pub cone_displacement_mm: Vec<f64>,
+    /// Tension of the wire between each cone and the next (N), first cone first; 0 where the
+    /// wire is slack (it carries no compression). The last segment carries the pull less what
+    /// the uppermost cone hands to the tissue.
+    pub wire_tension_n: Vec<f64>,
 }
 
 /// The report of one solved state.
@@ -80,6 +85,7 @@ pub fn report(model: &FaceModel, built: &BuiltScenario, solution: &Solution) -> 
         .map(|t| ThreadReport {
             name: t.name.clone(),
             cone_displacement_mm: t.cone_nodes.iter().map(|&n| u(n).length()).collect(),
+            wire_tension_n: wire_tensions(t, &u),
         })
         .collect();
     let max_skin_displacement_mm = built
@@ -93,6 +99,19 @@ pub fn report(model: &FaceModel, built: &BuiltScenario, solution: &Solution) -> 
         threads,
         max_skin_displacement_mm,
     }
+}
+
+/// The tension of each wire segment of `thread` (N), as the cable element computes it.
+fn wire_tensions(thread: &ThreadGeometry, u: &impl Fn(u32) -> DVec3) -> Vec<f64> {
+    let end = |i: usize| DVec3::from_array(thread.cones[i]) + u(thread.cone_nodes[i]);
+    (1..thread.cones.len())
+        .map(|i| {
+            let rest =
+                DVec3::from_array(thread.cones[i]).distance(DVec3::from_array(thread.cones[i - 1]));
+            let strain = end(i).distance(end(i - 1)) / rest - 1.0;
+            thread.wire_axial_stiffness_n * strain.max(0.0)
+        })
+        .collect()
 }
 
 fn asymmetry(model: &FaceModel, left: u32, right: u32, ul: DVec3, ur: DVec3) -> Asymmetry {

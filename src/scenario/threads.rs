@@ -39,6 +39,8 @@ pub struct ThreadGeometry {
     pub path: Vec<Vec3>,
     /// Unit direction of the pull at the uppermost cone.
     pub pull_direction: Vec3,
+    /// The wire's axial stiffness E A (N): its tension is `E A (l / L0 - 1)` when taut.
+    pub wire_axial_stiffness_n: f64,
 }
 
 /// The mechanical pieces a thread adds to a problem.
@@ -175,6 +177,7 @@ pub fn lay_thread(
             cone_nodes,
             path,
             pull_direction: pull_direction.to_array(),
+            wire_axial_stiffness_n: thread.wire.modulus * area,
         },
         constraints,
         trusses,

@@ -23,6 +23,7 @@
 //! file's node and element numbers are kept in `VolumeMesh::node_ids` / `element_ids`.
 
 pub mod ccx;
+mod lex;
 mod read;
 mod write;
 
