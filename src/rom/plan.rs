@@ -2,9 +2,10 @@
 //!
 //! The box's corners and centre first (the axis ends for more than three inputs), then points on
 //! and just above its faces, then the Halton sequence. A thread force's Halton coordinates are
-//! drawn uniform in `ln(1 + u / c)` ([`FORCE_PLAN_WARP`]) rather than in `u`, so that the points
-//! crowd towards 0 N, where a thread takes up its pull. The plan depends on the inputs' names and
-//! ranges only, so shards on several machines ([`super::train::Shard`]) agree on it, and a work
+//! drawn from an even mixture of the uniform density in `u` and the uniform density in
+//! `ln(1 + u / c)` ([`FORCE_PLAN_WARP`]), so that the points crowd towards 0 N, where a thread
+//! takes up its pull, without leaving the high forces bare. The plan depends on the inputs' names and
+//! //! ranges only, so shards on several machines ([`super::train::Shard`]) agree on it, and a work
 //! directory keyed by input values is reused by any later, larger budget. Inputs are in their
 //! own units (N, mm, degrees, 0..1); the points are built in the unit box and scaled.
 
@@ -58,21 +59,41 @@ const PRIMES: [usize; 16] = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43,
 /// [`face_points`]).
 pub const FACE_POINTS_PER_FACE: usize = 3;
 
-/// The scale `c` (in the unit range) of the warp `w = ln(1 + u / c) / ln(1 + 1 / c)` in which a
-/// thread force's Halton coordinates are uniform, for two or more inputs. Why: on three threads
-/// a jowl thread moves a node by 11 mm/N at 0 N and 5 mm/N at 0.6 N (the slope falls like
-/// `1 / (1 + F / 0.5 N)`, i.e. c = 0.1 of its 5 N range), and with points uniform in `u` the worst
-/// of 50 random samples stayed at 0.17 mm, at 0.21 N, for every interpolation and up to 94
-/// solves (BENCHMARKS.md, issue 5). The trainer's log-warped RBFs work in the same coordinates.
+/// The scale `c` (in the unit range) of the log warp `w(u) = ln(1 + u / c) / ln(1 + 1 / c)`: a
+/// thread force's Halton coordinates (two or more inputs) are drawn from the even mixture of
+/// the uniform densities in `u` and in `w`, whose distribution is `(u + w(u)) / 2`
+/// ([`mixture_quantile`]). Why: on three threads a jowl thread moves a node by 11 mm/N at 0 N
+/// and 5 mm/N at 0.6 N (the slope falls like `1 / (1 + F / 0.5 N)`, c = 0.1 of its 5 N range).
+/// With points uniform in `u` the worst of 50 random samples stayed at 0.17 mm at 0.21 N for
+/// every interpolation and up to 94 solves; with points uniform in `w` alone that sample came
+/// to 0.002 mm, but the worst moved to high forces on every thread (0.13 and 0.15 mm on two
+/// seeds, jowl thread at 4.4 to 4.8 N; BENCHMARKS.md, issue 5), where `w` leaves 0.38 times the
+/// uniform density. The mixture keeps 2.6 times the uniform density at 0 N and 0.69 times at the
+/// top. The trainer's log-warped RBFs work in coordinates like `w`.
 pub const FORCE_PLAN_WARP: f64 = 0.1;
 
-/// The unit coordinate whose warped value is `w` (see [`FORCE_PLAN_WARP`]).
-fn unwarp(w: f64, c: f64) -> f64 {
-    c * ((1.0 + 1.0 / c).powf(w) - 1.0)
+/// The log warp `w(u)` of [`FORCE_PLAN_WARP`].
+fn log_warp(u: f64, c: f64) -> f64 {
+    (u / c).ln_1p() / (1.0 / c).ln_1p()
 }
 
-/// Maps the Halton coordinates of a point (all but those fixed on a face) of `inputs`: thread
-/// forces through [`unwarp`], other inputs unchanged.
+/// The `q`-quantile (0..1) of the mixture of [`FORCE_PLAN_WARP`]: the `u` where
+/// `(u + w(u)) / 2 = q`, by bisection (the distribution increases strictly).
+fn mixture_quantile(q: f64, c: f64) -> f64 {
+    let (mut low, mut high) = (0.0f64, 1.0f64);
+    for _ in 0..60 {
+        let mid = 0.5 * (low + high);
+        if 0.5 * (mid + log_warp(mid, c)) < q {
+            low = mid;
+        } else {
+            high = mid;
+        }
+    }
+    0.5 * (low + high)
+}
+
+/// The warp scale of each input's Halton coordinates: thread forces of a plan of two or more
+/// inputs get [`FORCE_PLAN_WARP`], other inputs none.
 fn warp_for(inputs: &[InputSpec]) -> Vec<Option<f64>> {
     inputs
         .iter()
@@ -80,8 +101,9 @@ fn warp_for(inputs: &[InputSpec]) -> Vec<Option<f64>> {
         .collect()
 }
 
-fn warped(u: f64, warp: Option<f64>) -> f64 {
-    warp.map_or(u, |c| unwarp(u, c))
+/// A Halton coordinate `h` (uniform in 0..1) placed by `warp`.
+fn warped(h: f64, warp: Option<f64>) -> f64 {
+    warp.map_or(h, |c| mixture_quantile(h, c))
 }
 
 /// The whole plan: the initial points, the face points, then the Halton sequence (van der
@@ -212,7 +234,7 @@ mod tests {
     }
 
     #[test]
-    fn force_coordinates_are_uniform_in_the_log_warp_and_others_in_their_range() {
+    fn force_coordinates_follow_the_mixture_and_others_are_uniform_in_their_range() {
         let mut inputs = forces(&[20.0, 5.0]);
         inputs.push(InputSpec {
             name: "mandible.advance".into(),
@@ -227,17 +249,42 @@ mod tests {
             let cut = inputs[k].min + unit * (inputs[k].max - inputs[k].min);
             interior.iter().filter(|p| p[k] < cut).count() as f64 / interior.len() as f64
         };
-        let warped_median = unwarp(0.5, FORCE_PLAN_WARP);
-        assert!((warped_median - 0.2317).abs() < 1e-3, "{warped_median}");
+        let c = FORCE_PLAN_WARP;
         for k in 0..2 {
-            let fraction = below(k, warped_median);
-            assert!((fraction - 0.5).abs() < 0.03, "force {k}: {fraction}");
-            assert!(below(k, 0.5) > 0.7, "force {k} is not crowded towards 0 N");
+            for u in [0.02, 0.1, 0.3, 0.6, 0.9] {
+                let expected = 0.5 * (u + log_warp(u, c));
+                let fraction = below(k, u);
+                assert!(
+                    (fraction - expected).abs() < 0.03,
+                    "force {k} below {u}: {fraction} (mixture {expected})"
+                );
+            }
         }
-        let fraction = below(2, 0.5);
-        assert!((fraction - 0.5).abs() < 0.03, "the bone move: {fraction}");
-        assert!(unwarp(0.0, FORCE_PLAN_WARP).abs() < 1e-15);
-        assert!((unwarp(1.0, FORCE_PLAN_WARP) - 1.0).abs() < 1e-12);
+        // 2.6 times the uniform density near 0 N, 0.69 times at the top (per unit of range).
+        assert!(
+            (below(0, 0.02) / 0.02 - 2.5).abs() < 0.4,
+            "{}",
+            below(0, 0.02)
+        );
+        assert!(
+            ((1.0 - below(0, 0.9)) / 0.1 - 0.7).abs() < 0.15,
+            "{}",
+            below(0, 0.9)
+        );
+        for u in [0.1, 0.5, 0.9] {
+            let fraction = below(2, u);
+            assert!(
+                (fraction - u).abs() < 0.03,
+                "the bone move below {u}: {fraction}"
+            );
+        }
+        for q in [0.0, 0.25, 0.5, 1.0] {
+            let u = mixture_quantile(q, c);
+            assert!(
+                (0.5 * (u + log_warp(u, c)) - q).abs() < 1e-12,
+                "quantile {q}: {u}"
+            );
+        }
     }
 
     #[test]
