@@ -4,8 +4,8 @@
 //! and just above its faces, then the Halton sequence. A thread force's Halton coordinates are
 //! drawn from an even mixture of the uniform density in `u` and the uniform density in
 //! `ln(1 + u / c)` ([`FORCE_PLAN_WARP`]), so that the points crowd towards 0 N, where a thread
-//! takes up its pull, without leaving the high forces bare. The plan depends on the inputs' names and
-//! //! ranges only, so shards on several machines ([`super::train::Shard`]) agree on it, and a work
+//! takes up its pull, without leaving the high forces bare. The plan depends on the inputs' names
+//! and ranges only, so shards on several machines ([`super::train::Shard`]) agree on it, and a work
 //! directory keyed by input values is reused by any later, larger budget. Inputs are in their
 //! own units (N, mm, degrees, 0..1); the points are built in the unit box and scaled.
 
@@ -143,8 +143,8 @@ const NEAR_LOWER_FACE: f64 = 0.025;
 /// Points on the faces of the unit box (one input at its minimum or maximum, the others from
 /// the Halton sequence of one dimension less, warped by `warp` as in [`plan`]), and on the planes
 /// [`NEAR_LOWER_FACE`] above the lower faces, [`FACE_POINTS_PER_FACE`] each, taken in turn; none
-/// for one input or more than three. Why: a thread's response is steepest near 0 N, and the interior Halton points leave
-/// the faces bare, so the interpolant was worst there (three threads, 68 solves: 0.51 mm at
+/// for one input or more than three. Why: a thread's response is steepest near 0 N, and the
+/// interior Halton points leave the faces bare, so the interpolant was worst there (three threads, 68 solves: 0.51 mm at
 /// thread1 = 0.14 N, against 0.03 mm p95 over the box; BENCHMARKS.md, issue 5).
 fn face_points(warp: &[Option<f64>]) -> Vec<Vec<f64>> {
     let d = warp.len();

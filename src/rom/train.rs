@@ -8,7 +8,8 @@
 //!
 //! 1. A deterministic **plan** of input points: the initial training points (the ends and the
 //!    middle for one input; the corners and the centre of the box for two or three, the centre
-//!    and the face centres beyond), then a low-discrepancy sequence (van der Corput / Halton).
+//!    and the face centres beyond), then points on and near the faces and a low-discrepancy
+//!    sequence (van der Corput / Halton, thread forces crowded towards 0 N; [`super::plan`]).
 //! 2. The first `held_out` points of the sequence are solved and held out for validation.
 //! 3. Build the ROM from the training points (POD + interpolation + quantization: exactly the
 //!    file that would be written), evaluate it at the held-out points, take the error at every

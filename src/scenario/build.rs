@@ -242,7 +242,7 @@ fn add_threads(
             problem.mesh.push_node(c);
         }
         problem.constraints.extend(parts.constraints);
-        problem.trusses.extend(parts.trusses);
+        problem.trusses.extend(&parts.geometry.wire);
         problem.forces.extend(parts.force);
         geometries.push(parts.geometry);
     }

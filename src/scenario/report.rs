@@ -8,6 +8,8 @@ use serde::Serialize;
 
 use super::build::BuiltScenario;
 use super::threads::ThreadGeometry;
+use crate::fem::element::truss;
+use crate::fem::problem::Problem;
 use crate::fem::Solution;
 use crate::mesh::face_model::FaceModel;
 use crate::mesh::Vec3;
@@ -85,7 +87,7 @@ pub fn report(model: &FaceModel, built: &BuiltScenario, solution: &Solution) -> 
         .map(|t| ThreadReport {
             name: t.name.clone(),
             cone_displacement_mm: t.cone_nodes.iter().map(|&n| u(n).length()).collect(),
-            wire_tension_n: wire_tensions(t, &u),
+            wire_tension_n: wire_tensions(t, &built.problem, &u),
         })
         .collect();
     let max_skin_displacement_mm = built
@@ -101,15 +103,20 @@ pub fn report(model: &FaceModel, built: &BuiltScenario, solution: &Solution) -> 
     }
 }
 
-/// The tension of each wire segment of `thread` (N), as the cable element computes it.
-fn wire_tensions(thread: &ThreadGeometry, u: &impl Fn(u32) -> DVec3) -> Vec<f64> {
-    let end = |i: usize| DVec3::from_array(thread.cones[i]) + u(thread.cone_nodes[i]);
-    (1..thread.cones.len())
-        .map(|i| {
-            let rest =
-                DVec3::from_array(thread.cones[i]).distance(DVec3::from_array(thread.cones[i - 1]));
-            let strain = end(i).distance(end(i - 1)) / rest - 1.0;
-            thread.wire_axial_stiffness_n * strain.max(0.0)
+/// The tension of each wire segment of `thread` (N), from the cable element itself.
+fn wire_tensions(
+    thread: &ThreadGeometry,
+    problem: &Problem,
+    u: &impl Fn(u32) -> DVec3,
+) -> Vec<f64> {
+    thread
+        .wire
+        .iter()
+        .map(|t| {
+            let x = t.nodes.map(|n| problem.mesh.positions[n as usize]);
+            let d = t.nodes.map(|n| u(n).to_array());
+            let nlgeom = problem.step.nlgeom;
+            truss::axial_force(x, d, t.area, t.modulus, t.tension_only, nlgeom).unwrap_or(0.0)
         })
         .collect()
 }

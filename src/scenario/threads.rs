@@ -39,15 +39,14 @@ pub struct ThreadGeometry {
     pub path: Vec<Vec3>,
     /// Unit direction of the pull at the uppermost cone.
     pub pull_direction: Vec3,
-    /// The wire's axial stiffness E A (N): its tension is `E A (l / L0 - 1)` when taut.
-    pub wire_axial_stiffness_n: f64,
+    /// The wire's trusses, from cone to cone (also in the problem's trusses).
+    pub wire: Vec<Truss>,
 }
 
 /// The mechanical pieces a thread adds to a problem.
 pub struct ThreadParts {
     pub geometry: ThreadGeometry,
     pub constraints: Vec<LinearConstraint>,
-    pub trusses: Vec<Truss>,
     pub force: Vec<NodalForce>,
 }
 
@@ -151,7 +150,7 @@ pub fn lay_thread(
         constraints.extend(tie(node, &weights));
     }
     let area = PI * thread.wire.diameter * thread.wire.diameter / 4.0;
-    let trusses = cone_nodes
+    let trusses: Vec<Truss> = cone_nodes
         .windows(2)
         .map(|w| Truss {
             nodes: [w[0], w[1]],
@@ -177,10 +176,9 @@ pub fn lay_thread(
             cone_nodes,
             path,
             pull_direction: pull_direction.to_array(),
-            wire_axial_stiffness_n: thread.wire.modulus * area,
+            wire: trusses,
         },
         constraints,
-        trusses,
         force,
     })
 }

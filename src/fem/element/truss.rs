@@ -2,22 +2,21 @@
 //! the chord), energy `E A L0 (l / L0 - 1)^2 / 2`; a cable (`tension_only`) carries no
 //! compression. Small strain: `N = E A / L0 n . (u_b - u_a)` along the reference direction.
 
-/// Force (6: node a then node b) and stiffness (6x6 row-major) of a truss at displacements `u`.
-/// Returns `(energy, force, stiffness)`; `None` if the truss has zero reference length.
-pub fn evaluate(
-    x: [[f64; 3]; 2],
-    u: [[f64; 3]; 2],
-    area: f64,
-    modulus: f64,
-    tension_only: bool,
-    finite: bool,
-) -> Option<(f64, [f64; 6], [f64; 36])> {
+/// The chord of a truss at displacements `u`: its direction, reference and current lengths and
+/// strain; `None` if the truss has zero reference length.
+struct Chord {
+    direction: [f64; 3],
+    length0: f64,
+    length: f64,
+    strain: f64,
+}
+
+fn chord(x: [[f64; 3]; 2], u: [[f64; 3]; 2], finite: bool) -> Option<Chord> {
     let reference: [f64; 3] = std::array::from_fn(|i| x[1][i] - x[0][i]);
     let length0 = norm(reference);
     if length0 <= 0.0 {
         return None;
     }
-    let ea = modulus * area;
     let (chord, length) = if finite {
         let c: [f64; 3] = std::array::from_fn(|i| reference[i] + u[1][i] - u[0][i]);
         let l = norm(c);
@@ -34,8 +33,56 @@ pub fn evaluate(
             .sum::<f64>()
             / length0
     };
+    Some(Chord {
+        direction,
+        length0,
+        length,
+        strain,
+    })
+}
+
+/// The axial force (N, tension positive; 0 for a slack cable) of a truss at displacements `u`;
+/// `None` if the truss has zero reference length.
+pub fn axial_force(
+    x: [[f64; 3]; 2],
+    u: [[f64; 3]; 2],
+    area: f64,
+    modulus: f64,
+    tension_only: bool,
+    finite: bool,
+) -> Option<f64> {
+    let c = chord(x, u, finite)?;
+    Some(axial(c.strain, modulus * area, tension_only))
+}
+
+/// `E A` times the strain, or 0 for a cable in compression.
+fn axial(strain: f64, ea: f64, tension_only: bool) -> f64 {
+    if tension_only && strain < 0.0 {
+        0.0
+    } else {
+        ea * strain
+    }
+}
+
+/// Force (6: node a then node b) and stiffness (6x6 row-major) of a truss at displacements `u`.
+/// Returns `(energy, force, stiffness)`; `None` if the truss has zero reference length.
+pub fn evaluate(
+    x: [[f64; 3]; 2],
+    u: [[f64; 3]; 2],
+    area: f64,
+    modulus: f64,
+    tension_only: bool,
+    finite: bool,
+) -> Option<(f64, [f64; 6], [f64; 36])> {
+    let Chord {
+        direction,
+        length0,
+        length,
+        strain,
+    } = chord(x, u, finite)?;
+    let ea = modulus * area;
     let slack = tension_only && strain < 0.0;
-    let axial = if slack { 0.0 } else { ea * strain };
+    let axial = axial(strain, ea, tension_only);
     let energy = if slack {
         0.0
     } else {
