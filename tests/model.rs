@@ -187,6 +187,7 @@ fn named_sets_and_landmarks_exist_and_are_not_empty() {
         "maxilla_attached",
         "orbit_held",
         "nasal_cartilage_held",
+        "fascia_held",
         "free",
         "skin_surface",
     ] {
@@ -449,17 +450,19 @@ fn attachments_partition_the_bone_surface() {
     let free = model.mesh.node_set("free").unwrap();
     let orbit = model.mesh.node_set("orbit_held").unwrap();
     let nose = model.mesh.node_set("nasal_cartilage_held").unwrap();
+    let fascia = model.mesh.node_set("fascia_held").unwrap();
     let mut union: Vec<u32> = bone
         .iter()
         .chain(free)
         .chain(orbit)
         .chain(nose)
+        .chain(fascia)
         .copied()
         .collect();
     union.sort_unstable();
     assert_eq!(
         union, deep,
-        "bone_attached, orbit_held, nasal_cartilage_held and free must partition the deepest node layer"
+        "bone_attached, orbit_held, nasal_cartilage_held, fascia_held and free must partition the deepest node layer"
     );
     for set in ["mandible_attached", "maxilla_attached"] {
         for n in model.mesh.node_set(set).unwrap() {
@@ -479,25 +482,32 @@ fn attachments_partition_the_bone_surface() {
 }
 
 /// The deep nodes held like bone but not on bone: over the orbits (around the eye openings,
-/// inside the orbital rim) and over the nasal cartilage (the external nose below the nasal
-/// bones). Disjoint from `bone_attached` and `free` (and so from the mandible and the maxilla),
+/// inside the orbital rim), over the nasal cartilage (the external nose below the nasal
+/// bones) and on the deep fascia over the temporalis and the masseter (lateral to the eyes,
+/// above and below the zygomatic arch, whose own columns stay on the bone). Disjoint from
+/// `bone_attached` and `free` (and so from the mandible and the maxilla),
 /// and together with `bone_attached` exactly the nodes `bone_attached` held before the split
 /// (the deepest layer but the free nodes): every scenario holds the same nodes as before.
 #[test]
-fn held_sets_lie_over_the_orbits_and_the_nose_and_keep_the_held_nodes() {
+fn held_sets_lie_over_the_orbits_the_nose_and_the_jaw_muscles_and_keep_the_held_nodes() {
     use facetwin::mesh::face_model::HELD_NOT_BONE_SETS;
 
     let (model, _) = default_build();
     let s = model.mesh.node_set("skin_surface").unwrap().len() as u32;
     let n = model.mesh.node_count() as u32;
     let set = |name: &str| model.mesh.node_set(name).unwrap().to_vec();
-    let (bone, free, orbit, nose) = (
+    let (bone, free, orbit, nose, fascia) = (
         set("bone_attached"),
         set("free"),
         set("orbit_held"),
         set("nasal_cartilage_held"),
+        set("fascia_held"),
     );
-    for (name, held) in [("orbit_held", &orbit), ("nasal_cartilage_held", &nose)] {
+    for (name, held) in [
+        ("orbit_held", &orbit),
+        ("nasal_cartilage_held", &nose),
+        ("fascia_held", &fascia),
+    ] {
         assert!(!held.is_empty(), "{name}");
         for v in held {
             assert!(
@@ -508,6 +518,9 @@ fn held_sets_lie_over_the_orbits_and_the_nose_and_keep_the_held_nodes() {
         }
     }
     assert!(orbit.iter().all(|v| nose.binary_search(v).is_err()));
+    assert!(fascia
+        .iter()
+        .all(|v| nose.binary_search(v).is_err() && orbit.binary_search(v).is_err()));
     // The union of the held sets: the old bone_attached (the deepest layer but the free nodes),
     // what `held_nodes` gives the scenarios.
     let old_bone: Vec<u32> = (n - s..n)
@@ -516,7 +529,7 @@ fn held_sets_lie_over_the_orbits_and_the_nose_and_keep_the_held_nodes() {
     assert_eq!(model.held_nodes().unwrap(), old_bone);
     assert_eq!(
         HELD_NOT_BONE_SETS.map(|(name, _)| name),
-        ["orbit_held", "nasal_cartilage_held"]
+        ["orbit_held", "nasal_cartilage_held", "fascia_held"]
     );
     // Where they lie, at their columns' skin points (node v - (n - s)).
     let skin_of = |v: u32| model.mesh.positions[(v - (n - s)) as usize];
@@ -565,7 +578,34 @@ fn held_sets_lie_over_the_orbits_and_the_nose_and_keep_the_held_nodes() {
     let under = |name: &str| model.landmarks[name].node + n - s;
     assert!(nose.binary_search(&under("ibug_31")).is_ok(), "{tip:?}");
     assert!(bone.binary_search(&under("nasion")).is_ok());
-    for held in [&orbit, &nose] {
+    // The fascia lies lateral to the outer eye corners, above and below the zygomatic arch,
+    // whose most lateral point (the zygion) stays on the bone, and above the commissures.
+    let (zygion, exocanthion, cheilion) = (
+        landmark("zygion_right"),
+        landmark("exocanthion_right"),
+        landmark("cheilion_right"),
+    );
+    assert!(bone.binary_search(&under("zygion_right")).is_ok());
+    assert!(bone.binary_search(&under("zygion_left")).is_ok());
+    let (mut above_arch, mut below_arch) = (0, 0);
+    for &v in &fascia {
+        let p = skin_of(v);
+        assert!(
+            p[0].abs() > exocanthion[0].abs(),
+            "fascia_held node {v} at {p:?}"
+        );
+        assert!(
+            p[1] > cheilion[1] && p[1] < nasion[1] + 25.0,
+            "{v} at {p:?}"
+        );
+        above_arch += usize::from(p[1] > zygion[1] + 3.0);
+        below_arch += usize::from(p[1] < zygion[1] - 3.0);
+    }
+    assert!(
+        above_arch > 100 && below_arch > 100,
+        "{above_arch} {below_arch}"
+    );
+    for held in [&orbit, &nose, &fascia] {
         let right = held.iter().filter(|&&v| skin_of(v)[0] < -1e-9).count();
         let left = held.iter().filter(|&&v| skin_of(v)[0] > 1e-9).count();
         assert_eq!(right, left);

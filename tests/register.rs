@@ -178,6 +178,7 @@ fn fits_the_coarse_generic_model_to_the_james_scan() {
         &Patient {
             skin: &scan,
             bone: None,
+            ct: None,
             landmarks: Some(&scan_landmarks),
             scanned_region: None,
         },
@@ -214,8 +215,9 @@ fn fits_the_coarse_generic_model_to_the_james_scan() {
 /// (the old principal-axes start put it on the side of the skull, 1.5 times too large, with a
 /// perfect skin distance), every element valid, the skin within the bounds inside the
 /// scan, the bone-attached nodes on the bone where bone lies near their column (along it, or
-/// near the depth their neighbours predict), the others (over the orbits, the nasal aperture,
-/// the skull's defect) counted as over an opening, the CT's skin over the face within 1 mm of
+/// near the depth their neighbours predict), the others (the thin bone beside and under the
+/// nose and under the orbits, the skull's defect) counted as over an opening, the nodes over the
+/// temporalis and the masseter (`fascia_held`) on the CT's fat-to-muscle interface, the CT's skin over the face within 1 mm of
 /// the model's (p95, the reverse direction), and the lower face below the last slice reported
 /// as extrapolated. (With the CT halved and a resolution-0.5
 /// model, one skin node beside the nose ends 3.4 mm off: the coarse pair is not used here.)
@@ -236,7 +238,7 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
     .unwrap();
     let volume = read_nifti_volume(ct()).unwrap();
     let ct = ct_patient_of(&volume).unwrap();
-    let (skin_surface, bone_surface, region) = (ct.skin, ct.bone, ct.region);
+    let (skin_surface, bone_surface, region) = (&ct.skin, &ct.bone, ct.region);
     let skin = model.mesh.node_set("skin_surface").unwrap().to_vec();
     let bone = model.mesh.node_set("bone_attached").unwrap().to_vec();
     let fitted = fit(
@@ -247,8 +249,9 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
             landmarks: None,
         },
         &Patient {
-            skin: &skin_surface,
-            bone: Some(&bone_surface),
+            skin: skin_surface,
+            bone: Some(bone_surface),
+            ct: Some(&ct.volume),
             landmarks: None,
             scanned_region: Some(region),
         },
@@ -302,7 +305,7 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
     // 2 mm, after the repair); every other covered one is over an opening (bone thinner than
     // +300 HU beside the nose and under the orbits, the frontal bone's gap), counted with them.
     let pairing = r.bone_pairing.as_ref().unwrap();
-    assert!(pairing.paired * 10 >= pairing.columns * 8, "{pairing:?}");
+    assert!(pairing.paired * 100 >= pairing.columns * 85, "{pairing:?}");
     assert_eq!(
         pairing.paired + pairing.over_opening + pairing.ray_left_scan,
         pairing.columns,
@@ -316,15 +319,22 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
     // The honest figure over every covered bone-attached node, the openings included.
     let all = r.bone_distance_mm.as_ref().unwrap();
     assert_eq!(all.count, pairing.paired + pairing.over_opening, "{all:?}");
-    assert!(r.bone_within_2mm_percent.unwrap() >= 80.0, "{r:?}");
-    // The nodes held over the orbits and over the nasal cartilage are not paired with the bone:
-    // reported apart, by name, every one placed at its neighbours' depth.
+    // 90.6 % on 2026-12-22 (82.8 % before the columns over the temporalis and the masseter
+    // became `fascia_held`).
+    assert!(r.bone_within_2mm_percent.unwrap() >= 88.0, "{r:?}");
+    // The nodes held over the orbits, over the nasal cartilage and on the deep fascia are not
+    // paired with the bone: reported apart, by name, every one placed at its neighbours' depth
+    // or, for the fascia, on the CT's fat-to-muscle interface.
     let held: Vec<&str> = pairing
         .held_not_bone
         .iter()
         .map(|h| h.set.as_str())
         .collect();
-    assert_eq!(held, ["orbit_held", "nasal_cartilage_held"], "{pairing:?}");
+    assert_eq!(
+        held,
+        ["orbit_held", "nasal_cartilage_held", "fascia_held"],
+        "{pairing:?}"
+    );
     for (h, distance) in pairing
         .held_not_bone
         .iter()
@@ -332,13 +342,27 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
     {
         let in_model = model.mesh.node_set(&h.set).unwrap().len();
         assert!(h.columns >= 100 && h.columns <= in_model, "{h:?}");
-        assert_eq!(h.at_neighbour_depth + h.ray_left_scan, h.columns, "{h:?}");
+        let placed = h.at_neighbour_depth + h.on_fascia;
+        assert_eq!(placed + h.ray_left_scan, h.columns, "{h:?}");
         assert_eq!(distance.set, h.set);
-        assert_eq!(
-            distance.distance_mm.count, h.at_neighbour_depth,
-            "{distance:?}"
-        );
+        assert_eq!(distance.distance_mm.count, placed, "{distance:?}");
         assert!(distance.description.ends_with("not bone"), "{distance:?}");
+        if h.set != "fascia_held" {
+            assert_eq!(h.on_fascia, 0, "{h:?}");
+            assert!(distance.fascia.is_none(), "{distance:?}");
+            continue;
+        }
+        // Over the temporalis and the masseter: most columns find the fascia (758 of 862 on
+        // 2026-12-22), and after the repair their nodes have fat above and muscle below (85 %;
+        // the others a thin denser layer within 3 mm above), with the muscle between them and
+        // the bone (mean 6.6 mm to it).
+        assert!(h.on_fascia * 100 >= h.columns * 80, "{h:?}");
+        let check = distance.fascia.as_ref().unwrap();
+        assert_eq!(check.nodes, h.on_fascia, "{check:?}");
+        assert!(check.fat_above_muscle_below_percent >= 80.0, "{check:?}");
+        assert!(check.hu_above_p05_p50_p95[1] < -50.0, "{check:?}");
+        assert!(check.hu_below_p05_p50_p95[1] > 20.0, "{check:?}");
+        assert!(distance.distance_mm.mean > 3.0, "{distance:?}");
     }
     assert!(
         r.warnings.iter().any(|w| w.contains("orbit_held")),
@@ -432,6 +456,7 @@ fn fit_cap_to_skull(
         &Patient {
             skin: &ct.skin,
             bone: Some(&ct.bone),
+            ct: Some(&ct.volume),
             landmarks: Some(&landmarks),
             scanned_region: Some(ct.region),
         },

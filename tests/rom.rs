@@ -2084,6 +2084,7 @@ fn no_skin_triangle_of_the_sample_spans_the_atlas_seam() {
         &Patient {
             skin: &scan,
             bone: None,
+            ct: None,
             landmarks: Some(&scan_landmarks),
             scanned_region: None,
         },

@@ -47,10 +47,11 @@ pub struct FitArgs {
     pub json: bool,
 }
 
-/// The patient's skin (and bone) surfaces and the scanned region.
+/// The patient's skin (and bone) surfaces, the CT itself and the scanned region.
 struct PatientData {
     skin: TriSurface,
     bone: Option<TriSurface>,
+    ct: Option<ImageVolume>,
     region: Option<(Vec3, Vec3)>,
 }
 
@@ -59,6 +60,7 @@ fn patient_data(args: &FitArgs) -> crate::Result<PatientData> {
         return Ok(PatientData {
             skin: read_surface(path)?,
             bone: None,
+            ct: None,
             region: None,
         });
     }
@@ -69,15 +71,18 @@ fn patient_data(args: &FitArgs) -> crate::Result<PatientData> {
     Ok(PatientData {
         skin: ct.skin,
         bone: Some(ct.bone),
+        ct: Some(ct.volume),
         region: Some(ct.region),
     })
 }
 
-/// A CT's surfaces (RAS mm) and the box it scanned.
+/// A CT's surfaces (RAS mm), the box it scanned and the CT itself (HU; the fit finds the deep
+/// fascia in it).
 pub struct CtPatient {
     pub skin: TriSurface,
     pub bone: TriSurface,
     pub region: (Vec3, Vec3),
+    pub volume: ImageVolume,
 }
 
 /// Reads a CT (NIfTI, HU): see [`ct_patient_of`].
@@ -103,6 +108,7 @@ pub fn ct_patient_of(volume: &ImageVolume) -> crate::Result<CtPatient> {
         skin,
         bone,
         region: scanned_region(volume),
+        volume: volume.clone(),
     })
 }
 
@@ -161,6 +167,7 @@ pub fn run(args: &FitArgs) -> crate::Result<()> {
     let patient = Patient {
         skin: &data.skin,
         bone: data.bone.as_ref(),
+        ct: data.ct.as_ref(),
         landmarks: patient_landmarks.as_ref(),
         scanned_region: data.region,
     };

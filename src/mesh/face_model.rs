@@ -22,8 +22,9 @@
 //! Element sets: the layers `skin`, `dermis`, `hypodermis`, `muscle` (each the whole layer), one
 //! set per muscle and side (`zygomaticus_major_left`, ...). Node sets: `skin_surface`,
 //! `bone_attached` (deep nodes on bone), `mandible_attached`, `maxilla_attached` (subsets of it),
-//! `orbit_held`, `nasal_cartilage_held` (deep nodes held like bone but not on bone: over the
-//! orbits and over the nasal cartilage; [`HELD_NOT_BONE_SETS`]; absent from models built before
+//! `orbit_held`, `nasal_cartilage_held`, `fascia_held` (deep nodes held like bone but not on
+//! bone: over the orbits, over the nasal cartilage, on the deep fascia over the temporalis and
+//! the masseter; [`HELD_NOT_BONE_SETS`]; absent from models built before
 //! them, whose `bone_attached` held them), `free` (see [`crate::model::attachments`]) and
 //! `depth_limited` (skin nodes whose column was shortened below the tabled depth to keep the
 //! elements valid; may be empty). The scenarios hold `bone_attached` and every held set alike;
@@ -43,13 +44,21 @@ pub const FACE_MODEL_VERSION: u32 = 1;
 
 /// The node sets of deep nodes held like bone in the scenarios but not lying on bone (the CT fit
 /// does not pair them with the bone), with what the fit's report calls them.
-pub const HELD_NOT_BONE_SETS: [(&str, &str); 2] = [
+pub const HELD_NOT_BONE_SETS: [(&str, &str); 3] = [
     ("orbit_held", "held over the orbit: not bone"),
     (
         "nasal_cartilage_held",
         "held over the nasal cartilage: not bone",
     ),
+    (
+        FASCIA_HELD,
+        "held on the deep fascia over the temporalis and the masseter: not bone",
+    ),
 ];
+
+/// The held set whose nodes the CT fit places on the fat-to-muscle interface (the deep temporal
+/// and masseteric fascia) rather than at their neighbours' depth.
+pub const FASCIA_HELD: &str = "fascia_held";
 
 /// Units and axes of the model.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

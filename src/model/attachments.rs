@@ -23,6 +23,24 @@
 //!   98 and the nostril sill 97) and its mirror. Subnasale stays on the maxilla's side: with it
 //!   in the polygon one column under it, between the held nose and the free upper lip, was
 //!   folded and ended 3.8 mm off the bone after the repair on the sample CT (0.66 mm without).
+//! * `fascia_held` (held like bone, but not on bone): over the muscles of mastication, where the
+//!   face's soft tissue ends on the deep fascia and the bone lies under a muscle 10 to 25 mm
+//!   thick that the model does not contain. Two regions (see [`FasciaRules`]): the temporal
+//!   fossa (deep temporal fascia over the temporalis: lateral to the lateral orbital rim and the
+//!   frontal bone's zygomatic process, the polyline [`TEMPORAL_FRONT`], above the zygomatic
+//!   arch, the line [`ZYGOMATIC_ARCH`] + [`ARCH_HALF_HEIGHT`]) and the masseteric region
+//!   (masseteric fascia over the masseter and the buccal fat pad: below the zygomatic arch and
+//!   the lower edge of the zygoma's body, the line from the inferior malar point (50) to the
+//!   arch's front, lateral
+//!   to the line [`MASSETER_FRONT`] from the inferior malar point to the occlusal line point
+//!   (192), above the mandible's set). Anatomy: Standring (ed.), Gray's Anatomy, 42nd ed. 2020,
+//!   the temporal and infratemporal fossae and the muscles of mastication; the SMAS and the
+//!   facial fat over the deep temporal and parotideomasseteric fascia: Mitz & Peyronie, Plast
+//!   Reconstr Surg 1976;58:80-88. Why: on the sample CT the columns there meet no bone within the
+//!   model's depth + 12 mm (the temporalis and masseter lie between), while a fat-to-muscle
+//!   interface lies on 292 of 312 of them at about 0.65 of the model's depth; a column-wise
+//!   mesh cannot follow the bone into the fossa under the arch, and the masticatory muscles are
+//!   not part of a facial soft-tissue model.
 //! * `bone_attached`: every other deep node (fixed to the skull).
 //! * `mandible_attached` (subset of `bone_attached`): below the mouth line, the horizontal through
 //!   the commissures (61/291) out to the commissure and from there rising linearly to the level of
@@ -32,7 +50,7 @@
 //!   (inferior malar point, 50/280) and outside the nose (the nasal region |x| < ala (48/278) above
 //!   subnasale (2)): between the nose and the upper lip and the upper cheek.
 //!
-//! The two held-but-not-bone sets are taken from what would otherwise be the skull's (never from
+//! The three held-but-not-bone sets are taken from what would otherwise be the skull's (never from
 //! the mandible's, the maxilla's or the free nodes), so `bone_attached` of a model built before
 //! them equals `bone_attached` + `orbit_held` + `nasal_cartilage_held` now: the scenarios hold all
 //! three alike ([`crate::mesh::face_model::HELD_NOT_BONE_SETS`]), and only the CT fit tells them
@@ -57,6 +75,19 @@ const SUBORBITAL: u32 = 230;
 const INFERIOR_MALAR: u32 = 50;
 const ALA: u32 = 48;
 const SUBNASALE: u32 = 2;
+/// The skin over the zygomatic arch, from its front (MediaPipe 116, the tabled `zygomatic_arch`
+/// landmark) back to the zygion (234, the arch's most lateral point).
+pub const ZYGOMATIC_ARCH: [u32; 2] = [116, 234];
+/// Half the height of the zygomatic arch (mm): the columns within it of the arch's line stay on
+/// the bone (about 6 mm tall in adults).
+pub const ARCH_HALF_HEIGHT: f64 = 3.0;
+/// The front of the temporal fossa on the skin (subject's right), from below the lateral canthus
+/// up to the brow's tail: the lateral orbital rim's outer side (111, 35, 156) and the frontal
+/// bone's zygomatic process up to the temporal line (70, 71, 21), ascending in height.
+pub const TEMPORAL_FRONT: [u32; 6] = [111, 35, 156, 70, 71, 21];
+/// The front of the masseter and the buccal fat pad on the skin: from the inferior malar point
+/// (50) down to the occlusal line point (192).
+pub const MASSETER_FRONT: [u32; 2] = [INFERIOR_MALAR, OCCLUSAL];
 
 /// The orbital rim as seen on the skin (subject's right, x < 0), in order around the orbit:
 /// the infraorbital margin along MediaPipe's lower eye contour 2 from the lateral orbital rim
@@ -86,6 +117,8 @@ pub enum Attachment {
     /// Held like bone, over the nasal cartilage (external nose below the nasal bones): not on
     /// bone.
     NasalCartilage,
+    /// Held like bone, on the deep fascia over the temporalis or the masseter: not on bone.
+    Fascia,
 }
 
 /// The attachment rules placed on the canonical face (vertex positions mm).
@@ -104,6 +137,106 @@ pub struct AttachmentRules {
     orbit: Vec<[f64; 2]>,
     /// [`NASAL_CARTILAGE`] and its mirror (x, y; closed across the midline).
     nose: Vec<[f64; 2]>,
+    fascia: FasciaRules,
+}
+
+/// The two regions over the muscles of mastication (subject's right; x, y in mm), see the
+/// module documentation.
+#[derive(Clone, Debug)]
+pub struct FasciaRules {
+    /// [`TEMPORAL_FRONT`] (x, y), ascending in y.
+    temporal_front: Vec<[f64; 2]>,
+    /// The top of the arch: [`ZYGOMATIC_ARCH`] raised by [`ARCH_HALF_HEIGHT`], ascending in x.
+    arch_top: Vec<[f64; 2]>,
+    /// The masseter's top: the zygoma's lower edge from the inferior malar point to the arch's
+    /// front, then the arch's lower edge, ascending in x.
+    masseter_top: Vec<[f64; 2]>,
+    /// [`MASSETER_FRONT`] (x, y), ascending in y.
+    masseter_front: Vec<[f64; 2]>,
+}
+
+impl FasciaRules {
+    fn new(xy: &dyn Fn(u32) -> [f64; 2]) -> Self {
+        let shifted = |v: u32, dy: f64| {
+            let [x, y] = xy(v);
+            [x, y + dy]
+        };
+        let ascending_x = |mut points: Vec<[f64; 2]>| {
+            points.sort_by(|a, b| a[0].total_cmp(&b[0]));
+            points
+        };
+        let [front, zygion] = ZYGOMATIC_ARCH;
+        let mut masseter_front: Vec<[f64; 2]> = MASSETER_FRONT.iter().map(|&v| xy(v)).collect();
+        masseter_front.sort_by(|a, b| a[1].total_cmp(&b[1]));
+        FasciaRules {
+            temporal_front: TEMPORAL_FRONT.iter().map(|&v| xy(v)).collect(),
+            arch_top: ascending_x(vec![
+                shifted(front, ARCH_HALF_HEIGHT),
+                shifted(zygion, ARCH_HALF_HEIGHT),
+            ]),
+            masseter_top: ascending_x(vec![
+                xy(INFERIOR_MALAR),
+                shifted(front, -ARCH_HALF_HEIGHT),
+                shifted(zygion, -ARCH_HALF_HEIGHT),
+            ]),
+            masseter_front,
+        }
+    }
+
+    /// Whether the skin point (x, y; right side) lies over the temporalis or the masseter.
+    pub fn contains(&self, [x, y]: [f64; 2]) -> bool {
+        self.over_temporalis([x, y]) || self.over_masseter([x, y])
+    }
+
+    /// Above the arch, below the temporal line at the brow's tail, lateral to the fossa's front.
+    fn over_temporalis(&self, [x, y]: [f64; 2]) -> bool {
+        let top = self
+            .temporal_front
+            .last()
+            .map_or(f64::NEG_INFINITY, |p| p[1]);
+        y > y_on_polyline(&self.arch_top, x)
+            && y <= top
+            && x < x_on_polyline(&self.temporal_front, y)
+    }
+
+    /// Below the arch and the zygoma's lower edge, lateral to the masseter's front.
+    fn over_masseter(&self, [x, y]: [f64; 2]) -> bool {
+        y < y_on_polyline(&self.masseter_top, x) && x < x_on_polyline(&self.masseter_front, y)
+    }
+}
+
+/// The x of a polyline (points ascending in y) at height `y`, held constant beyond its ends.
+fn x_on_polyline(points: &[[f64; 2]], y: f64) -> f64 {
+    interpolate(points, y, |p| p[1], |p| p[0])
+}
+
+/// The y of a polyline (points ascending in x) at `x`, held constant beyond its ends.
+fn y_on_polyline(points: &[[f64; 2]], x: f64) -> f64 {
+    interpolate(points, x, |p| p[0], |p| p[1])
+}
+
+/// Piecewise-linear interpolation of `value` over `key` (points ascending in `key`), held
+/// constant beyond the ends.
+fn interpolate(
+    points: &[[f64; 2]],
+    at: f64,
+    key: impl Fn(&[f64; 2]) -> f64,
+    value: impl Fn(&[f64; 2]) -> f64,
+) -> f64 {
+    let (Some(first), Some(last)) = (points.first(), points.last()) else {
+        return f64::NAN;
+    };
+    if at <= key(first) {
+        return value(first);
+    }
+    for pair in points.windows(2) {
+        let (a, b) = (&pair[0], &pair[1]);
+        if at <= key(b) {
+            let t = (at - key(a)) / (key(b) - key(a));
+            return value(a) + t * (value(b) - value(a));
+        }
+    }
+    value(last)
 }
 
 impl AttachmentRules {
@@ -127,6 +260,7 @@ impl AttachmentRules {
                 both.extend(right.iter().rev().map(|&[x, y]| [-x, y]));
                 both
             },
+            fascia: FasciaRules::new(&xy),
         }
     }
 
@@ -152,6 +286,9 @@ impl AttachmentRules {
         }
         if inside_polygon([p[0], p[1]], &self.nose) {
             return Attachment::NasalCartilage;
+        }
+        if self.fascia.contains([p[0], p[1]]) {
+            return Attachment::Fascia;
         }
         Attachment::Skull
     }

@@ -4,7 +4,7 @@
 //! into the model's `muscles`, -1 outside every muscle), `fibre` (unit vector or zero) and
 //! `scaled_jacobian`. Point data: `node_id` and `attachment` (0 not on the bone surface,
 //! 1 skull, 2 maxilla, 3 mandible, 4 free, 5 held over the orbit, 6 held over the nasal
-//! cartilage). Positions in mm.
+//! cartilage, 7 held on the deep fascia over the temporalis and the masseter). Positions in mm.
 //!
 //! Kept here until the FE stage's VTU writer exists; the two should then be merged.
 
@@ -51,6 +51,7 @@ pub fn vtu_text(model: &FaceModel) -> String {
         ("free", 4),
         ("orbit_held", 5),
         ("nasal_cartilage_held", 6),
+        ("fascia_held", 7),
     ] {
         for &n in mesh.node_sets.get(set).map(Vec::as_slice).unwrap_or(&[]) {
             attachment[n as usize] = code;

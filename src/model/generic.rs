@@ -413,7 +413,7 @@ fn add_muscles(
 }
 
 /// `skin_surface`, `bone_attached`, `mandible_attached`, `maxilla_attached`, `orbit_held`,
-/// `nasal_cartilage_held`, `free`; the bone is node layer `element_layers` (the deepest).
+/// `nasal_cartilage_held`, `fascia_held`, `free`; the bone is node layer `element_layers` (the deepest).
 fn add_node_sets(mesh: &mut VolumeMesh, grid: &FaceGrid, vertices: &[Vec3], element_layers: usize) {
     let s = grid.positions.len() as u32;
     let deep = element_layers as u32 * s;
@@ -428,6 +428,7 @@ fn add_node_sets(mesh: &mut VolumeMesh, grid: &FaceGrid, vertices: &[Vec3], elem
             Attachment::NasalCartilage => {
                 sets.entry("nasal_cartilage_held").or_default().push(node)
             }
+            Attachment::Fascia => sets.entry("fascia_held").or_default().push(node),
             kind => {
                 sets.entry("bone_attached").or_default().push(node);
                 match kind {
@@ -445,6 +446,7 @@ fn add_node_sets(mesh: &mut VolumeMesh, grid: &FaceGrid, vertices: &[Vec3], elem
         "maxilla_attached",
         "orbit_held",
         "nasal_cartilage_held",
+        "fascia_held",
         "free",
     ] {
         mesh.node_sets

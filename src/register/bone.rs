@@ -25,14 +25,19 @@
 //! paired with the bone at all: their bone node goes to the depth their paired neighbours predict
 //! along the column, with the same convergence limit as the columns over an opening, and the
 //! report counts them by set ([`BonePairingReport::held_not_bone`]), apart from the
-//! bone-attached columns.
+//! bone-attached columns. The columns of `fascia_held` (over the temporalis and the masseter)
+//! are placed, when the CT itself is given, on the deep fascia: the first fat-to-muscle rise of
+//! the CT along the column ([`super::fascia`]) within the model's depth + reach; only where
+//! there is none do they take their neighbours' depth (from the bone and fascia pairs around).
 
 use rayon::prelude::*;
 
-use crate::mesh::face_model::HELD_NOT_BONE_SETS;
+use crate::mesh::face_model::{FASCIA_HELD, HELD_NOT_BONE_SETS};
+use crate::mesh::ImageVolume;
 use crate::mesh::Vec3;
 
 use super::closest::SurfaceIndex;
+use super::fascia::{all_rises, first_rise, Interface};
 use super::vec::{add, dot, norm, scale, sub};
 
 /// Settings of the pairing.
@@ -72,6 +77,8 @@ pub struct BonePairingParams {
     /// ratio (1.8 there on the sample CT) crossed them and inverted the elements. Never
     /// shallower than the model's own depth for that reason.
     pub min_bottom_edge_fraction: f64,
+    /// What marks the deep fascia on the CT for the `fascia_held` columns.
+    pub fascia: Interface,
 }
 
 impl Default for BonePairingParams {
@@ -85,6 +92,7 @@ impl Default for BonePairingParams {
             max_lateral_mm: 1.5,
             neighbour_rounds: 3,
             min_bottom_edge_fraction: 0.25,
+            fascia: Interface::default(),
         }
     }
 }
@@ -119,6 +127,9 @@ pub struct HeldPairing {
     pub description: String,
     /// Its columns inside the scanned region.
     pub columns: usize,
+    /// Placed on the deep fascia: the CT's first fat-to-muscle rise along the column
+    /// (`fascia_held` only, when the CT is given).
+    pub on_fascia: usize,
     /// Placed at the depth their paired neighbours predict, along the column.
     pub at_neighbour_depth: usize,
     /// Of those, continued shallower than predicted so that the columns do not cross.
@@ -183,6 +194,9 @@ pub enum Pairing {
     /// Held like bone, not on bone (node set `HELD_NOT_BONE_SETS[set]`): placed at the
     /// neighbours' depth along the column (`capped` as for `OverOpening`).
     Held { set: u8, ratio: f64, capped: bool },
+    /// Held like bone, on the deep fascia (node set `HELD_NOT_BONE_SETS[set]`, `fascia_held`):
+    /// the CT's first fat-to-muscle rise along the column.
+    OnFascia { set: u8, ratio: f64 },
     /// The ray left the scanned region first.
     LeftScan,
     /// Not paired yet (the ray missed within the model's reach); no column keeps this at the end.
@@ -207,7 +221,8 @@ impl Pairing {
             | Pairing::AlongColumnAtNeighbourDepth { ratio }
             | Pairing::ClosestPoint { ratio }
             | Pairing::OverOpening { ratio, .. }
-            | Pairing::Held { ratio, .. } => Some(ratio),
+            | Pairing::Held { ratio, .. }
+            | Pairing::OnFascia { ratio, .. } => Some(ratio),
             Pairing::LeftScan | Pairing::NoBone => None,
         }
     }
@@ -227,6 +242,26 @@ struct Column {
     anchor: Vec3,
 }
 
+/// What the patient's data show of the bone and the fascia.
+#[derive(Clone, Copy)]
+pub struct PatientBone<'a> {
+    /// The bone surface (+300 HU).
+    pub surface: &'a SurfaceIndex,
+    /// The CT itself (HU), for the fascia of the `fascia_held` columns; without it they are
+    /// placed at their neighbours' depth like the other held sets.
+    pub ct: Option<&'a ImageVolume>,
+    /// The scanned region (RAS mm), where a ray leaving it stops looking.
+    pub region: Option<(Vec3, Vec3)>,
+}
+
+/// The index of `fascia_held` in [`HELD_NOT_BONE_SETS`].
+pub fn fascia_set() -> u8 {
+    HELD_NOT_BONE_SETS
+        .iter()
+        .position(|(name, _)| *name == FASCIA_HELD)
+        .expect("fascia_held is a held set") as u8
+}
+
 /// Pairs every column whose bottom node is [`ColumnBottom::Bone`] with the bone and places those
 /// whose bottom is [`ColumnBottom::Held`] at their neighbours' depth; see the module
 /// documentation. `start` holds the positions after the global start (the columns' directions),
@@ -238,8 +273,7 @@ pub fn pair_columns_with_bone(
     start: &[Vec3],
     fitted: &[Vec3],
     bottoms: &[ColumnBottom],
-    bone: &SurfaceIndex,
-    region: Option<(Vec3, Vec3)>,
+    patient: &PatientBone,
     params: &BonePairingParams,
 ) -> (Vec<BoneTarget>, Vec<(u32, Pairing)>, BonePairingReport) {
     let candidates: Vec<Column> = columns
@@ -266,14 +300,17 @@ pub fn pair_columns_with_bone(
         .collect();
     let mut found: Vec<(Option<Vec3>, Pairing)> = candidates
         .par_iter()
-        .map(|c| pair_one(c, bone, region, params))
+        .map(|c| pair_one(c, patient, params))
         .collect();
     let missed = candidates
         .iter()
         .zip(&found)
         .filter(|(c, f)| c.held.is_none() && f.1 == Pairing::NoBone)
         .count();
-    pair_by_neighbours(&candidates, &mut found, bone, params);
+    if let Some(ct) = patient.ct {
+        settle_fascia(&candidates, &mut found, ct, params);
+    }
+    pair_by_neighbours(&candidates, &mut found, patient.surface, params);
     let mut report = BonePairingReport {
         columns: candidates.iter().filter(|c| c.held.is_none()).count(),
         ray_missed_within_model_reach: missed,
@@ -299,6 +336,7 @@ pub fn pair_columns_with_bone(
                     entry.at_neighbour_depth += 1;
                     entry.capped += usize::from(capped);
                 }
+                Pairing::OnFascia { .. } => entry.on_fascia += 1,
                 _ => entry.ray_left_scan += 1,
             }
             if let Some(position) = target {
@@ -323,7 +361,9 @@ pub fn pair_columns_with_bone(
                 report.over_opening += 1;
                 report.over_opening_capped += usize::from(capped);
             }
-            Pairing::NoBone | Pairing::Held { .. } => report.over_opening += 1,
+            Pairing::NoBone | Pairing::Held { .. } | Pairing::OnFascia { .. } => {
+                report.over_opening += 1
+            }
             Pairing::LeftScan => report.ray_left_scan += 1,
         }
         if pairing.on_bone() {
@@ -349,36 +389,124 @@ pub fn pair_columns_with_bone(
 
 /// One column: the first crossing along it from the fitted skin node, within the model's depth
 /// plus the reach; else whether the ray left the scan first; else `NoBone` (paired later from
-/// its neighbours). Not the nearest bone point to the model's depth, unconstrained: tried on
-/// the sample CT (within 4 mm of the model's bone node), it paired 220 more columns but slanted
-/// them so much that 80 elements inverted and 2 could not be repaired.
+/// its neighbours). A `fascia_held` column, when the CT is given, goes to the fascia instead
+/// ([`super::fascia::first_rise`] from the thinnest tissue down to the same reach). Not the
+/// nearest bone point to the model's depth, unconstrained: tried on the sample CT (within 4 mm
+/// of the model's bone node), it paired 220 more columns but slanted them so much that 80
+/// elements inverted and 2 could not be repaired.
 fn pair_one(
     c: &Column,
-    bone: &SurfaceIndex,
-    region: Option<(Vec3, Vec3)>,
+    patient: &PatientBone,
     params: &BonePairingParams,
 ) -> (Option<Vec3>, Pairing) {
     let reach = c.depth + params.reach_beyond_model_mm;
-    let hit = match c.held {
+    let at = |t: f64| Some(add(c.origin, scale(c.direction, t)));
+    let hit = match (c.held, patient.ct) {
+        (Some(set), Some(ct)) if set == fascia_set() => {
+            let window = (params.min_tissue_mm, reach);
+            if let Some(t) = first_rise(ct, c.origin, c.direction, window, &params.fascia) {
+                let ratio = t / c.depth;
+                return (at(t), Pairing::OnFascia { set, ratio });
+            }
+            None
+        }
         // Held like bone but not on bone: never paired with the bone.
-        Some(_) => None,
-        None => bone.first_hit(c.origin, c.direction, 0.0, reach),
+        (Some(_), _) => None,
+        (None, _) => patient.surface.first_hit(c.origin, c.direction, 0.0, reach),
     };
     if let Some((t, _)) = hit {
         let clamped = t < params.min_tissue_mm;
         let t = t.max(params.min_tissue_mm);
         let ratio = t / c.depth;
-        return (
-            Some(add(c.origin, scale(c.direction, t))),
-            Pairing::AlongColumn { ratio, clamped },
-        );
+        return (at(t), Pairing::AlongColumn { ratio, clamped });
     }
-    if let Some(exit) = region.map(|r| ray_exit(c.origin, c.direction, r)) {
+    if let Some(exit) = patient.region.map(|r| ray_exit(c.origin, c.direction, r)) {
         if exit < reach {
             return (None, Pairing::LeftScan);
         }
     }
     (None, Pairing::NoBone)
+}
+
+/// A second look at the columns placed on the fascia: each takes, of the CT's rises along it
+/// within the model's depth + reach, the one nearest the depth its fascia neighbours predict
+/// (their weighted median depth ratio, Gaussian weights of half `neighbour_sigma_mm` over the
+/// start frame's skin), if it lies within `neighbour_reach_mm` of it; a column with none there
+/// is left to [`pair_by_neighbours`] (at that depth). Why: the first rise is sometimes a thick
+/// septum or vessel in the fat, or lies under a muscle's edge where the next column's is on the
+/// bone, and the step of up to 10 mm between neighbouring columns sheared their elements (on
+/// the sample CT 74 elements were bad before the repair, whose largest move was 15 mm).
+fn settle_fascia(
+    candidates: &[Column],
+    found: &mut [(Option<Vec3>, Pairing)],
+    ct: &ImageVolume,
+    params: &BonePairingParams,
+) {
+    let on_fascia: Vec<(Vec3, f64)> = candidates
+        .iter()
+        .zip(found.iter())
+        .filter_map(|(c, f)| match f.1 {
+            Pairing::OnFascia { ratio, .. } => Some((c.anchor, ratio)),
+            _ => None,
+        })
+        .collect();
+    let sigma = 0.5 * params.neighbour_sigma_mm;
+    let settled: Vec<(usize, (Option<Vec3>, Pairing))> = (0..found.len())
+        .into_par_iter()
+        .filter_map(|i| {
+            let Pairing::OnFascia { set, .. } = found[i].1 else {
+                return None;
+            };
+            let c = &candidates[i];
+            let predicted = weighted_median_ratio(c.anchor, &on_fascia, sigma)? * c.depth;
+            let window = (params.min_tissue_mm, c.depth + params.reach_beyond_model_mm);
+            let nearest = all_rises(ct, c.origin, c.direction, window, &params.fascia)
+                .into_iter()
+                .min_by(|a, b| (a - predicted).abs().total_cmp(&(b - predicted).abs()));
+            let placed = match nearest {
+                Some(t) if (t - predicted).abs() <= params.neighbour_reach_mm => (
+                    Some(add(c.origin, scale(c.direction, t))),
+                    Pairing::OnFascia {
+                        set,
+                        ratio: t / c.depth,
+                    },
+                ),
+                _ => (None, Pairing::NoBone),
+            };
+            Some((i, placed))
+        })
+        .collect();
+    for (i, placed) in settled {
+        found[i] = placed;
+    }
+}
+
+/// The Gaussian-weighted median of the known ratios around `anchor` (within 3 sigma, itself
+/// excluded); `None` when none is that near.
+fn weighted_median_ratio(anchor: Vec3, known: &[(Vec3, f64)], sigma: f64) -> Option<f64> {
+    let reach_sq = (3.0 * sigma).powi(2);
+    let mut near: Vec<(f64, f64)> = known
+        .iter()
+        .filter_map(|&(p, ratio)| {
+            let d = sub(p, anchor);
+            let d_sq = dot(d, d);
+            (d_sq > 1e-12 && d_sq < reach_sq)
+                .then(|| (ratio, (-0.5 * d_sq / (sigma * sigma)).exp()))
+        })
+        .collect();
+    if near.is_empty() {
+        return None;
+    }
+    near.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let half = 0.5 * near.iter().map(|n| n.1).sum::<f64>();
+    let mut sum = 0.0;
+    for (ratio, w) in &near {
+        sum += w;
+        if sum >= half {
+            return Some(*ratio);
+        }
+    }
+    near.last().map(|n| n.0)
 }
 
 /// The columns whose ray missed: each gets the depth ratio its paired neighbours predict
@@ -395,12 +523,17 @@ fn pair_by_neighbours(
     let rounds = params.neighbour_rounds.max(1);
     for round in 0..rounds {
         let last = round + 1 == rounds;
-        let known: Vec<(Vec3, f64)> = candidates
-            .iter()
-            .zip(found.iter())
-            .filter(|(_, f)| f.1.on_bone())
-            .filter_map(|(c, f)| Some((c.anchor, f.1.ratio()?)))
-            .collect();
+        let known_of = |keep: &dyn Fn(&Pairing) -> bool| -> Vec<(Vec3, f64)> {
+            candidates
+                .iter()
+                .zip(found.iter())
+                .filter(|(_, f)| keep(&f.1))
+                .filter_map(|(c, f)| Some((c.anchor, f.1.ratio()?)))
+                .collect()
+        };
+        let known = known_of(&|p| p.on_bone());
+        // A fascia column's neighbours are mostly on the fascia, not on the bone.
+        let known_fascia = known_of(&|p| p.on_bone() || matches!(p, Pairing::OnFascia { .. }));
         let open: Vec<usize> = (0..found.len())
             .filter(|&i| found[i].1 == Pairing::NoBone)
             .collect();
@@ -415,7 +548,11 @@ fn pair_by_neighbours(
                     // Placed in the last round, from every pair the rounds found.
                     return None;
                 }
-                let ratio = predicted_ratio(c.anchor, &known, params.neighbour_sigma_mm);
+                let around = match c.held {
+                    Some(set) if set == fascia_set() => &known_fascia,
+                    _ => &known,
+                };
+                let ratio = predicted_ratio(c.anchor, around, params.neighbour_sigma_mm);
                 let result = match c.held {
                     Some(_) => None,
                     None => pair_at_predicted_depth(c, ratio, bone, params),
@@ -583,6 +720,15 @@ mod tests {
     use super::*;
     use crate::register::test_support::sphere;
 
+    /// The bone surface alone (no CT, no scanned region).
+    fn surface(index: &SurfaceIndex) -> PatientBone<'_> {
+        PatientBone {
+            surface: index,
+            ct: None,
+            region: None,
+        }
+    }
+
     /// A skull-like double wall (outer table r = 40, inner table r = 34): a column whose model
     /// bone node lies between the walls, nearer the inner one, must still pair with the outer.
     #[test]
@@ -606,8 +752,7 @@ mod tests {
             &start,
             &fitted,
             &[ColumnBottom::Bone; 2],
-            &index,
-            None,
+            &surface(&index),
             &BonePairingParams::default(),
         );
         assert_eq!(report.paired, 1, "{report:?}");
@@ -624,8 +769,7 @@ mod tests {
             &away,
             &away,
             &[ColumnBottom::Bone; 2],
-            &index,
-            None,
+            &surface(&index),
             &BonePairingParams::default(),
         );
         // With no paired neighbour to predict its depth, it keeps the model's depth along its
@@ -644,8 +788,10 @@ mod tests {
             &away,
             &away,
             &[ColumnBottom::Bone; 2],
-            &index,
-            Some(([-50.0; 3], [40.0, 50.0, 50.0])),
+            &PatientBone {
+                region: Some(([-50.0; 3], [40.0, 50.0, 50.0])),
+                ..surface(&index)
+            },
             &BonePairingParams::default(),
         );
         assert_eq!(pairing, vec![(1, Pairing::LeftScan)]);
@@ -658,6 +804,121 @@ mod tests {
     /// The angle of `p` from the +z axis (rad).
     fn polar_angle(p: Vec3) -> f64 {
         (p[2] / norm(p)).clamp(-1.0, 1.0).acos()
+    }
+
+    /// A CT of the cap's tissue (0.5 mm voxels, HU by radius r and polar angle theta): skin
+    /// from r = 50 to 48.5 (+30), fat (-100) down to the bone at r = 40 (+1000 inside), with a
+    /// muscle (+50) from r = 44 down to the bone where 0.12 < theta: over the muscle the fascia
+    /// lies at r = 44, and where the muscle is missing (theta < 0.12) on the bone itself.
+    fn fascia_ct() -> ImageVolume {
+        let h = 0.5;
+        let (lo, n) = ([-32.0, -32.0, 28.0], [129, 129, 50]);
+        let mut data = Vec::with_capacity(n[0] * n[1] * n[2]);
+        for k in 0..n[2] {
+            for j in 0..n[1] {
+                for i in 0..n[0] {
+                    let p = [
+                        lo[0] + i as f64 * h,
+                        lo[1] + j as f64 * h,
+                        lo[2] + k as f64 * h,
+                    ];
+                    let r = norm(p);
+                    let value = match r {
+                        r if r > 50.0 => -1000.0,
+                        r if r > 48.5 => 30.0,
+                        r if r > 44.0 => -100.0,
+                        r if r > 40.0 && polar_angle(p) > 0.12 => 50.0,
+                        r if r > 40.0 => -100.0,
+                        _ => 1000.0,
+                    };
+                    data.push(value);
+                }
+            }
+        }
+        ImageVolume::new(
+            n,
+            ImageVolume::axis_aligned_affine([h; 3], lo),
+            crate::mesh::VoxelData::F32(data),
+        )
+        .unwrap()
+    }
+
+    /// The cap over [`fascia_ct`], its columns within 0.3 rad of the axis `fascia_held` and the
+    /// rest bone-attached: the fascia columns must end on the fat-to-muscle interface (r = 44,
+    /// depth 6 mm) where the muscle is, on the bone (r = 40) where it is missing, and the bone
+    /// columns on the bone; without the CT, the fascia columns take their neighbours' depth.
+    #[test]
+    fn fascia_columns_end_on_the_muscle_and_the_others_on_the_bone() {
+        let index = SurfaceIndex::new(&sphere(40.0, 96)).unwrap();
+        let ct = fascia_ct();
+        let (start, columns, directions) = radial_cap();
+        let fascia = fascia_set();
+        let bottoms: Vec<ColumnBottom> = directions
+            .iter()
+            .flat_map(|&d| {
+                let bottom = if polar_angle(d) < 0.3 {
+                    ColumnBottom::Held(fascia)
+                } else {
+                    ColumnBottom::Bone
+                };
+                [ColumnBottom::Ignored, bottom]
+            })
+            .collect();
+        let patient = PatientBone {
+            ct: Some(&ct),
+            ..surface(&index)
+        };
+        let params = BonePairingParams::default();
+        let (targets, pairings, report) =
+            pair_columns_with_bone(&columns, &start, &start, &bottoms, &patient, &params);
+        let h = &report.held_not_bone[0];
+        assert_eq!(h.set, FASCIA_HELD);
+        assert_eq!(h.on_fascia, h.columns, "{h:?}");
+        assert_eq!(report.paired, report.columns, "{report:?}");
+        let (mut on_muscle, mut on_bone) = (0, 0);
+        for (target, (node, pairing)) in targets.iter().zip(&pairings) {
+            let r = norm(target.position);
+            let theta = polar_angle(target.position);
+            match bottoms[*node as usize] {
+                ColumnBottom::Held(_) => {
+                    assert!(matches!(pairing, Pairing::OnFascia { .. }), "{pairing:?}");
+                    // The interface is smeared over one voxel by the trilinear sampling.
+                    let want = if theta > 0.12 + 0.02 {
+                        44.0
+                    } else if theta < 0.12 - 0.02 {
+                        40.0
+                    } else {
+                        continue;
+                    };
+                    assert!((r - want).abs() < 0.5, "theta {theta:.3}: r = {r:.2}");
+                    on_muscle += usize::from(want == 44.0);
+                }
+                _ => {
+                    assert!(
+                        matches!(pairing, Pairing::AlongColumn { .. }),
+                        "{pairing:?}"
+                    );
+                    assert!((r - 40.0).abs() < 0.05, "theta {theta:.3}: r = {r:.2}");
+                    on_bone += 1;
+                }
+            }
+        }
+        assert!(on_muscle >= 20 && on_bone >= 100, "{on_muscle} {on_bone}");
+        // Without the CT: at the neighbours' depth (the bone's, r = 40), as the other held sets.
+        let (targets, pairings, _) = pair_columns_with_bone(
+            &columns,
+            &start,
+            &start,
+            &bottoms,
+            &surface(&index),
+            &params,
+        );
+        for (target, (node, pairing)) in targets.iter().zip(&pairings) {
+            if let ColumnBottom::Held(_) = bottoms[*node as usize] {
+                assert!(matches!(pairing, Pairing::Held { .. }), "{pairing:?}");
+                assert!((norm(target.position) - 40.0).abs() < 0.05, "{target:?}");
+            }
+        }
     }
 
     /// A bone shell (r = 40) with a round opening of [`OPENING`] about +z.
@@ -707,8 +968,14 @@ mod tests {
         let (start, columns, directions) = radial_cap();
         let covered = vec![ColumnBottom::Bone; start.len()];
         let params = BonePairingParams::default();
-        let (targets, pairings, report) =
-            pair_columns_with_bone(&columns, &start, &start, &covered, &index, None, &params);
+        let (targets, pairings, report) = pair_columns_with_bone(
+            &columns,
+            &start,
+            &start,
+            &covered,
+            &surface(&index),
+            &params,
+        );
         assert_eq!(report.columns, columns.len());
         assert_eq!(targets.len(), columns.len(), "{report:?}");
         assert_eq!(
@@ -788,8 +1055,14 @@ mod tests {
             .filter(|b| matches!(b, ColumnBottom::Held(_)))
             .count();
         let params = BonePairingParams::default();
-        let (targets, pairings, report) =
-            pair_columns_with_bone(&columns, &start, &start, &bottoms, &index, None, &params);
+        let (targets, pairings, report) = pair_columns_with_bone(
+            &columns,
+            &start,
+            &start,
+            &bottoms,
+            &surface(&index),
+            &params,
+        );
         assert_eq!(targets.len(), columns.len(), "{report:?}");
         assert_eq!(report.columns, columns.len() - held_count, "{report:?}");
         assert_eq!(

@@ -11,13 +11,14 @@
 
 use std::time::Instant;
 
-use crate::mesh::face_model::HELD_NOT_BONE_SETS;
+use crate::mesh::face_model::{FASCIA_HELD, HELD_NOT_BONE_SETS};
+use crate::mesh::ImageVolume;
 use crate::mesh::{Landmarks, TriSurface, Vec3, VolumeMesh};
 
 use super::align::{
     anatomical_start, fit_similarity, icp, principal_axes_start, IcpOutcome, MODEL_TO_RAS,
 };
-use super::bone::{pair_columns_with_bone, BonePairingParams, ColumnBottom, Pairing};
+use super::bone::{pair_columns_with_bone, BonePairingParams, ColumnBottom, Pairing, PatientBone};
 use super::closest::SurfaceIndex;
 use super::qa::{distances, summarize, within_percent, QaReport};
 use super::repair::{jacobian_stats, repair, RepairParams};
@@ -25,7 +26,7 @@ use super::surface::{
     boundary_surface, column_extension, elastic_fit, skin_columns, ElasticParams,
 };
 use super::tps::ThinPlateSpline;
-use super::vec::sub;
+use super::vec::{norm, scale, sub};
 
 /// The generic model as the fit sees it.
 pub struct FitModel<'a> {
@@ -45,6 +46,9 @@ pub struct FitModel<'a> {
 pub struct Patient<'a> {
     pub skin: &'a TriSurface,
     pub bone: Option<&'a TriSurface>,
+    /// The CT itself (HU), when the data came from one: the `fascia_held` nodes are placed on
+    /// the deep fascia it shows (see [`super::fascia`]).
+    pub ct: Option<&'a ImageVolume>,
     pub landmarks: Option<&'a Landmarks>,
     /// The box the data covers (a CT's scanned region, RAS mm); skin outside is extrapolated and
     /// left out of the distances. Given only for a volume's data, which are in the volume's
@@ -195,6 +199,7 @@ pub fn fit_with_progress(
     let mut bone_pairings = Vec::new();
     stages.elastic_skin = laps.lap();
     let columns = skin_columns(&mesh, model.skin_nodes);
+    let bone_columns = columns.clone();
     let mut displacement: Vec<Vec3> = mesh
         .positions
         .iter()
@@ -218,8 +223,11 @@ pub fn fit_with_progress(
             &after_start,
             &mesh.positions,
             &bottoms,
-            &bone_index,
-            region,
+            &PatientBone {
+                surface: &bone_index,
+                ct: patient.ct,
+                region,
+            },
             &params.bone,
         );
         for t in &targets {
@@ -234,8 +242,18 @@ pub fn fit_with_progress(
             ));
         }
         for held in &report.held_not_bone {
+            let fascia = if held.on_fascia > 0 {
+                format!(
+                    "{} lie on the deep fascia the CT shows (its first rise from fat through {} HU along their column), the other {}",
+                    held.on_fascia,
+                    params.bone.fascia.threshold_hu,
+                    held.columns - held.on_fascia
+                )
+            } else {
+                "they lie".to_string()
+            };
             warnings.push(format!(
-                "{} nodes of {} ({}) were not paired with the bone: they lie at the depth their paired neighbours predict along their column (see bone_distance_held_not_bone_mm)",
+                "{} nodes of {} ({}) were not paired with the bone: {fascia} at the depth their paired neighbours predict along their column (see bone_distance_held_not_bone_mm)",
                 held.columns, held.set, held.description
             ));
         }
@@ -341,6 +359,9 @@ pub fn fit_with_progress(
         .map(|set| Some(bone_distance(index, set))),
         None => [None, None, None, None, None],
     };
+    let fascia = patient
+        .ct
+        .and_then(|ct| fascia_check(ct, &mesh, &bone_columns, &bone_pairings, &params.bone));
     let held_distance: Vec<super::qa::HeldDistance> = match &bone_fit {
         Some((index, nodes)) => HELD_NOT_BONE_SETS
             .iter()
@@ -350,6 +371,7 @@ pub fn fit_with_progress(
                 set: set.to_string(),
                 description: description.to_string(),
                 distance_mm: bone_distance(index, nodes),
+                fascia: fascia.clone().filter(|_| *set == FASCIA_HELD),
             })
             .collect(),
         None => Vec::new(),
@@ -395,6 +417,35 @@ pub fn fit_with_progress(
     })
 }
 
+/// The nodes placed on the deep fascia, read back from the CT along their final column (skin
+/// node to deep node) after the repair; `None` when no node was.
+fn fascia_check(
+    ct: &ImageVolume,
+    mesh: &VolumeMesh,
+    columns: &[Vec<u32>],
+    pairings: &[(u32, Pairing)],
+    params: &BonePairingParams,
+) -> Option<super::qa::FasciaCheck> {
+    let top: std::collections::HashMap<u32, u32> = columns
+        .iter()
+        .filter_map(|c| Some((*c.last()?, *c.first()?)))
+        .collect();
+    let contrasts: Vec<[f64; 2]> = pairings
+        .iter()
+        .filter(|(_, p)| matches!(p, Pairing::OnFascia { .. }))
+        .filter_map(|(bottom, _)| {
+            let deep = mesh.positions[*bottom as usize];
+            let skin = mesh.positions[*top.get(bottom)? as usize];
+            let axis = sub(deep, skin);
+            let length = norm(axis);
+            (length > 0.0).then_some(())?;
+            super::fascia::contrast(ct, deep, scale(axis, 1.0 / length))
+        })
+        .collect();
+    (!contrasts.is_empty())
+        .then(|| super::qa::FasciaCheck::of(&contrasts, params.fascia.threshold_hu))
+}
+
 /// The covered bone-attached nodes by how they were placed, for the bone distances.
 struct BoneNodes {
     /// Every bone-attached column's bone node whose ray did not leave the scan first: the CT
@@ -423,7 +474,12 @@ impl BoneNodes {
                 .collect()
         };
         BoneNodes {
-            covered: select(&|p| !matches!(p, Pairing::LeftScan | Pairing::Held { .. })),
+            covered: select(&|p| {
+                !matches!(
+                    p,
+                    Pairing::LeftScan | Pairing::Held { .. } | Pairing::OnFascia { .. }
+                )
+            }),
             on_bone: select(&|p| p.on_bone()),
             along_column: select(&|p| matches!(p, Pairing::AlongColumn { .. })),
             near_predicted_depth: select(&|p| {
@@ -431,7 +487,14 @@ impl BoneNodes {
             }),
             over_opening: select(&|p| matches!(p, Pairing::OverOpening { .. })),
             held: (0..HELD_NOT_BONE_SETS.len())
-                .map(|k| select(&|p| matches!(p, Pairing::Held { set, .. } if *set as usize == k)))
+                .map(|k| {
+                    select(&|p| match p {
+                        Pairing::Held { set, .. } | Pairing::OnFascia { set, .. } => {
+                            *set as usize == k
+                        }
+                        _ => false,
+                    })
+                })
                 .collect(),
         }
     }
@@ -637,6 +700,7 @@ mod tests {
         let patient = Patient {
             skin: &target,
             bone: None,
+            ct: None,
             landmarks: Some(&patient_lm),
             scanned_region: None,
         };

@@ -5,6 +5,7 @@
 //! * [`align`]: similarity fits, principal axes and trimmed ICP with scaling.
 //! * [`surface`]: elastic surface registration and the harmonic extension to the inner nodes.
 //! * [`bone`]: bone-attached nodes paired with the bone along their own column (ray casts).
+//! * [`fascia`]: the deep fascia along a column, the CT's fat-to-muscle rise (`fascia_held`).
 //! * [`bspline`]: cubic B-spline free-form image registration (mean squares or Mattes MI).
 //! * [`repair`]: Jacobians at corners and Gauss points, untangling of bad elements.
 //! * [`qa`]: the fit's quality report and its VTU.
@@ -19,6 +20,7 @@ pub mod align;
 pub mod bone;
 pub mod bspline;
 pub mod closest;
+pub mod fascia;
 pub mod fit;
 pub mod qa;
 pub mod reference;

@@ -117,6 +117,49 @@ pub struct HeldDistance {
     /// E.g. "held over the orbit: not bone".
     pub description: String,
     pub distance_mm: DistanceStats,
+    /// For `fascia_held` fitted to a CT: how its nodes on the fascia sit on the CT's
+    /// fat-to-muscle interface after the repair.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fascia: Option<FasciaCheck>,
+}
+
+/// The nodes placed on the deep fascia, read back from the CT after the repair.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct FasciaCheck {
+    /// Nodes placed on the fascia (the set's others took their neighbours' depth).
+    pub nodes: usize,
+    /// The CT's median value 1 to 3 mm above each node along its column (toward the skin):
+    /// 5th, 50th and 95th percentile over the nodes (HU; fat is about -100).
+    pub hu_above_p05_p50_p95: [f64; 3],
+    /// The same 1 to 3 mm below (HU; muscle is about +50).
+    pub hu_below_p05_p50_p95: [f64; 3],
+    /// Nodes with fat above and denser tissue below: above < the interface's threshold <= below
+    /// (%).
+    pub fat_above_muscle_below_percent: f64,
+}
+
+impl FasciaCheck {
+    /// From each node's `[above, below]` values (see [`super::fascia::contrast`]).
+    pub fn of(contrasts: &[[f64; 2]], threshold_hu: f64) -> Self {
+        let percentiles = |side: usize| -> [f64; 3] {
+            let mut v: Vec<f64> = contrasts.iter().map(|c| c[side]).collect();
+            v.sort_by(f64::total_cmp);
+            if v.is_empty() {
+                return [f64::NAN; 3];
+            }
+            [0.05, 0.5, 0.95].map(|q| v[((q * (v.len() - 1) as f64).round()) as usize])
+        };
+        let on = contrasts
+            .iter()
+            .filter(|[above, below]| *above < threshold_hu && *below >= threshold_hu)
+            .count();
+        FasciaCheck {
+            nodes: contrasts.len(),
+            hu_above_p05_p50_p95: percentiles(0),
+            hu_below_p05_p50_p95: percentiles(1),
+            fat_above_muscle_below_percent: 100.0 * on as f64 / contrasts.len().max(1) as f64,
+        }
+    }
 }
 
 /// The patient's skin to the fitted model's skin, and which patient points were left out.
@@ -298,8 +341,9 @@ pub fn within_percent(distances: &[f64], limit: f64) -> f64 {
 /// The code of a bone pairing in the fit's VTU (point field `bone_pairing`): -1 no column's
 /// deepest node or not paired, 0 first crossing along the column, 1 along the column at the
 /// neighbours' depth, 2 closest bone point near that depth, 3 over an opening, 4 ray left the
-/// scan, 10 + k held like bone but not on bone (`HELD_NOT_BONE_SETS[k]`: 10 over the orbit,
-/// 11 over the nasal cartilage).
+/// scan, 5 held on the deep fascia (the CT's fat-to-muscle rise), 10 + k held like bone but not
+/// on bone at the neighbours' depth (`HELD_NOT_BONE_SETS[k]`: 10 over the orbit, 11 over the
+/// nasal cartilage, 12 `fascia_held` where the CT shows no fascia).
 pub fn pairing_code(pairing: &super::bone::Pairing) -> i64 {
     use super::bone::Pairing;
     match pairing {
@@ -308,6 +352,7 @@ pub fn pairing_code(pairing: &super::bone::Pairing) -> i64 {
         Pairing::ClosestPoint { .. } => 2,
         Pairing::OverOpening { .. } | Pairing::NoBone => 3,
         Pairing::LeftScan => 4,
+        Pairing::OnFascia { .. } => 5,
         Pairing::Held { set, .. } => 10 + i64::from(*set),
     }
 }

@@ -3,8 +3,9 @@
 //! * Materials: one per layer (the model's defaults or the scenario's overrides), muscle fibres
 //!   from the model, activations from the scenario's muscles and paralysis tone.
 //! * Bone: the `bone_attached` nodes are held, and with them the deep nodes held like bone over
-//!   the orbits and the nasal cartilage (`orbit_held`, `nasal_cartilage_held`, when the model has
-//!   them: [`FaceModel::held_nodes`]); those over a moved bone follow its rigid move.
+//!   the orbits, the nasal cartilage and on the fascia of the jaw muscles (`orbit_held`,
+//!   `nasal_cartilage_held`, `fascia_held`, when the model has them: [`FaceModel::held_nodes`]);
+//!   those over a moved bone follow its rigid move.
 //! * Gravity: density times g over every layer.
 //! * Threads: cone nodes tied to the hypodermis, wire trusses, the pull at the uppermost cone.
 

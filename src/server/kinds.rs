@@ -338,9 +338,10 @@ pub fn fit(
     };
     context.report(0.05, "reading the patient");
     // The CT as the CLI's fit reads it (bone pieces, the volume's scanned region).
-    let (skin, bone, region) = match (inputs.skin, inputs.ct) {
+    let (skin, bone, region, volume) = match (inputs.skin, inputs.ct) {
         (Some(skin), None) => (
             read_surface(case_file(case_dir, skin, "skin surface")?)?,
+            None,
             None,
             None,
         ),
@@ -350,7 +351,7 @@ pub fn fit(
                 "extracting skin (-300 HU) and bone (+300 HU) from the CT",
             );
             let ct = crate::cli::fit::ct_patient(&case_file(case_dir, ct, "CT")?)?;
-            (ct.skin, Some(ct.bone), Some(ct.region))
+            (ct.skin, Some(ct.bone), Some(ct.region), Some(ct.volume))
         }
         _ => {
             return Err(Error::Invalid(
@@ -371,6 +372,7 @@ pub fn fit(
         &Patient {
             skin: &skin,
             bone: bone.as_ref(),
+            ct: volume.as_ref(),
             landmarks: patient_landmarks.as_ref(),
             scanned_region: region,
         },
