@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use facetwin::cli::register::{bench_elastix, bench_facetwin, bench_pair, field_volume, to_image};
 use facetwin::imaging::{read_nifti_volume, write_nifti};
-use facetwin::register::bspline::field_error;
+use facetwin::register::bspline::{field_error, Params};
 
 fn ct() -> PathBuf {
     sample_data(facetwin::imaging::samples::CRANIUM_CT)
@@ -30,7 +30,7 @@ fn recovers_a_known_warp_of_the_ct_within_1_mm() {
         before > 1.0,
         "the synthetic warp is too small to test: {before} mm"
     );
-    let ours = bench_facetwin(&pair, 16.0).unwrap();
+    let ours = bench_facetwin(&pair, &Params::default()).unwrap();
     assert!(
         ours.mean_error_mm <= 1.0,
         "{ours:?} (mean true displacement {before:.2} mm)"
@@ -50,7 +50,7 @@ fn at_least_as_accurate_as_elastix_on_the_same_pair() {
         }
         Err(reason) => panic!("elastix failed: {reason}"),
     };
-    let ours = bench_facetwin(&pair, 16.0).unwrap();
+    let ours = bench_facetwin(&pair, &Params::default()).unwrap();
     println!("facetwin {ours:?}\nelastix {theirs:?}");
     assert!(
         theirs.mean_error_mm < 2.0,
@@ -61,6 +61,12 @@ fn at_least_as_accurate_as_elastix_on_the_same_pair() {
         "facetwin {:.3} mm vs elastix {:.3} mm",
         ours.mean_error_mm,
         theirs.mean_error_mm
+    );
+    // And in the tail: the 99th percentile of the error over the head.
+    let [ours_p99, theirs_p99] = [&ours, &theirs].map(|r| r.p95_p99_error_mm[1]);
+    assert!(
+        ours_p99 <= theirs_p99 * 1.05,
+        "p99 facetwin {ours_p99:.3} mm vs elastix {theirs_p99:.3} mm"
     );
 }
 

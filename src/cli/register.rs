@@ -45,10 +45,10 @@ pub struct ImageArgs {
     #[arg(long, default_value_t = 120)]
     pub iterations: usize,
     /// Largest number of fixed-image samples per level.
-    #[arg(long, default_value_t = 120_000)]
+    #[arg(long, default_value_t = Params::default().max_samples)]
     pub samples: usize,
-    /// Weight of the bending energy penalty (dimensionless).
-    #[arg(long, default_value_t = 0.01)]
+    /// Weight of the bending energy penalty (dimensionless; see `register::bspline::Params`).
+    #[arg(long, default_value_t = Params::default().bending_weight)]
     pub bending_weight: f64,
     /// Output folder.
     #[arg(long)]
@@ -85,6 +85,16 @@ pub struct BenchRegisterArgs {
     /// Final control point spacing (mm), the same for both tools.
     #[arg(long, default_value_t = 16.0)]
     pub grid_spacing: f64,
+    /// facetwin's fixed-image samples per level (all voxels up to this many, else a random
+    /// subset).
+    #[arg(long, default_value_t = Params::default().max_samples)]
+    pub samples: usize,
+    /// facetwin's bending energy weight (dimensionless).
+    #[arg(long, default_value_t = Params::default().bending_weight)]
+    pub bending_weight: f64,
+    /// Run facetwin only (to compare its own settings).
+    #[arg(long)]
+    pub skip_elastix: bool,
     /// Working folder for the images, elastix's parameters and outputs.
     #[arg(long, default_value = "target/bench-register")]
     pub out: PathBuf,
@@ -298,24 +308,56 @@ pub struct BenchResult {
     pub tool: String,
     pub mean_error_mm: f64,
     pub max_error_mm: f64,
+    /// 95th and 99th percentile of the error over the head (mm).
+    pub p95_p99_error_mm: [f64; 2],
+    /// Where the largest error is (RAS mm) and the fixed image's value there (HU).
+    pub max_error_at_ras: Vec3,
+    pub max_error_at_hu: f64,
     pub seconds: f64,
 }
 
-/// facetwin's own registration of the pair.
-pub fn bench_facetwin(pair: &BenchPair, grid_spacing: f64) -> crate::Result<BenchResult> {
-    let clock = Instant::now();
-    let params = Params {
-        grid_spacing,
-        ..Params::default()
+/// The error's tail: 95th and 99th percentile over the mask and where the largest one lies
+/// (RAS mm, with the fixed image's value there).
+fn error_tail(field: &[[f32; 3]], pair: &BenchPair) -> ([f64; 2], Vec3, f64) {
+    let mut errors: Vec<(f64, usize)> = field
+        .iter()
+        .zip(&pair.truth)
+        .enumerate()
+        .filter(|(i, _)| pair.mask[*i])
+        .map(|(i, (u, v))| {
+            let d = (0..3).map(|a| (u[a] - v[a]).powi(2)).sum::<f32>().sqrt();
+            (d as f64, i)
+        })
+        .collect();
+    errors.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let Some(&(_, worst)) = errors.last() else {
+        return ([f64::NAN; 2], [f64::NAN; 3], f64::NAN);
     };
-    let (field, _) = bspline::register(&pair.fixed, &pair.moving, &params, |_, _| {})?;
+    let at = |q: f64| errors[((q * (errors.len() - 1) as f64).round()) as usize].0;
+    let [nx, ny, _] = pair.fixed.dims;
+    let index = [worst % nx, (worst / nx) % ny, worst / (nx * ny)].map(|i| i as f64);
+    (
+        [at(0.95), at(0.99)],
+        pair.fixed.index_to_ras(index),
+        pair.fixed.data[worst] as f64,
+    )
+}
+
+/// facetwin's own registration of the pair.
+pub fn bench_facetwin(pair: &BenchPair, params: &Params) -> crate::Result<BenchResult> {
+    let clock = Instant::now();
+    let (field, _) = bspline::register(&pair.fixed, &pair.moving, params, |_, _| {})?;
     let dense = field.dense(&pair.fixed);
     let seconds = clock.elapsed().as_secs_f64();
     let (mean, max, _) = field_error(&dense, &pair.truth, &pair.mask);
+    let (tail, at, hu) = error_tail(&dense, pair);
     Ok(BenchResult {
         tool: "facetwin".into(),
         mean_error_mm: mean,
         max_error_mm: max,
+        p95_p99_error_mm: tail,
+        max_error_at_ras: at,
+        max_error_at_hu: hu,
         seconds,
     })
 }
@@ -429,10 +471,14 @@ pub fn bench_elastix(
         })
         .collect();
     let (mean, max, _) = field_error(&field, &pair.truth, &pair.mask);
+    let (tail, at, hu) = error_tail(&field, pair);
     Ok(BenchResult {
         tool: "elastix 5.0.1".into(),
         mean_error_mm: mean,
         max_error_mm: max,
+        p95_p99_error_mm: tail,
+        max_error_at_ras: at,
+        max_error_at_hu: hu,
         seconds,
     })
 }
@@ -455,8 +501,18 @@ pub fn run_bench(args: &BenchRegisterArgs) -> crate::Result<()> {
     let pair = bench_pair(&args.ct, args.halvings, args.amplitude)?;
     let (before, _, voxels) =
         field_error(&vec![[0.0; 3]; pair.truth.len()], &pair.truth, &pair.mask);
-    let ours = bench_facetwin(&pair, args.grid_spacing)?;
-    let theirs = bench_elastix(&pair, args.grid_spacing, &args.out);
+    let params = Params {
+        grid_spacing: args.grid_spacing,
+        max_samples: args.samples,
+        bending_weight: args.bending_weight,
+        ..Params::default()
+    };
+    let ours = bench_facetwin(&pair, &params)?;
+    let theirs = if args.skip_elastix {
+        Err("--skip-elastix".to_string())
+    } else {
+        bench_elastix(&pair, args.grid_spacing, &args.out)
+    };
     let report = serde_json::json!({
         "image": pair.fixed.dims,
         "spacing_mm": pair.fixed.spacing(),
