@@ -436,6 +436,65 @@ fn ct_fit_places_held_nodes_at_their_neighbours_depth_on_a_synthetic_skull() {
     assert_eq!(r.jacobian_after_repair.non_positive, 0, "{r:?}");
 }
 
+/// The image-based alternative (`--method image`) on the real CT with the default model, no
+/// landmarks: the model's reference volume registered to the CT (Mattes mutual information,
+/// 16 mm grid) must bring the skin closer than the global start left it (p95 3.6 mm there on
+/// 2026-12-22, 1.5 mm after) within the 2 mm at p95 and for 95 % of the skin nodes,
+/// put most bone-attached nodes within 2 mm of the bone (83 % measured) and leave every element
+/// valid; the report says which method ran. (On a synthetic sphere the registration is
+/// ill-posed, sliding along the sphere costs nothing, so the real CT is the test.)
+#[test]
+fn image_fit_brings_the_model_onto_the_ct() {
+    use facetwin::cli::fit::ct_patient_of;
+    use facetwin::imaging::samples;
+    use facetwin::model::generic::{build, GenericOptions};
+    use facetwin::register::fit::{fit, FitMethod, FitModel, FitParams, Patient};
+
+    let (model, _) = build(
+        &sample_data(samples::MEDIAPIPE_OBJ),
+        &GenericOptions::default(),
+    )
+    .unwrap();
+    let ct = ct_patient_of(&read_nifti_volume(ct()).unwrap()).unwrap();
+    let skin = model.mesh.node_set("skin_surface").unwrap().to_vec();
+    let bone = model.mesh.node_set("bone_attached").unwrap().to_vec();
+    let fitted = fit(
+        &FitModel {
+            mesh: &model.mesh,
+            skin_nodes: &skin,
+            bone_nodes: &bone,
+            landmarks: None,
+        },
+        &Patient {
+            skin: &ct.skin,
+            bone: Some(&ct.bone),
+            ct: Some(&ct.volume),
+            landmarks: None,
+            scanned_region: Some(ct.region),
+        },
+        &FitParams {
+            method: FitMethod::Image,
+            ..FitParams::default()
+        },
+    )
+    .unwrap();
+    let r = &fitted.report;
+    assert_eq!(r.method, FitMethod::Image);
+    assert!(r.bone_pairing.is_none(), "no bone pairing in the image fit");
+    let image = r.image_registration.as_ref().unwrap();
+    let before = image.skin_distance_before_mm.as_ref().unwrap();
+    let after = &r.skin_distance_mm;
+    assert!(after.p95 < 0.6 * before.p95, "{after:?} from {before:?}");
+    assert!(after.p95 <= 2.0 && r.within_2mm_percent >= 95.0, "{r:?}");
+    assert!(
+        image.registration.final_similarity < image.registration.initial_similarity,
+        "{image:?}"
+    );
+    assert!(r.bone_within_2mm_percent.unwrap() >= 75.0, "{r:?}");
+    assert_eq!(r.jacobian_after_repair.non_positive, 0, "{r:?}");
+    assert_eq!(r.jacobian_after_repair.below_threshold, 0, "{r:?}");
+}
+
 /// The layered cap `mesh` (skin nodes `skin`, bone-paired nodes `bone`) fitted to the synthetic
 /// skull CT `ct`, from six of its own skin nodes as landmarks on both sides.
 fn fit_cap_to_skull(
@@ -444,8 +503,25 @@ fn fit_cap_to_skull(
     bone: &[u32],
     ct: &facetwin::cli::fit::CtPatient,
 ) -> facetwin::register::fit::Fit {
+    fit_cap_with(
+        mesh,
+        skin,
+        bone,
+        ct,
+        &facetwin::register::fit::FitParams::default(),
+    )
+}
+
+/// [`fit_cap_to_skull`] with the given settings.
+fn fit_cap_with(
+    mesh: &facetwin::mesh::VolumeMesh,
+    skin: &[u32],
+    bone: &[u32],
+    ct: &facetwin::cli::fit::CtPatient,
+    params: &facetwin::register::fit::FitParams,
+) -> facetwin::register::fit::Fit {
     use facetwin::mesh::Landmarks;
-    use facetwin::register::fit::{fit, FitModel, FitParams, Patient};
+    use facetwin::register::fit::{fit, FitModel, Patient};
     let landmarks = Landmarks {
         names: (0..6).map(|i| format!("lm{i}")).collect(),
         positions: [20, 60, 100, 140, 180, 200]
@@ -466,7 +542,7 @@ fn fit_cap_to_skull(
             landmarks: Some(&landmarks),
             scanned_region: Some(ct.region),
         },
-        &FitParams::default(),
+        params,
     )
     .unwrap()
 }

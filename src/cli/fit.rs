@@ -9,7 +9,8 @@ use crate::imaging::components::{largest_component, subset, triangle_components}
 use crate::imaging::{extract_isosurface, read_landmarks, read_nifti_volume, read_surface};
 use crate::mesh::vec3::bounds;
 use crate::mesh::{FaceModel, ImageVolume, Landmarks, TriSurface, Vec3};
-use crate::register::fit::{fit_with_progress, FitModel, FitParams, Patient};
+use crate::register::fit::{fit_with_progress, FitMethod, FitModel, FitParams, Patient};
+use crate::register::image_fit::ImageFitParams;
 use crate::register::qa::{write_atomic, write_vtu};
 
 /// Fit the generic model to a patient: landmark TPS (or principal axes + ICP), elastic skin (and
@@ -36,6 +37,16 @@ pub struct FitArgs {
     /// Elements below this scaled Jacobian (at a corner or Gauss point) are repaired.
     #[arg(long, default_value_t = 0.05)]
     pub min_scaled_jacobian: f64,
+    /// `surface`: elastic skin registration and, with a CT, bone pairing along the columns (the
+    /// default, the more accurate). `image` (with --ct only): the model voxelised into CT-like
+    /// values (HU per layer, bone behind its bone surface) and registered to the CT as an image
+    /// (cubic B-spline, 16 mm final grid, 3 levels, Mattes mutual information); every node
+    /// moves by the field.
+    #[arg(long, value_enum, default_value_t = Method::Surface)]
+    pub method: Method,
+    /// Final B-spline control point spacing of `--method image` (mm).
+    #[arg(long, default_value_t = 16.0)]
+    pub image_grid_spacing: f64,
     /// The fitted model (facetwin JSON).
     #[arg(long)]
     pub out: PathBuf,
@@ -45,6 +56,13 @@ pub struct FitArgs {
     pub report: Option<PathBuf>,
     #[arg(long)]
     pub json: bool,
+}
+
+/// How the model is fitted after the global start (see `--method`).
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+pub enum Method {
+    Surface,
+    Image,
 }
 
 /// The patient's skin (and bone) surfaces, the CT itself and the scanned region.
@@ -171,8 +189,22 @@ pub fn run(args: &FitArgs) -> crate::Result<()> {
         landmarks: patient_landmarks.as_ref(),
         scanned_region: data.region,
     };
+    if matches!(args.method, Method::Image) && args.ct.is_none() {
+        return Err(crate::Error::Invalid(
+            "--method image registers the model to a CT as an image: give the patient as --ct VOLUME".into(),
+        ));
+    }
     let params = FitParams {
         min_scaled_jacobian: args.min_scaled_jacobian,
+        method: match args.method {
+            Method::Surface => FitMethod::Surface,
+            Method::Image => FitMethod::Image,
+        },
+        image: {
+            let mut image = ImageFitParams::default();
+            image.registration.grid_spacing = args.image_grid_spacing;
+            image
+        },
         ..FitParams::default()
     };
     let bar = stage_spinner();

@@ -20,6 +20,7 @@ use super::align::{
 };
 use super::bone::{pair_columns_with_bone, BonePairingParams, ColumnBottom, Pairing, PatientBone};
 use super::closest::SurfaceIndex;
+use super::image_fit::{fit_to_ct_image, ImageFitParams};
 use super::qa::{distances, summarize, within_percent, QaReport};
 use super::repair::{jacobian_stats, repair, RepairParams};
 use super::surface::{
@@ -65,6 +66,23 @@ pub struct FitParams {
     /// Thin-plate spline smoothing (mm; 0 = exact at the landmarks).
     pub tps_regularisation: f64,
     pub bone: BonePairingParams,
+    /// The surface fit (default) or the image-based alternative.
+    pub method: FitMethod,
+    /// Settings of the image-based fit.
+    pub image: ImageFitParams,
+}
+
+/// How the model is fitted after the global start.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FitMethod {
+    /// Elastic registration of the skin nodes to the patient's skin, the bone pairing along the
+    /// columns (with a CT) and the column extension to the inner nodes.
+    #[default]
+    Surface,
+    /// The model voxelised into CT-like values and registered to the CT as an image (B-spline,
+    /// Mattes mutual information); every node moves by the field ([`super::image_fit`]).
+    Image,
 }
 
 impl Default for FitParams {
@@ -74,6 +92,8 @@ impl Default for FitParams {
             min_scaled_jacobian: 0.05,
             tps_regularisation: 0.5,
             bone: BonePairingParams::default(),
+            method: FitMethod::Surface,
+            image: ImageFitParams::default(),
         }
     }
 }
@@ -111,6 +131,8 @@ pub fn fit(model: &FitModel, patient: &Patient, params: &FitParams) -> crate::Re
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct StageSeconds {
     pub global_start: f64,
+    /// The image-based fit's registration (`--method image`; 0 for the surface fit).
+    pub image_registration: f64,
     pub elastic_skin: f64,
     pub bone_pairing: f64,
     pub extension: f64,
@@ -176,118 +198,165 @@ pub fn fit_with_progress(
     let after_start = mesh.positions.clone();
     let jacobian_after_start = jacobian_stats(&mesh, params.min_scaled_jacobian);
     stages.global_start = laps.lap();
-    progress("elastic registration of the skin");
     let skin_triangles = boundary_surface(&mesh, &skin_flag);
     let region = patient.scanned_region;
-    let outcome = elastic_fit(
-        &mut mesh.positions,
-        model.skin_nodes,
-        &skin_triangles,
-        &skin_index,
-        &params.elastic,
-        &|p| inside(region, p),
-    );
-    if outcome.matched_percent < 70.0 {
-        warnings.push(format!(
-            "only {:.0}% of the model's skin nodes found a consistent point on the patient's skin; the rest were carried by their neighbours",
-            outcome.matched_percent
-        ));
-    }
     let mut known = skin_flag.clone();
     let mut bone_fit = None;
     let mut bone_pairing = None;
     let mut bone_pairings = Vec::new();
-    stages.elastic_skin = laps.lap();
-    let columns = skin_columns(&mesh, model.skin_nodes);
-    let bone_columns = columns.clone();
-    let mut displacement: Vec<Vec3> = mesh
-        .positions
-        .iter()
-        .zip(&after_start)
-        .zip(&known)
-        .map(|((p, q), k)| if *k { sub(*p, *q) } else { [0.0; 3] })
-        .collect();
-    if let Some(bone) = patient.bone {
-        progress("bone pairing along the columns");
-        let bone_index = SurfaceIndex::new(bone)?;
-        let bottoms: Vec<ColumnBottom> = (0..n)
-            .map(|v| match (bone_flag[v], held_set[v]) {
-                _ if !inside(region, after_start[v]) => ColumnBottom::Ignored,
-                (true, _) => ColumnBottom::Bone,
-                (false, Some(k)) => ColumnBottom::Held(k),
-                (false, None) => ColumnBottom::Ignored,
-            })
-            .collect();
-        let (targets, pairings, report) = pair_columns_with_bone(
-            &columns,
-            &after_start,
-            &mesh.positions,
-            &bottoms,
-            &PatientBone {
-                surface: &bone_index,
-                ct: patient.ct,
-                region,
-            },
-            &params.bone,
-        );
-        for t in &targets {
-            let v = t.node as usize;
-            displacement[v] = sub(t.position, after_start[v]);
-            known[v] = true;
-        }
-        if report.over_opening > 0 {
-            warnings.push(format!(
-                "{} of {} bone-attached nodes inside the scanned region found no bone (+300 HU) within {} mm of the depth their paired neighbours predict (bone thinner than the threshold shows, a defect of the skull, an opening outside the model's held-but-not-bone sets): they lie at that depth along their column, not on the bone (see bone_distance_over_openings_mm)",
-                report.over_opening, report.columns, params.bone.neighbour_reach_mm
-            ));
-        }
-        for held in &report.held_not_bone {
-            let fascia = if held.on_fascia > 0 {
-                format!(
-                    "{} lie on the deep fascia the CT shows (its first rise from fat through {} HU along their column), the other {}",
-                    held.on_fascia,
-                    params.bone.fascia.threshold_hu,
-                    held.columns - held.on_fascia
+    let mut bone_columns = Vec::new();
+    let mut dropped = 0;
+    let mut image_registration = None;
+    match params.method {
+        FitMethod::Image => {
+            let ct = patient.ct.ok_or_else(|| {
+                crate::Error::Invalid(
+                    "the image-based fit needs the patient's CT itself (give --ct)".into(),
                 )
-            } else {
-                "they lie".to_string()
+            })?;
+            progress("image registration of the model's reference volume to the CT");
+            let skin_distance = |mesh: &VolumeMesh| {
+                let points: Vec<Vec3> = model
+                    .skin_nodes
+                    .iter()
+                    .map(|&v| mesh.positions[v as usize])
+                    .filter(|&p| inside(region, p))
+                    .collect();
+                summarize(&distances(&points, &skin_index))
             };
-            warnings.push(format!(
-                "{} nodes of {} ({}) were not paired with the bone: {fascia} at the depth their paired neighbours predict along their column (see bone_distance_held_not_bone_mm)",
-                held.columns, held.set, held.description
-            ));
+            let before = skin_distance(&mesh);
+            let mut outcome = fit_to_ct_image(
+                &mut mesh,
+                model.skin_nodes,
+                model.bone_nodes,
+                ct,
+                &params.image,
+            )?;
+            outcome.skin_distance_before_mm = Some(before);
+            image_registration = Some(outcome);
+            // No node was put on a surface: the repair may move any of them.
+            known = vec![false; n];
+            if let Some(bone) = patient.bone {
+                let covered: Vec<u32> = model
+                    .bone_nodes
+                    .iter()
+                    .copied()
+                    .filter(|&v| inside(region, after_start[v as usize]))
+                    .collect();
+                bone_fit = Some((SurfaceIndex::new(bone)?, BoneNodes::covered_only(covered)));
+            }
+            stages.image_registration = laps.lap();
         }
-        bone_fit = Some((bone_index, BoneNodes::of(&pairings)));
-        bone_pairings = pairings;
-        bone_pairing = Some(report);
-    }
-    stages.bone_pairing = laps.lap();
-    progress("extension to the inner nodes (along the columns)");
-    // The bone targets lie on their own column (at least `min_tissue_mm` deep): none is
-    // implausible, so nothing is dropped by depth.
-    let columns = column_extension(
-        &mesh,
-        &after_start,
-        model.skin_nodes,
-        &known,
-        &mut displacement,
-        0.0,
-    );
-    for &v in &columns.rejected_bottoms {
-        known[v as usize] = false;
-    }
-    if !columns.rejected_bottoms.is_empty() {
-        warnings.push(format!(
-            "{} bone-attached nodes found no plausible bone match (it would have crossed the skin); they keep the model's tissue depth below the fitted skin",
-            columns.rejected_bottoms.len()
-        ));
-    }
-    for (p, (q, d)) in mesh
-        .positions
-        .iter_mut()
-        .zip(after_start.iter().zip(&displacement))
-    {
-        *p = [q[0] + d[0], q[1] + d[1], q[2] + d[2]];
+        FitMethod::Surface => {
+            progress("elastic registration of the skin");
+            let outcome = elastic_fit(
+                &mut mesh.positions,
+                model.skin_nodes,
+                &skin_triangles,
+                &skin_index,
+                &params.elastic,
+                &|p| inside(region, p),
+            );
+            if outcome.matched_percent < 70.0 {
+                warnings.push(format!(
+                "only {:.0}% of the model's skin nodes found a consistent point on the patient's skin; the rest were carried by their neighbours",
+                outcome.matched_percent
+            ));
+            }
+            stages.elastic_skin = laps.lap();
+            let columns = skin_columns(&mesh, model.skin_nodes);
+            bone_columns = columns.clone();
+            let mut displacement: Vec<Vec3> = mesh
+                .positions
+                .iter()
+                .zip(&after_start)
+                .zip(&known)
+                .map(|((p, q), k)| if *k { sub(*p, *q) } else { [0.0; 3] })
+                .collect();
+            if let Some(bone) = patient.bone {
+                progress("bone pairing along the columns");
+                let bone_index = SurfaceIndex::new(bone)?;
+                let bottoms: Vec<ColumnBottom> = (0..n)
+                    .map(|v| match (bone_flag[v], held_set[v]) {
+                        _ if !inside(region, after_start[v]) => ColumnBottom::Ignored,
+                        (true, _) => ColumnBottom::Bone,
+                        (false, Some(k)) => ColumnBottom::Held(k),
+                        (false, None) => ColumnBottom::Ignored,
+                    })
+                    .collect();
+                let (targets, pairings, report) = pair_columns_with_bone(
+                    &columns,
+                    &after_start,
+                    &mesh.positions,
+                    &bottoms,
+                    &PatientBone {
+                        surface: &bone_index,
+                        ct: patient.ct,
+                        region,
+                    },
+                    &params.bone,
+                );
+                for t in &targets {
+                    let v = t.node as usize;
+                    displacement[v] = sub(t.position, after_start[v]);
+                    known[v] = true;
+                }
+                if report.over_opening > 0 {
+                    warnings.push(format!(
+                    "{} of {} bone-attached nodes inside the scanned region found no bone (+300 HU) within {} mm of the depth their paired neighbours predict (bone thinner than the threshold shows, a defect of the skull, an opening outside the model's held-but-not-bone sets): they lie at that depth along their column, not on the bone (see bone_distance_over_openings_mm)",
+                    report.over_opening, report.columns, params.bone.neighbour_reach_mm
+                ));
+                }
+                for held in &report.held_not_bone {
+                    let fascia = if held.on_fascia > 0 {
+                        format!(
+                        "{} lie on the deep fascia the CT shows (its first rise from fat through {} HU along their column), the other {}",
+                        held.on_fascia,
+                        params.bone.fascia.threshold_hu,
+                        held.columns - held.on_fascia
+                    )
+                    } else {
+                        "they lie".to_string()
+                    };
+                    warnings.push(format!(
+                    "{} nodes of {} ({}) were not paired with the bone: {fascia} at the depth their paired neighbours predict along their column (see bone_distance_held_not_bone_mm)",
+                    held.columns, held.set, held.description
+                ));
+                }
+                bone_fit = Some((bone_index, BoneNodes::of(&pairings)));
+                bone_pairings = pairings;
+                bone_pairing = Some(report);
+            }
+            stages.bone_pairing = laps.lap();
+            progress("extension to the inner nodes (along the columns)");
+            // The bone targets lie on their own column (at least `min_tissue_mm` deep): none is
+            // implausible, so nothing is dropped by depth.
+            let columns = column_extension(
+                &mesh,
+                &after_start,
+                model.skin_nodes,
+                &known,
+                &mut displacement,
+                0.0,
+            );
+            dropped = columns.rejected_bottoms.len();
+            for &v in &columns.rejected_bottoms {
+                known[v as usize] = false;
+            }
+            if !columns.rejected_bottoms.is_empty() {
+                warnings.push(format!(
+                "{} bone-attached nodes found no plausible bone match (it would have crossed the skin); they keep the model's tissue depth below the fitted skin",
+                columns.rejected_bottoms.len()
+            ));
+            }
+            for (p, (q, d)) in mesh
+                .positions
+                .iter_mut()
+                .zip(after_start.iter().zip(&displacement))
+            {
+                *p = [q[0] + d[0], q[1] + d[1], q[2] + d[2]];
+            }
+        }
     }
 
     stages.extension = laps.lap();
@@ -382,6 +451,8 @@ pub fn fit_with_progress(
     stages.distances = laps.lap();
     let report = QaReport {
         start,
+        method: params.method,
+        image_registration,
         stage_seconds: stages,
         skin_distance_mm: summarize(&d),
         within_2mm_percent: within_percent(&d, 2.0),
@@ -397,7 +468,7 @@ pub fn fit_with_progress(
         skin_hausdorff_both_ways_mm: hausdorff,
         bone_pairing,
         start_transform,
-        bone_matches_dropped: columns.rejected_bottoms.len(),
+        bone_matches_dropped: dropped,
         min_scaled_jacobian: after.min_scaled_jacobian,
         jacobian_after_start,
         jacobian_before_repair: before,
@@ -465,6 +536,18 @@ struct BoneNodes {
 }
 
 impl BoneNodes {
+    /// Only the covered bone-attached nodes, for a fit without a bone pairing.
+    fn covered_only(covered: Vec<u32>) -> Self {
+        BoneNodes {
+            covered,
+            on_bone: Vec::new(),
+            along_column: Vec::new(),
+            near_predicted_depth: Vec::new(),
+            over_opening: Vec::new(),
+            held: vec![Vec::new(); HELD_NOT_BONE_SETS.len()],
+        }
+    }
+
     fn of(pairings: &[(u32, Pairing)]) -> Self {
         let select = |keep: &dyn Fn(&Pairing) -> bool| -> Vec<u32> {
             pairings

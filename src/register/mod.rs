@@ -10,6 +10,7 @@
 //! * [`repair`]: Jacobians at corners and Gauss points, untangling of bad elements.
 //! * [`qa`]: the fit's quality report and its VTU.
 //! * [`reference`]: the model voxelised into HU-like values (model-to-CT image registration).
+//! * [`image_fit`]: the image-based alternative: the reference volume registered to the CT.
 //! * [`fit`]: the entry, `fit::fit`.
 //! * [`closest`]: closest points and first ray crossings on triangulated surfaces (a bounding volume
 //!   hierarchy).
@@ -22,6 +23,7 @@ pub mod bspline;
 pub mod closest;
 pub mod fascia;
 pub mod fit;
+pub mod image_fit;
 pub mod qa;
 pub mod reference;
 pub mod repair;

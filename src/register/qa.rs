@@ -52,6 +52,12 @@ pub struct QaReport {
     /// "landmarks_tps", "anatomical_axes_icp" (a volume's data, in its patient frame) or
     /// "principal_axes_icp".
     pub start: String,
+    /// "surface" (elastic skin registration and bone pairing) or "image" (the model's
+    /// reference volume registered to the CT).
+    pub method: super::fit::FitMethod,
+    /// What the image registration did (the image-based fit only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub image_registration: Option<super::image_fit::ImageFitOutcome>,
     pub skin_distance_mm: DistanceStats,
     /// Share of the measured skin nodes within 2 mm of the patient's skin (%).
     pub within_2mm_percent: f64,

@@ -108,7 +108,8 @@ impl Image {
         (value, g)
     }
 
-    /// Half the resolution: means of 2x2x2 blocks (the last block repeats an odd edge).
+    /// Half the resolution: means of 2x2x2 blocks (the last block repeats an odd edge); NaN
+    /// voxels (unknown) are left out of the means, and a block of NaN only stays NaN.
     pub fn downsample2(&self) -> Image {
         let nd = self.dims.map(|d| d.div_ceil(2).max(2));
         let mut data = vec![0f32; nd[0] * nd[1] * nd[2]];
@@ -117,18 +118,26 @@ impl Image {
             .for_each(|(k, slab)| {
                 for j in 0..nd[1] {
                     for i in 0..nd[0] {
-                        let mut sum = 0.0f64;
+                        let (mut sum, mut count) = (0.0f64, 0u32);
                         for dk in 0..2 {
                             for dj in 0..2 {
                                 for di in 0..2 {
                                     let ii = (2 * i + di).min(self.dims[0] - 1);
                                     let jj = (2 * j + dj).min(self.dims[1] - 1);
                                     let kk = (2 * k + dk).min(self.dims[2] - 1);
-                                    sum += self.value(ii, jj, kk) as f64;
+                                    let v = self.value(ii, jj, kk);
+                                    if !v.is_nan() {
+                                        sum += v as f64;
+                                        count += 1;
+                                    }
                                 }
                             }
                         }
-                        slab[i + nd[0] * j] = (sum / 8.0) as f32;
+                        slab[i + nd[0] * j] = if count > 0 {
+                            (sum / count as f64) as f32
+                        } else {
+                            f32::NAN
+                        };
                     }
                 }
             });

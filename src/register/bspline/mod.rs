@@ -152,7 +152,16 @@ pub fn register(
 /// Robust intensity range (0.5 and 99.5 percentiles) of each image, for the histograms.
 fn intensity_range(fixed: &Image, moving: &Image) -> [(f64, f64); 2] {
     let range = |im: &Image| {
-        let mut v: Vec<f32> = im.data.iter().step_by(7).copied().collect();
+        let mut v: Vec<f32> = im
+            .data
+            .iter()
+            .step_by(7)
+            .copied()
+            .filter(|v| !v.is_nan())
+            .collect();
+        if v.is_empty() {
+            return (0.0, 1.0);
+        }
         v.sort_by(f32::total_cmp);
         let lo = v[v.len() / 200] as f64;
         let hi = v[v.len() - 1 - v.len() / 200] as f64;
@@ -169,14 +178,24 @@ fn build_problem<'a>(
     range: [(f64, f64); 2],
     level: u64,
 ) -> crate::Result<Problem<'a>> {
-    let total = fixed.data.len();
-    let take_all = total <= params.max_samples;
+    // NaN voxels of the fixed image are not sampled (outside what it knows: see
+    // `register::image_fit`).
+    let known: Vec<usize> = (0..fixed.data.len())
+        .filter(|&f| !fixed.data[f].is_nan())
+        .collect();
     let mut rng = Rng::new(params.seed.wrapping_add(level * 7919));
-    let indices: Vec<usize> = if take_all {
-        (0..total).collect()
+    let indices: Vec<usize> = if known.len() <= params.max_samples {
+        known
     } else {
-        (0..params.max_samples).map(|_| rng.below(total)).collect()
+        (0..params.max_samples)
+            .map(|_| known[rng.below(known.len())])
+            .collect()
     };
+    if indices.is_empty() {
+        return Err(crate::Error::Invalid(
+            "the fixed image has no known voxel (all NaN): nothing to register".into(),
+        ));
+    }
     let [nx, ny, _] = fixed.dims;
     let samples: Vec<Sample> = indices
         .par_iter()
