@@ -166,6 +166,11 @@ fn stage_spinner() -> indicatif::ProgressBar {
 }
 
 pub fn run(args: &FitArgs) -> crate::Result<()> {
+    if matches!(args.method, Method::Image) && args.ct.is_none() {
+        return Err(crate::Error::Invalid(
+            "--method image registers the model to a CT as an image: give the patient as --ct VOLUME".into(),
+        ));
+    }
     let clock = Instant::now();
     let model = FaceModel::load(&args.model)?;
     let model_landmarks: Landmarks = match &args.model_landmarks {
@@ -189,11 +194,6 @@ pub fn run(args: &FitArgs) -> crate::Result<()> {
         landmarks: patient_landmarks.as_ref(),
         scanned_region: data.region,
     };
-    if matches!(args.method, Method::Image) && args.ct.is_none() {
-        return Err(crate::Error::Invalid(
-            "--method image registers the model to a CT as an image: give the patient as --ct VOLUME".into(),
-        ));
-    }
     let params = FitParams {
         min_scaled_jacobian: args.min_scaled_jacobian,
         method: match args.method {
