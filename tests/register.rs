@@ -229,41 +229,11 @@ fn fits_the_coarse_generic_model_to_the_james_scan() {
 /// model, one skin node beside the nose ends 3.4 mm off: the coarse pair is not used here.)
 #[test]
 fn fits_the_generic_model_to_the_ct_without_landmarks() {
-    use facetwin::cli::fit::ct_patient_of;
-    use facetwin::imaging::samples;
-    use facetwin::model::generic::{build, GenericOptions};
-    use facetwin::register::fit::{fit, FitModel, FitParams, Patient};
+    use facetwin::register::fit::FitParams;
 
-    let (model, _) = build(
-        &sample_data(samples::MEDIAPIPE_OBJ),
-        &GenericOptions {
-            resolution: 1.0,
-            ..Default::default()
-        },
-    )
-    .unwrap();
-    let volume = read_nifti_volume(ct()).unwrap();
-    let ct = ct_patient_of(&volume).unwrap();
-    let (skin_surface, bone_surface, region) = (&ct.skin, &ct.bone, ct.region);
+    let (model, ct, fitted) = fit_default_model_to_the_ct(&FitParams::default());
+    let skin_surface = &ct.skin;
     let skin = model.mesh.node_set("skin_surface").unwrap().to_vec();
-    let bone = model.mesh.node_set("bone_attached").unwrap().to_vec();
-    let fitted = fit(
-        &FitModel {
-            mesh: &model.mesh,
-            skin_nodes: &skin,
-            bone_nodes: &bone,
-            landmarks: None,
-        },
-        &Patient {
-            skin: skin_surface,
-            bone: Some(bone_surface),
-            ct: Some(&ct.volume),
-            landmarks: None,
-            scanned_region: Some(region),
-        },
-        &FitParams::default(),
-    )
-    .unwrap();
     let r = &fitted.report;
     assert_eq!(r.start, "anatomical_axes_icp");
     let scale = r.start_transform.as_ref().unwrap().transform.scale;
@@ -445,10 +415,43 @@ fn ct_fit_places_held_nodes_at_their_neighbours_depth_on_a_synthetic_skull() {
 /// ill-posed, sliding along the sphere costs nothing, so the real CT is the test.)
 #[test]
 fn image_fit_brings_the_model_onto_the_ct() {
+    use facetwin::register::fit::{FitMethod, FitParams};
+
+    let (_, _, fitted) = fit_default_model_to_the_ct(&FitParams {
+        method: FitMethod::Image,
+        ..FitParams::default()
+    });
+    let r = &fitted.report;
+    assert_eq!(r.method, FitMethod::Image);
+    assert!(r.bone_pairing.is_none(), "no bone pairing in the image fit");
+    let image = r.image_registration.as_ref().unwrap();
+    let before = image.skin_distance_before_mm.as_ref().unwrap();
+    let after = &r.skin_distance_mm;
+    assert!(after.p95 < 0.6 * before.p95, "{after:?} from {before:?}");
+    assert!(after.p95 <= 2.0 && r.within_2mm_percent >= 95.0, "{r:?}");
+    assert!(
+        image.registration.final_similarity < image.registration.initial_similarity,
+        "{image:?}"
+    );
+    assert!(r.bone_within_2mm_percent.unwrap() >= 75.0, "{r:?}");
+    assert_eq!(r.jacobian_after_repair.non_positive, 0, "{r:?}");
+    assert_eq!(r.jacobian_after_repair.below_threshold, 0, "{r:?}");
+}
+
+/// The default generic model (resolution 1) fitted without landmarks to the real CT (full
+/// resolution; the test fails without the data), with `params`: the model, the CT's surfaces
+/// and the fit.
+fn fit_default_model_to_the_ct(
+    params: &facetwin::register::fit::FitParams,
+) -> (
+    facetwin::mesh::FaceModel,
+    facetwin::cli::fit::CtPatient,
+    facetwin::register::fit::Fit,
+) {
     use facetwin::cli::fit::ct_patient_of;
     use facetwin::imaging::samples;
     use facetwin::model::generic::{build, GenericOptions};
-    use facetwin::register::fit::{fit, FitMethod, FitModel, FitParams, Patient};
+    use facetwin::register::fit::{fit, FitModel, Patient};
 
     let (model, _) = build(
         &sample_data(samples::MEDIAPIPE_OBJ),
@@ -472,27 +475,10 @@ fn image_fit_brings_the_model_onto_the_ct() {
             landmarks: None,
             scanned_region: Some(ct.region),
         },
-        &FitParams {
-            method: FitMethod::Image,
-            ..FitParams::default()
-        },
+        params,
     )
     .unwrap();
-    let r = &fitted.report;
-    assert_eq!(r.method, FitMethod::Image);
-    assert!(r.bone_pairing.is_none(), "no bone pairing in the image fit");
-    let image = r.image_registration.as_ref().unwrap();
-    let before = image.skin_distance_before_mm.as_ref().unwrap();
-    let after = &r.skin_distance_mm;
-    assert!(after.p95 < 0.6 * before.p95, "{after:?} from {before:?}");
-    assert!(after.p95 <= 2.0 && r.within_2mm_percent >= 95.0, "{r:?}");
-    assert!(
-        image.registration.final_similarity < image.registration.initial_similarity,
-        "{image:?}"
-    );
-    assert!(r.bone_within_2mm_percent.unwrap() >= 75.0, "{r:?}");
-    assert_eq!(r.jacobian_after_repair.non_positive, 0, "{r:?}");
-    assert_eq!(r.jacobian_after_repair.below_threshold, 0, "{r:?}");
+    (model, ct, fitted)
 }
 
 /// The layered cap `mesh` (skin nodes `skin`, bone-paired nodes `bone`) fitted to the synthetic
