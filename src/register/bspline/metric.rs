@@ -92,15 +92,20 @@ impl Problem<'_> {
     pub(super) fn similarity(&self, coef: &[f64]) -> f64 {
         match self.metric {
             Metric::MeanSquares => {
-                let sum: f64 = self
+                let parts: Vec<f64> = self
                     .samples
-                    .par_iter()
-                    .map(|s| {
-                        let (m, _) = self.sample_state(s, coef);
-                        (m - s.fixed) * (m - s.fixed)
+                    .par_chunks(CHUNK)
+                    .map(|chunk| {
+                        chunk
+                            .iter()
+                            .map(|s| {
+                                let (m, _) = self.sample_state(s, coef);
+                                (m - s.fixed) * (m - s.fixed)
+                            })
+                            .sum::<f64>()
                     })
-                    .sum();
-                sum / self.samples.len() as f64
+                    .collect();
+                parts.iter().sum::<f64>() / self.samples.len() as f64
             }
             Metric::MattesMutualInformation => self.mutual_information(coef, None),
         }
@@ -111,26 +116,25 @@ impl Problem<'_> {
         let n = coef.len();
         let (value, mut grad) = match self.metric {
             Metric::MeanSquares => {
-                let (sum, grad) = self
+                let parts: Vec<(f64, Vec<f64>)> = self
                     .samples
-                    .par_chunks(2048)
-                    .fold(
-                        || (0.0, vec![0.0; n]),
-                        |(mut sum, mut grad), chunk| {
-                            for s in chunk {
-                                let (m, g) = self.sample_state(s, coef);
-                                let r = m - s.fixed;
-                                sum += r * r;
-                                self.scatter(
-                                    s,
-                                    [2.0 * r * g[0], 2.0 * r * g[1], 2.0 * r * g[2]],
-                                    &mut grad,
-                                );
-                            }
-                            (sum, grad)
-                        },
-                    )
-                    .reduce(|| (0.0, vec![0.0; n]), add_pair);
+                    .par_chunks(CHUNK)
+                    .map(|chunk| {
+                        let (mut sum, mut grad) = (0.0, vec![0.0; n]);
+                        for s in chunk {
+                            let (m, g) = self.sample_state(s, coef);
+                            let r = m - s.fixed;
+                            sum += r * r;
+                            self.scatter(
+                                s,
+                                [2.0 * r * g[0], 2.0 * r * g[1], 2.0 * r * g[2]],
+                                &mut grad,
+                            );
+                        }
+                        (sum, grad)
+                    })
+                    .collect();
+                let (sum, grad) = in_order(parts, add_pair).unwrap_or((0.0, vec![0.0; n]));
                 let k = 1.0 / (self.samples.len() as f64 * self.scale);
                 (sum * k, grad.into_iter().map(|g| g * k).collect::<Vec<_>>())
             }
@@ -207,13 +211,13 @@ impl Problem<'_> {
                 .collect();
             let n = grad.len();
             let scale = -1.0 / (total * h.moving_width);
-            let g = self
+            let parts: Vec<Vec<f64>> = self
                 .samples
-                .par_chunks(2048)
-                .zip(states.par_chunks(2048))
-                .fold(
-                    || vec![0.0; n],
-                    |mut acc, (chunk, st)| {
+                .par_chunks(CHUNK)
+                .zip(states.par_chunks(CHUNK))
+                .map(|(chunk, st)| {
+                    let mut acc = vec![0.0; n];
+                    {
                         for (s, &(fb, mb, g)) in chunk.iter().zip(st) {
                             let c = mb.floor() as i64;
                             let mut d = 0.0;
@@ -227,16 +231,27 @@ impl Problem<'_> {
                             let k = scale * d;
                             self.scatter(s, [k * g[0], k * g[1], k * g[2]], &mut acc);
                         }
-                        acc
-                    },
-                )
-                .reduce(|| vec![0.0; n], add_vec);
+                    }
+                    acc
+                })
+                .collect();
+            let g = in_order(parts, add_vec).unwrap_or_else(|| vec![0.0; n]);
             for (a, b) in grad.iter_mut().zip(g) {
                 *a += b;
             }
         }
         -mi
     }
+}
+
+/// Samples per parallel chunk of the metric's sums.
+const CHUNK: usize = 2048;
+
+/// The chunks' partial results added in chunk order, so that a registration gives the same bits
+/// on every run: a rayon fold/reduce groups the chunks as the threads stole the work, and the
+/// last digits of the field (and of the fit's figures) varied from run to run.
+fn in_order<T>(parts: Vec<T>, add: impl Fn(T, T) -> T) -> Option<T> {
+    parts.into_iter().reduce(add)
 }
 
 pub(super) fn add_pair(a: (f64, Vec<f64>), b: (f64, Vec<f64>)) -> (f64, Vec<f64>) {
