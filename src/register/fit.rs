@@ -5,9 +5,12 @@
 //! scanned region), the bone pairing of each column along its own direction when a bone surface
 //! is given (`bone.rs`; the columns that miss from their neighbours' depth, continued over the
 //! openings; the columns of the nodes held like bone but not on bone, over the orbits and the
-//! nasal cartilage, placed at their neighbours' depth without a pairing), the column extension
-//! to the inner nodes (harmonic where a node is on no column), the repair of bad elements and the
-//! quality report. Units: mm.
+//! nasal cartilage, placed at their neighbours' depth without a pairing, and those on the deep
+//! fascia over the jaw muscles placed on the CT's fat-to-muscle interface, `fascia.rs`), the
+//! column extension to the inner nodes (harmonic where a node is on no column)
+//! ([`place_by_surfaces`]) — or, with [`FitMethod::Image`], the registration of the model's
+//! reference volume to the CT in their place ([`place_by_image`], `image_fit.rs`) — then the
+//! repair of bad elements and the quality report. Units: mm.
 
 use std::time::Instant;
 
@@ -530,28 +533,7 @@ fn place_by_surfaces(
             displacement[v] = sub(t.position, after_start[v]);
             known[v] = true;
         }
-        if report.over_opening > 0 {
-            warnings.push(format!(
-            "{} of {} bone-attached nodes inside the scanned region found no bone (+300 HU) within {} mm of the depth their paired neighbours predict (bone thinner than the threshold shows, a defect of the skull, an opening outside the model's held-but-not-bone sets): they lie at that depth along their column, not on the bone (see bone_distance_over_openings_mm)",
-            report.over_opening, report.columns, params.bone.neighbour_reach_mm
-        ));
-        }
-        for held in &report.held_not_bone {
-            let fascia = if held.on_fascia > 0 {
-                format!(
-                "{} lie on the deep fascia the CT shows (its first rise from fat through {} HU along their column), the other {}",
-                held.on_fascia,
-                params.bone.fascia.threshold_hu,
-                held.columns - held.on_fascia
-            )
-            } else {
-                "they lie".to_string()
-            };
-            warnings.push(format!(
-            "{} nodes of {} ({}) were not paired with the bone: {fascia} at the depth their paired neighbours predict along their column (see bone_distance_held_not_bone_mm)",
-            held.columns, held.set, held.description
-        ));
-        }
+        warnings.extend(bone_pairing_warnings(&report, &params.bone));
         bone_fit = Some((bone_index, BoneNodes::of(&pairings)));
         bone_pairings = pairings;
         bone_pairing = Some(report);
@@ -594,6 +576,38 @@ fn place_by_surfaces(
         dropped,
         image_registration: None,
     })
+}
+
+/// What the report warns of after the bone pairing: the columns over an opening, and each
+/// held-but-not-bone set's placement.
+fn bone_pairing_warnings(
+    report: &super::bone::BonePairingReport,
+    params: &BonePairingParams,
+) -> Vec<String> {
+    let mut warnings = Vec::new();
+    if report.over_opening > 0 {
+        warnings.push(format!(
+        "{} of {} bone-attached nodes inside the scanned region found no bone (+300 HU) within {} mm of the depth their paired neighbours predict (bone thinner than the threshold shows, a defect of the skull, an opening outside the model's held-but-not-bone sets): they lie at that depth along their column, not on the bone (see bone_distance_over_openings_mm)",
+        report.over_opening, report.columns, params.neighbour_reach_mm
+    ));
+    }
+    for held in &report.held_not_bone {
+        let fascia = if held.on_fascia > 0 {
+            format!(
+            "{} lie on the deep fascia the CT shows (its first rise from fat through {} HU along their column), the other {}",
+            held.on_fascia,
+            params.fascia.threshold_hu,
+            held.columns - held.on_fascia
+        )
+        } else {
+            "they lie".to_string()
+        };
+        warnings.push(format!(
+        "{} nodes of {} ({}) were not paired with the bone: {fascia} at the depth their paired neighbours predict along their column (see bone_distance_held_not_bone_mm)",
+        held.columns, held.set, held.description
+    ));
+    }
+    warnings
 }
 
 /// The nodes placed on the deep fascia, read back from the CT along their final column (skin
