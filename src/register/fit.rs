@@ -8,8 +8,8 @@
 //! nasal cartilage, placed at their neighbours' depth without a pairing, and those on the deep
 //! fascia over the jaw muscles placed on the CT's fat-to-muscle interface, `fascia.rs`), the
 //! column extension to the inner nodes (harmonic where a node is on no column)
-//! ([`place_by_surfaces`]) — or, with [`FitMethod::Image`], the registration of the model's
-//! reference volume to the CT in their place ([`place_by_image`], `image_fit.rs`) — then the
+//! (`place_by_surfaces`) — or, with [`FitMethod::Image`], the registration of the model's
+//! reference volume to the CT in their place (`place_by_image`, `image_fit.rs`) — then the
 //! repair of bad elements and the quality report. Units: mm.
 
 use std::time::Instant;
