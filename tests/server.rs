@@ -1204,6 +1204,17 @@ fn a_fit_job_fits_the_case_model_to_an_uploaded_scan() {
     )
     .unwrap();
     assert_eq!(stored["skin_distance_mm"], *distance);
+    assert_eq!(report["method"], "surface", "{report}");
+    // The image-based fit registers the model to a CT: with a surface scan the job fails and
+    // says why.
+    let image = serde_json::json!({"kind": "fit", "case": "p1", "model": "block.json",
+        "skin": "scan.obj", "method": "image"});
+    let (last, _) = run_job(&server, &image);
+    assert_eq!(last["state"], "failed", "{last}");
+    assert!(
+        last.to_string().contains("needs the patient's CT"),
+        "{last}"
+    );
 }
 
 #[test]

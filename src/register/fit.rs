@@ -76,7 +76,7 @@ pub struct FitParams {
 }
 
 /// How the model is fitted after the global start.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum FitMethod {
     /// Elastic registration of the skin nodes to the patient's skin, the bone pairing along the
@@ -415,7 +415,8 @@ fn place_by_image(
     let mut bone_fit = None;
     let ct = patient.ct.ok_or_else(|| {
         crate::Error::Invalid(
-            "the image-based fit needs the patient's CT itself (give --ct)".into(),
+            "the image-based fit needs the patient's CT itself (a volume, not a surface scan)"
+                .into(),
         )
     })?;
     progress("image registration of the model's reference volume to the CT");

@@ -21,6 +21,7 @@ use tokio::sync::watch;
 use super::kinds;
 use super::security::random_suffix;
 use crate::files::write_atomically;
+use crate::register::fit::FitMethod;
 use crate::{Error, Result};
 
 /// What to run. The JSON of `POST /api/jobs`, e.g.
@@ -72,6 +73,10 @@ pub enum JobSpec {
         ct: Option<String>,
         #[serde(default)]
         landmarks: Option<String>,
+        /// `"surface"` (default) or `"image"` (with a CT: the model's reference volume registered
+        /// to it, as `facetwin model fit --method image`).
+        #[serde(default)]
+        method: FitMethod,
     },
 }
 
@@ -129,6 +134,7 @@ impl JobSpec {
                 skin,
                 ct,
                 landmarks,
+                method,
                 ..
             } => kinds::fit(
                 case_dir,
@@ -137,6 +143,7 @@ impl JobSpec {
                     skin: skin.as_deref(),
                     ct: ct.as_deref(),
                     landmarks: landmarks.as_deref(),
+                    method: *method,
                 },
                 out,
                 context,

@@ -14,7 +14,7 @@ use crate::fem::SolverOptions;
 use crate::files::write_atomically;
 use crate::imaging::{read_landmarks, read_surface};
 use crate::mesh::FaceModel;
-use crate::register::fit::{fit as fit_model, FitModel, FitParams, Patient};
+use crate::register::fit::{fit as fit_model, FitMethod, FitModel, FitParams, Patient};
 use crate::scenario::{Case, Scenario, GENERIC_MODEL};
 use crate::{Error, Result};
 
@@ -319,6 +319,7 @@ pub struct FitInputs<'a> {
     pub skin: Option<&'a str>,
     pub ct: Option<&'a str>,
     pub landmarks: Option<&'a str>,
+    pub method: FitMethod,
 }
 
 /// Fits a face model of the case to the patient's skin scan or CT (as `facetwin model fit`).
@@ -376,7 +377,10 @@ pub fn fit(
             landmarks: patient_landmarks.as_ref(),
             scanned_region: region,
         },
-        &FitParams::default(),
+        &FitParams {
+            method: inputs.method,
+            ..FitParams::default()
+        },
     )?;
     context.report(0.95, "writing the fitted model");
     let mut fitted = model.clone();
