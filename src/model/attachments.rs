@@ -36,11 +36,12 @@
 //!   (192), above the mandible's set). Anatomy: Standring (ed.), Gray's Anatomy, 42nd ed. 2020,
 //!   the temporal and infratemporal fossae and the muscles of mastication; the SMAS and the
 //!   facial fat over the deep temporal and parotideomasseteric fascia: Mitz & Peyronie, Plast
-//!   Reconstr Surg 1976;58:80-88. Why: on the sample CT the columns there meet no bone within the
-//!   model's depth + 12 mm (the temporalis and masseter lie between), while a fat-to-muscle
-//!   interface lies on 292 of 312 of them at about 0.65 of the model's depth; a column-wise
-//!   mesh cannot follow the bone into the fossa under the arch, and the masticatory muscles are
-//!   not part of a facial soft-tissue model.
+//!   Reconstr Surg 1976;58:80-88. Why: on the sample CT 312 of the 445 bone-attached columns
+//!   that met no bone within the model's depth + 12 mm lay there (the temporalis and masseter
+//!   between), and a fat-to-muscle interface lay on 292 of those 312 at about 0.65 of the
+//!   model's depth; the others there met the bone through the muscle. A column-wise mesh cannot
+//!   follow the bone into the fossa under the arch, and the masticatory muscles are not part of
+//!   a facial soft-tissue model, so their fascia is the deep boundary.
 //! * `bone_attached`: every other deep node (fixed to the skull).
 //! * `mandible_attached` (subset of `bone_attached`): below the mouth line, the horizontal through
 //!   the commissures (61/291) out to the commissure and from there rising linearly to the level of
