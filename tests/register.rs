@@ -281,7 +281,7 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
     // 2 mm, after the repair); every other covered one is over an opening (bone thinner than
     // +300 HU beside the nose and under the orbits, the frontal bone's gap), counted with them.
     let pairing = r.bone_pairing.as_ref().unwrap();
-    assert!(pairing.paired * 100 >= pairing.columns * 85, "{pairing:?}");
+    assert!(pairing.paired * 100 >= pairing.columns * 90, "{pairing:?}");
     assert_eq!(
         pairing.paired + pairing.over_opening + pairing.ray_left_scan,
         pairing.columns,
@@ -295,9 +295,14 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
     // The honest figure over every covered bone-attached node, the openings included.
     let all = r.bone_distance_mm.as_ref().unwrap();
     assert_eq!(all.count, pairing.paired + pairing.over_opening, "{all:?}");
-    // 90.6 % on 2026-12-22 (82.8 % before the columns over the temporalis and the masseter
-    // became `fascia_held`).
-    assert!(r.bone_within_2mm_percent.unwrap() >= 88.0, "{r:?}");
+    // 94.6 % on 2026-12-22 with the default for a CT, the image fit then the surface fit (90.6 %
+    // with the surface fit from the global start, see the next test; 82.8 % before the columns
+    // over the temporalis and the masseter became `fascia_held`).
+    assert_eq!(
+        r.method,
+        facetwin::register::fit::FitMethod::ImageThenSurface
+    );
+    assert!(r.bone_within_2mm_percent.unwrap() >= 92.0, "{r:?}");
     // The nodes held over the orbits, over the nasal cartilage and on the deep fascia are not
     // paired with the bone: reported apart, by name, every one placed at its neighbours' depth
     // or, for the fascia, on the CT's fat-to-muscle interface.
@@ -406,6 +411,29 @@ fn ct_fit_places_held_nodes_at_their_neighbours_depth_on_a_synthetic_skull() {
     assert_eq!(r.jacobian_after_repair.non_positive, 0, "{r:?}");
 }
 
+/// The surface fit from the global start alone (`--method surface`) on the real CT: the skin
+/// on the CT's, every element valid, 88 % of the covered bone-attached nodes within 2 mm of the
+/// bone (90.6 % on 2026-12-22; the default for a CT, the image fit first, gives 94.6 %).
+#[test]
+fn surface_fit_from_the_start_on_the_ct() {
+    use facetwin::register::fit::{FitMethod, FitParams};
+
+    let (_, _, fitted) = fit_default_model_to_the_ct(&FitParams {
+        method: FitMethod::Surface,
+        ..FitParams::default()
+    });
+    let r = &fitted.report;
+    assert_eq!(r.method, FitMethod::Surface);
+    assert!(r.image_registration.is_none());
+    assert!(
+        r.skin_distance_mm.p95 <= 1.0 && r.skin_distance_mm.max <= 2.0,
+        "{r:?}"
+    );
+    assert!(r.bone_within_2mm_percent.unwrap() >= 88.0, "{r:?}");
+    assert_eq!(r.jacobian_after_repair.non_positive, 0, "{r:?}");
+    assert_eq!(r.jacobian_after_repair.below_threshold, 0, "{r:?}");
+}
+
 /// The image-based alternative (`--method image`) on the real CT with the default model, no
 /// landmarks: the model's reference volume registered to the CT (Mattes mutual information,
 /// 16 mm grid) must bring the skin closer than the global start left it (p95 3.6 mm there on
@@ -489,13 +517,14 @@ fn fit_cap_to_skull(
     bone: &[u32],
     ct: &facetwin::cli::fit::CtPatient,
 ) -> facetwin::register::fit::Fit {
-    fit_cap_with(
-        mesh,
-        skin,
-        bone,
-        ct,
-        &facetwin::register::fit::FitParams::default(),
-    )
+    use facetwin::register::fit::{FitMethod, FitParams};
+    // The surface fit itself: these tests check its bone pairing against known answers (the
+    // image fit is ill-posed on a sphere).
+    let params = FitParams {
+        method: FitMethod::Surface,
+        ..FitParams::default()
+    };
+    fit_cap_with(mesh, skin, bone, ct, &params)
 }
 
 /// [`fit_cap_to_skull`] with the given settings.

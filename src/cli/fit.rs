@@ -37,12 +37,14 @@ pub struct FitArgs {
     /// Elements below this scaled Jacobian (at a corner or Gauss point) are repaired.
     #[arg(long, default_value_t = 0.05)]
     pub min_scaled_jacobian: f64,
-    /// `surface`: elastic skin registration and, with a CT, bone pairing along the columns (the
-    /// default, the more accurate). `image` (with --ct only): the model voxelised into CT-like
-    /// values (HU per layer, bone behind its bone surface) and registered to the CT as an image
-    /// (cubic B-spline, 16 mm final grid, 3 levels, Mattes mutual information); every node
-    /// moves by the field.
-    #[arg(long, value_enum, default_value_t = Method::Surface)]
+    /// `surface`: elastic skin registration and, with a CT, bone pairing along the columns.
+    /// `image` (with --ct only): the model voxelised into CT-like values (HU per layer, bone
+    /// behind its bone surface) and registered to the CT as an image (cubic B-spline, 16 mm
+    /// final grid, 3 levels, Mattes mutual information); every node moves by the field.
+    /// `image-then-surface` (with --ct only): the image fit, then the surface fit from it (the
+    /// most accurate on a CT). `auto` (default): `image-then-surface` with --ct, `surface` with
+    /// --skin.
+    #[arg(long, value_enum, default_value_t = Method::Auto)]
     pub method: Method,
     /// Final B-spline control point spacing of `--method image` (mm).
     #[arg(long, default_value_t = 16.0)]
@@ -61,8 +63,10 @@ pub struct FitArgs {
 /// How the model is fitted after the global start (see `--method`).
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]
 pub enum Method {
+    Auto,
     Surface,
     Image,
+    ImageThenSurface,
 }
 
 /// The patient's skin (and bone) surfaces, the CT itself and the scanned region.
@@ -166,7 +170,7 @@ fn stage_spinner() -> indicatif::ProgressBar {
 }
 
 pub fn run(args: &FitArgs) -> crate::Result<()> {
-    if matches!(args.method, Method::Image) && args.ct.is_none() {
+    if matches!(args.method, Method::Image | Method::ImageThenSurface) && args.ct.is_none() {
         return Err(crate::Error::Invalid(
             "--method image registers the model to a CT as an image: give the patient as --ct VOLUME".into(),
         ));
@@ -197,8 +201,10 @@ pub fn run(args: &FitArgs) -> crate::Result<()> {
     let params = FitParams {
         min_scaled_jacobian: args.min_scaled_jacobian,
         method: match args.method {
+            Method::Auto => FitMethod::Auto,
             Method::Surface => FitMethod::Surface,
             Method::Image => FitMethod::Image,
+            Method::ImageThenSurface => FitMethod::ImageThenSurface,
         },
         image: {
             let mut image = ImageFitParams::default();

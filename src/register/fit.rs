@@ -79,13 +79,32 @@ pub struct FitParams {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum FitMethod {
+    /// [`FitMethod::ImageThenSurface`] when the CT itself is given, else
+    /// [`FitMethod::Surface`] (the report gives the one that ran).
+    #[default]
+    Auto,
     /// Elastic registration of the skin nodes to the patient's skin, the bone pairing along the
     /// columns (with a CT) and the column extension to the inner nodes.
-    #[default]
     Surface,
     /// The model voxelised into CT-like values and registered to the CT as an image (B-spline,
     /// Mattes mutual information); every node moves by the field ([`super::image_fit`]).
     Image,
+    /// The image fit as the start of the surface fit: the columns' directions and the depths
+    /// over the openings come from the registered model, the skin and the bone from the
+    /// surfaces. On the sample CT it puts 94.6 % of the covered bone-attached nodes within 2 mm
+    /// of the bone, against 90.6 % from the global start (BENCHMARKS.md).
+    ImageThenSurface,
+}
+
+impl FitMethod {
+    /// The method that runs: [`FitMethod::Auto`] resolved by whether a CT is given.
+    pub fn resolve(self, has_ct: bool) -> FitMethod {
+        match self {
+            FitMethod::Auto if has_ct => FitMethod::ImageThenSurface,
+            FitMethod::Auto => FitMethod::Surface,
+            method => method,
+        }
+    }
 }
 
 impl Default for FitParams {
@@ -95,7 +114,7 @@ impl Default for FitParams {
             min_scaled_jacobian: 0.05,
             tps_regularisation: 0.5,
             bone: BonePairingParams::default(),
-            method: FitMethod::Surface,
+            method: FitMethod::Auto,
             image: ImageFitParams::default(),
         }
     }
@@ -213,9 +232,28 @@ pub fn fit_with_progress(
         bone_flag: &bone_flag,
         held_set: &held_set,
     };
-    let placed = match params.method {
+    let method = params.method.resolve(patient.ct.is_some());
+    let placed = match method {
         FitMethod::Image => place_by_image(&mut mesh, &after, &mut stages, &mut laps, progress)?,
-        FitMethod::Surface => place_by_surfaces(
+        FitMethod::ImageThenSurface => {
+            let image = place_by_image(&mut mesh, &after, &mut stages, &mut laps, progress)?;
+            let registered = mesh.positions.clone();
+            let after = AfterStart {
+                start: &registered,
+                ..after
+            };
+            let mut placed = place_by_surfaces(
+                &mut mesh,
+                &after,
+                &mut warnings,
+                &mut stages,
+                &mut laps,
+                progress,
+            )?;
+            placed.image_registration = image.image_registration;
+            placed
+        }
+        FitMethod::Surface | FitMethod::Auto => place_by_surfaces(
             &mut mesh,
             &after,
             &mut warnings,
@@ -326,7 +364,7 @@ pub fn fit_with_progress(
     stages.distances = laps.lap();
     let report = QaReport {
         start,
-        method: params.method,
+        method,
         image_registration,
         stage_seconds: stages,
         skin_distance_mm: summarize(&d),
