@@ -758,9 +758,12 @@ function showQa() {
   const d = r.skin_distance_mm;
   const figures = [
     ['start', r.start.replaceAll('_', ' ')],
+    // Which fit ran: surface, image, or image then surface (the default for a CT).
+    ['method', (r.method ?? 'surface').replaceAll('_', ' ')],
     ['skin distance', `mean ${mm(d.mean)}, p95 ${mm(d.p95)}, max ${mm(d.max)} (${d.count} nodes)`],
     ['within 2 mm', `${r.within_2mm_percent.toFixed(1)} % of the measured skin nodes`],
     ...(r.bone_distance_mm ? [['bone distance', `mean ${mm(r.bone_distance_mm.mean)}, p95 ${mm(r.bone_distance_mm.p95)}, max ${mm(r.bone_distance_mm.max)}`]] : []),
+    ...(r.bone_within_2mm_percent != null ? [['bone within 2 mm', `${r.bone_within_2mm_percent.toFixed(1)} % of the covered bone-attached nodes`]] : []),
     ['Jacobians', `min scaled ${r.min_scaled_jacobian.toFixed(3)}; ${r.jacobian_after_repair.non_positive} inverted and ${r.jacobian_after_repair.below_threshold} below ${r.jacobian_after_repair.threshold} after the repair (${r.jacobian_before_repair.below_threshold} before)`],
     ['repaired', `${r.repaired_elements} elements`],
     ['time', `${r.seconds.toFixed(1)} s`],

@@ -377,6 +377,7 @@ async function main() {
     await page.waitForSelector('#qa:not([hidden])');
     const qa = await page.textContent('#qa-figures');
     check(/skin distance/.test(qa) && /min scaled/.test(qa), `the fit's QA figures are shown: ${qa}`);
+    check(/method\s*surface/.test(qa), `the QA says which fit ran (a scan: the surface fit): ${qa}`);
     check((await page.inputValue('#outline')).endsWith('fitted.json'), 'the fitted model is outlined');
     await page.locator('figure[data-plane=coronal] input').fill('25');
     const outlined = () => page.evaluate(() => {
