@@ -110,18 +110,7 @@ pub fn run(command: RegisterCommand) -> crate::Result<()> {
 
 /// Converts a scalar volume for the registration.
 pub fn to_image(volume: &ImageVolume, path: &Path) -> crate::Result<Image> {
-    if volume.components != 1 {
-        return Err(crate::Error::Invalid(format!(
-            "{}: has {} components per voxel; registration needs a scalar image",
-            path.display(),
-            volume.components
-        )));
-    }
-    let data: Vec<f32> = (0..volume.voxel_count())
-        .map(|i| volume.data.get(i))
-        .collect();
-    let affine = [volume.affine[0], volume.affine[1], volume.affine[2]];
-    Image::new(volume.dims, affine, data)
+    Image::from_volume(volume)
         .map_err(|e| crate::Error::Invalid(format!("{}: {e}", path.display())))
 }
 

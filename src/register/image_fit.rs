@@ -9,14 +9,11 @@
 
 use rayon::prelude::*;
 
-use std::collections::HashMap;
-
-use crate::mesh::{ImageVolume, TriSurface, VolumeMesh};
+use crate::mesh::{ImageVolume, VolumeMesh};
 
 use super::bspline::{self, Image, Metric, Params};
-use super::closest::SurfaceIndex;
-use super::reference::{layer_hu, reference_volume, AIR_HU};
-use super::surface::boundary_surface;
+use super::reference::{boundary, flags, layer_hu, reference_volume, AIR_HU};
+use super::surface::{edge_key, edge_uses};
 
 /// Settings of the image-based fit.
 #[derive(Clone, Debug)]
@@ -80,7 +77,7 @@ pub fn fit_to_ct_image(
         params.bone_depth_mm,
     )?;
     leave_out_beyond_the_model(&mut reference, mesh, skin_nodes, bone_nodes)?;
-    let patient = scalar_image(ct)?;
+    let patient = Image::from_volume(ct)?;
     let (field, registration) =
         bspline::register(&reference, &patient, &params.registration, |_, _| {})?;
     let moves: Vec<f64> = mesh
@@ -115,23 +112,9 @@ fn leave_out_beyond_the_model(
     skin_nodes: &[u32],
     bone_nodes: &[u32],
 ) -> crate::Result<()> {
-    let surface = |nodes: &[u32]| -> crate::Result<(SurfaceIndex, Vec<[u32; 3]>)> {
-        let mut on = vec![false; mesh.node_count()];
-        for &v in nodes {
-            if let Some(f) = on.get_mut(v as usize) {
-                *f = true;
-            }
-        }
-        let triangles = boundary_surface(mesh, &on);
-        let index = SurfaceIndex::new(&TriSurface {
-            positions: mesh.positions.clone(),
-            triangles: triangles.clone(),
-            ..Default::default()
-        })?;
-        Ok((index, triangles))
-    };
-    let (skin, skin_triangles) = surface(skin_nodes)?;
-    let (bone, _) = surface(bone_nodes)?;
+    let n = mesh.node_count();
+    let (skin, skin_triangles) = boundary(mesh, &flags(n, skin_nodes))?;
+    let (bone, _) = boundary(mesh, &flags(n, bone_nodes))?;
     let border = border_triangles(&skin_triangles);
     let [nx, ny, _] = reference.dims;
     let grid = reference.clone();
@@ -154,16 +137,10 @@ fn leave_out_beyond_the_model(
 
 /// Whether each triangle has an edge no other triangle shares (the surface's border).
 fn border_triangles(triangles: &[[u32; 3]]) -> Vec<bool> {
-    let edge = |a: u32, b: u32| (a.min(b), a.max(b));
-    let mut uses: HashMap<(u32, u32), u32> = HashMap::new();
-    for t in triangles {
-        for k in 0..3 {
-            *uses.entry(edge(t[k], t[(k + 1) % 3])).or_default() += 1;
-        }
-    }
+    let uses = edge_uses(triangles);
     triangles
         .iter()
-        .map(|t| (0..3).any(|k| uses[&edge(t[k], t[(k + 1) % 3])] == 1))
+        .map(|t| (0..3).any(|k| uses[&edge_key(t[k], t[(k + 1) % 3])] == 1))
         .collect()
 }
 
@@ -210,10 +187,4 @@ fn reference_grid(mesh: &VolumeMesh, params: &ImageFitParams) -> crate::Result<I
         [0.0, 0.0, h, lo[2]],
     ];
     Image::new(dims, affine, vec![0.0; dims.iter().product()])
-}
-
-/// The CT as a registration image (its first component, f32, its own affine).
-fn scalar_image(ct: &ImageVolume) -> crate::Result<Image> {
-    let data: Vec<f32> = (0..ct.voxel_count()).map(|i| ct.data.get(i)).collect();
-    Image::new(ct.dims, [ct.affine[0], ct.affine[1], ct.affine[2]], data)
 }

@@ -321,13 +321,7 @@ enum Reverse {
 
 /// Triangles with a node on the surface's border (an edge used by one triangle only).
 fn border_triangles(triangles: &[[u32; 3]]) -> Vec<bool> {
-    let mut uses: std::collections::HashMap<(u32, u32), u32> = std::collections::HashMap::new();
-    for t in triangles {
-        for k in 0..3 {
-            let (a, b) = (t[k], t[(k + 1) % 3]);
-            *uses.entry((a.min(b), a.max(b))).or_default() += 1;
-        }
-    }
+    let uses = super::surface::edge_uses(triangles);
     let on_border: std::collections::HashSet<u32> = uses
         .iter()
         .filter(|(_, &n)| n == 1)

@@ -155,8 +155,8 @@ pub fn reference_volume(
     }
     let skin_flag = flags(mesh.node_count(), skin_nodes);
     let bone_flag = flags(mesh.node_count(), bone_nodes);
-    let skin = boundary(mesh, &skin_flag)?;
-    let bone = boundary(mesh, &bone_flag)?;
+    let (skin, _) = boundary(mesh, &skin_flag)?;
+    let (bone, _) = boundary(mesh, &bone_flag)?;
     let data: Vec<f32> = owner
         .par_iter()
         .enumerate()
@@ -180,7 +180,8 @@ pub fn reference_volume(
     Image::new(grid.dims, grid.affine, data)
 }
 
-fn flags(n: usize, nodes: &[u32]) -> Vec<bool> {
+/// Per node, whether it is one of `nodes` (indices beyond `n` ignored).
+pub(super) fn flags(n: usize, nodes: &[u32]) -> Vec<bool> {
     let mut f = vec![false; n];
     for &v in nodes {
         if let Some(s) = f.get_mut(v as usize) {
@@ -190,12 +191,18 @@ fn flags(n: usize, nodes: &[u32]) -> Vec<bool> {
     f
 }
 
-fn boundary(mesh: &VolumeMesh, on: &[bool]) -> crate::Result<SurfaceIndex> {
-    SurfaceIndex::new(&TriSurface {
+/// The boundary faces of the mesh on the flagged nodes, indexed, and as triangles.
+pub(super) fn boundary(
+    mesh: &VolumeMesh,
+    on: &[bool],
+) -> crate::Result<(SurfaceIndex, Vec<[u32; 3]>)> {
+    let triangles = boundary_surface(mesh, on);
+    let index = SurfaceIndex::new(&TriSurface {
         positions: mesh.positions.clone(),
-        triangles: boundary_surface(mesh, on),
+        triangles: triangles.clone(),
         ..Default::default()
-    })
+    })?;
+    Ok((index, triangles))
 }
 
 #[cfg(test)]

@@ -57,6 +57,22 @@ pub struct ElasticOutcome {
     pub iterations: usize,
 }
 
+/// An undirected edge as a key: its two nodes, smaller first.
+pub fn edge_key(a: u32, b: u32) -> (u32, u32) {
+    (a.min(b), a.max(b))
+}
+
+/// How many triangles use each edge (by [`edge_key`]): 1 on the surface's border.
+pub fn edge_uses(triangles: &[[u32; 3]]) -> std::collections::HashMap<(u32, u32), u32> {
+    let mut uses = std::collections::HashMap::new();
+    for t in triangles {
+        for k in 0..3 {
+            *uses.entry(edge_key(t[k], t[(k + 1) % 3])).or_default() += 1;
+        }
+    }
+    uses
+}
+
 /// The boundary faces of a volume mesh whose nodes all lie in `on_surface`, as triangles oriented
 /// outwards (quads split in two).
 pub fn boundary_surface(mesh: &VolumeMesh, on_surface: &[bool]) -> Vec<[u32; 3]> {

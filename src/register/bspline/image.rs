@@ -13,6 +13,22 @@ pub struct Image {
 }
 
 impl Image {
+    /// A scalar volume as a registration image (its values as f32, its own affine); an error
+    /// for a vector image (a displacement field).
+    pub fn from_volume(volume: &crate::mesh::ImageVolume) -> crate::Result<Self> {
+        if volume.components != 1 {
+            return Err(crate::Error::Invalid(format!(
+                "has {} components per voxel; registration needs a scalar image",
+                volume.components
+            )));
+        }
+        let data: Vec<f32> = (0..volume.voxel_count())
+            .map(|i| volume.data.get(i))
+            .collect();
+        let affine = [volume.affine[0], volume.affine[1], volume.affine[2]];
+        Image::new(volume.dims, affine, data)
+    }
+
     /// An image, checked for a consistent size and an invertible affine.
     pub fn new(dims: [usize; 3], affine: [[f64; 4]; 3], data: Vec<f32>) -> crate::Result<Self> {
         if dims.iter().any(|&d| d < 2) || data.len() != dims[0] * dims[1] * dims[2] {
