@@ -1,0 +1,451 @@
+//! Bone pairing along the columns: each column of the layered model (skin node down to its
+//! bone-attached node) is a ray from the fitted skin inward, in the column's own direction; its
+//! bone node goes to the first crossing of the patient's bone surface along that ray.
+//!
+//! Why along the column and not to the closest bone point: a CT's bone surface at +300 HU also
+//! holds the inner table of the skull, the sinus walls and the orbits' floors, and closest
+//! points (or a surface registration with a reach of 15 mm) land on whichever wall is nearest,
+//! often the wrong one, folding the column. The first crossing inward from the skin is the outer
+//! surface of the bone under that piece of skin, and moving the bone node along its own column
+//! keeps the column straight, so its elements stay valid. Units: mm.
+//!
+//! Columns whose ray misses the bone within the model's depth + reach (on the sample CT 751 of
+//! 2,670: a defect of the right frontal bone, the orbits' openings and rims, the nasal aperture
+//! and the nose's cartilage, the lateral cheeks where the bone lies deeper than the model's
+//! depth + 12 mm) are paired from their neighbours: the paired columns' depth ratios (patient
+//! over model), spread by a Gaussian over the skin, predict each one's depth; the bone is taken
+//! near that depth only (along the column, else the closest bone point, not behind a wall, not
+//! slanted much and at most 1.5 mm off the column), so that a column over an opening is not
+//! pulled onto the rim or the far wall of the orbit; where there is no bone near it, the bone node goes to the predicted depth
+//! along its column (a smooth continuation of the bone around the opening) and is reported as
+//! over an opening.
+//!
+//! Columns ending on a node held like bone but not on bone (the model's `orbit_held` and
+//! `nasal_cartilage_held`: over the eye and the orbital fat, over the nasal cartilage) are not
+//! paired with the bone at all: their bone node goes to the depth their paired neighbours predict
+//! along the column, with the same convergence limit as the columns over an opening, and the
+//! report counts them by set ([`BonePairingReport::held_not_bone`]), apart from the
+//! bone-attached columns. The columns of `fascia_held` (over the temporalis and the masseter)
+//! are placed, when the CT itself is given, on the deep fascia: the first fat-to-muscle rise of
+//! the CT along the column ([`super::fascia`]) within the model's depth + reach; only where
+//! there is none do they take their neighbours' depth (from the bone and fascia pairs around).
+
+use rayon::prelude::*;
+
+use crate::mesh::face_model::{FASCIA_HELD, HELD_NOT_BONE_SETS};
+use crate::mesh::ImageVolume;
+use crate::mesh::Vec3;
+
+use super::closest::SurfaceIndex;
+use super::fascia::{first_rise, Interface};
+use super::vec::{add, norm, scale, sub};
+
+mod neighbours;
+use neighbours::{pair_by_neighbours, settle_fascia};
+
+/// Settings of the pairing.
+#[derive(Clone, Debug)]
+pub struct BonePairingParams {
+    /// How far beyond the model's own tissue depth a column looks for bone (mm).
+    pub reach_beyond_model_mm: f64,
+    /// The thinnest soft tissue left between skin and bone (mm): the skin and dermis layers
+    /// (1.3 mm in the generic model) must fit. Bone found shallower is placed at this depth.
+    pub min_tissue_mm: f64,
+    /// Width of the Gaussian (over the start frame's skin, mm) that spreads the paired columns'
+    /// depth ratios (patient over model) to the columns whose ray missed the bone: about three
+    /// of the generic model's 3 mm elements, so that a column's prior comes from its ring of
+    /// neighbours and not from the other side of the face.
+    pub neighbour_sigma_mm: f64,
+    /// How far from the depth its neighbours predict a column that missed may find its bone
+    /// (mm), along the column or as the closest bone point. Bounded so that a column over an
+    /// opening (an orbit, the nasal aperture, a skull defect) is not pulled onto the rim or a
+    /// wall behind the opening (the back of the orbit, the septum).
+    pub neighbour_reach_mm: f64,
+    /// The largest angle between a column and its skin-to-bone segment for a closest-point
+    /// pairing (degrees): a steeper slant shears the column's elements (the earlier nearest-
+    /// point fallback inverted 80 elements).
+    pub max_slant_degrees: f64,
+    /// The farthest a closest-point pairing may move a bone node sideways off its column (mm):
+    /// half of the generic model's 3 mm elements. A column over an opening, a few mm inside its
+    /// rim, would otherwise be pulled onto the rim, squashing the elements between it and the
+    /// rim's own column; it is continued instead (and is then within this distance of the rim).
+    pub max_lateral_mm: f64,
+    /// Rounds of the neighbour pairing: each round's pairs inform the next round's priors, so
+    /// that the prior spreads into wide regions of misses (the lateral cheeks).
+    pub neighbour_rounds: usize,
+    /// A column continued over an opening goes no deeper than keeps each edge of its bottom
+    /// face to its nearest columns at least this fraction of that edge's length at the skin
+    /// (projected on it): where the skin is strongly convex (the nose's tip and columella, over
+    /// the nasal aperture) the columns converge, and continuing them at their neighbours' depth
+    /// ratio (1.8 there on the sample CT) crossed them and inverted the elements. Never
+    /// shallower than the model's own depth for that reason.
+    pub min_bottom_edge_fraction: f64,
+    /// What marks the deep fascia on the CT for the `fascia_held` columns.
+    pub fascia: Interface,
+}
+
+impl Default for BonePairingParams {
+    fn default() -> Self {
+        BonePairingParams {
+            reach_beyond_model_mm: 12.0,
+            min_tissue_mm: 1.5,
+            neighbour_sigma_mm: 9.0,
+            neighbour_reach_mm: 5.0,
+            max_slant_degrees: 35.0,
+            max_lateral_mm: 1.5,
+            neighbour_rounds: 3,
+            min_bottom_edge_fraction: 0.25,
+            fascia: Interface::default(),
+        }
+    }
+}
+
+/// One column's bone: where its bone node goes.
+#[derive(Clone, Copy, Debug)]
+pub struct BoneTarget {
+    /// The column's deepest (bone-attached) node.
+    pub node: u32,
+    pub position: Vec3,
+}
+
+/// What a column's deepest node is, for the pairing (per node).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ColumnBottom {
+    /// Not paired (outside the scanned region, or not a held node).
+    #[default]
+    Ignored,
+    /// A bone-attached node inside the scanned region: paired with the bone.
+    Bone,
+    /// A node of the held-but-not-bone set `HELD_NOT_BONE_SETS[k]` (k below its length) inside
+    /// the scanned region: placed at its neighbours' depth, never paired with the bone.
+    Held(u8),
+}
+
+/// The columns of one held-but-not-bone node set, for the report.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct HeldPairing {
+    /// The node set (`orbit_held`, `nasal_cartilage_held`).
+    pub set: String,
+    /// What it is, e.g. "held over the orbit: not bone".
+    pub description: String,
+    /// Its columns inside the scanned region.
+    pub columns: usize,
+    /// Placed on the deep fascia: the CT's first fat-to-muscle rise along the column
+    /// (`fascia_held` only, when the CT is given).
+    pub on_fascia: usize,
+    /// Placed at the depth their paired neighbours predict, along the column.
+    pub at_neighbour_depth: usize,
+    /// Of those, continued shallower than predicted so that the columns do not cross.
+    pub capped: usize,
+    /// The ray left the scanned region within the model's depth + reach: not placed (carried
+    /// by the column extension).
+    pub ray_left_scan: usize,
+}
+
+/// What the pairing found, for the report.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct BonePairingReport {
+    /// Columns ending on a bone-attached node inside the scanned region (the held-but-not-bone
+    /// columns are counted apart, in `held_not_bone`).
+    pub columns: usize,
+    /// Columns whose bone node was put on the bone (the three kinds below).
+    pub paired: usize,
+    /// First crossing of the bone along the column within the model's depth + reach.
+    pub paired_along_column: usize,
+    /// Their ray missed the bone within the model's reach, but crossed it farther, near the
+    /// depth the paired neighbours predict (tissue thicker than the model's).
+    pub paired_along_column_at_neighbour_depth: usize,
+    /// Closest bone point to the neighbours' predicted depth, within `neighbour_reach_mm`, not
+    /// behind a wall, slanted at most `max_slant_degrees` and at most `max_lateral_mm` off the
+    /// column (the ray slipped past an edge or through a thin wall below the threshold).
+    pub paired_closest_point: usize,
+    /// Columns whose ray left the scanned region before meeting bone: the CT does not show the
+    /// bone under them (e.g. just above its last slice). Not covered.
+    pub ray_left_scan: usize,
+    /// Columns whose ray met no bone within the model's depth + reach (before the neighbour
+    /// pairing).
+    pub ray_missed_within_model_reach: usize,
+    /// Columns with no bone near their neighbours' depth (over the orbits' openings, the nasal
+    /// aperture and the nose's cartilage, a defect of the skull): their bone node goes to the
+    /// depth their neighbours predict, along the column (a smooth continuation of the
+    /// surrounding bone), not onto the bone.
+    pub over_opening: usize,
+    /// Of those, the ones continued shallower than their neighbours predict so that the columns
+    /// do not cross (see `min_bottom_edge_fraction`).
+    pub over_opening_capped: usize,
+    /// Columns whose bone lay shallower than `min_tissue_mm` (placed at that depth).
+    pub clamped_to_min_tissue: usize,
+    /// Patient tissue depth over the model's, over the paired columns: 5th, 50th, 95th percentile.
+    pub depth_ratio_p05_p50_p95: [f64; 3],
+    /// The columns of the nodes held like bone but not on bone (over the orbits, over the nasal
+    /// cartilage), one entry per set that has columns: not paired with the bone.
+    pub held_not_bone: Vec<HeldPairing>,
+}
+
+/// How one column was paired.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Pairing {
+    /// First crossing along the column, at this depth over the model's.
+    AlongColumn { ratio: f64, clamped: bool },
+    /// First crossing along the column beyond the model's reach, near the neighbours' depth.
+    AlongColumnAtNeighbourDepth { ratio: f64 },
+    /// The closest bone point to the neighbours' depth.
+    ClosestPoint { ratio: f64 },
+    /// No bone near the neighbours' depth: placed at that depth along the column (`capped`:
+    /// shallower, where the columns converge).
+    OverOpening { ratio: f64, capped: bool },
+    /// Held like bone, not on bone (node set `HELD_NOT_BONE_SETS[set]`): placed at the
+    /// neighbours' depth along the column (`capped` as for `OverOpening`).
+    Held { set: u8, ratio: f64, capped: bool },
+    /// Held like bone, on the deep fascia (node set `HELD_NOT_BONE_SETS[set]`, `fascia_held`):
+    /// the CT's first fat-to-muscle rise along the column.
+    OnFascia { set: u8, ratio: f64 },
+    /// The ray left the scanned region first.
+    LeftScan,
+    /// Not paired yet (the ray missed within the model's reach); no column keeps this at the end.
+    NoBone,
+}
+
+impl Pairing {
+    /// Whether the bone node was put on the bone.
+    pub fn on_bone(&self) -> bool {
+        matches!(
+            self,
+            Pairing::AlongColumn { .. }
+                | Pairing::AlongColumnAtNeighbourDepth { .. }
+                | Pairing::ClosestPoint { .. }
+        )
+    }
+
+    /// The patient's tissue depth over the model's, for the columns with a target.
+    fn ratio(&self) -> Option<f64> {
+        match *self {
+            Pairing::AlongColumn { ratio, .. }
+            | Pairing::AlongColumnAtNeighbourDepth { ratio }
+            | Pairing::ClosestPoint { ratio }
+            | Pairing::OverOpening { ratio, .. }
+            | Pairing::Held { ratio, .. }
+            | Pairing::OnFascia { ratio, .. } => Some(ratio),
+            Pairing::LeftScan | Pairing::NoBone => None,
+        }
+    }
+}
+
+/// One column as the pairing sees it: the fitted skin node (the ray's origin), the unit
+/// direction and the model's depth (from the start frame), the skin node's start position
+/// (for the neighbour weights).
+#[derive(Clone, Copy, Debug)]
+struct Column {
+    bottom: u32,
+    /// The held-but-not-bone set of the bottom node, if it is one.
+    held: Option<u8>,
+    origin: Vec3,
+    direction: Vec3,
+    depth: f64,
+    anchor: Vec3,
+}
+
+/// What the patient's data show of the bone and the fascia.
+#[derive(Clone, Copy)]
+pub struct PatientBone<'a> {
+    /// The bone surface (+300 HU).
+    pub surface: &'a SurfaceIndex,
+    /// The CT itself (HU), for the fascia of the `fascia_held` columns; without it they are
+    /// placed at their neighbours' depth like the other held sets.
+    pub ct: Option<&'a ImageVolume>,
+    /// The scanned region (RAS mm), where a ray leaving it stops looking.
+    pub region: Option<(Vec3, Vec3)>,
+}
+
+/// The index of `fascia_held` in [`HELD_NOT_BONE_SETS`].
+pub fn fascia_set() -> u8 {
+    HELD_NOT_BONE_SETS
+        .iter()
+        .position(|(name, _)| *name == FASCIA_HELD)
+        .expect("fascia_held is a held set") as u8
+}
+
+/// Pairs every column whose bottom node is [`ColumnBottom::Bone`] with the bone and places those
+/// whose bottom is [`ColumnBottom::Held`] at their neighbours' depth; see the module
+/// documentation. `start` holds the positions after the global start (the columns' directions),
+/// `fitted` those after the skin registration (the rays' origins are the fitted skin nodes).
+/// Returns the targets (every such column's but those whose ray left the scan), each column's
+/// pairing (by bottom node) and the summary.
+pub fn pair_columns_with_bone(
+    columns: &[Vec<u32>],
+    start: &[Vec3],
+    fitted: &[Vec3],
+    bottoms: &[ColumnBottom],
+    patient: &PatientBone,
+    params: &BonePairingParams,
+) -> (Vec<BoneTarget>, Vec<(u32, Pairing)>, BonePairingReport) {
+    let candidates: Vec<Column> = columns
+        .iter()
+        .filter(|c| c.len() > 1)
+        .filter_map(|c| Some((c[0], *c.last()?)))
+        .filter(|&(_, bottom)| bottoms[bottom as usize] != ColumnBottom::Ignored)
+        .filter_map(|(top, bottom)| {
+            let axis = sub(start[bottom as usize], start[top as usize]);
+            let depth = norm(axis);
+            let held = match bottoms[bottom as usize] {
+                ColumnBottom::Held(k) => Some(k),
+                _ => None,
+            };
+            (depth > 0.0).then(|| Column {
+                bottom,
+                held,
+                origin: fitted[top as usize],
+                direction: scale(axis, 1.0 / depth),
+                depth,
+                anchor: start[top as usize],
+            })
+        })
+        .collect();
+    let mut found: Vec<(Option<Vec3>, Pairing)> = candidates
+        .par_iter()
+        .map(|c| pair_one(c, patient, params))
+        .collect();
+    let missed = candidates
+        .iter()
+        .zip(&found)
+        .filter(|(c, f)| c.held.is_none() && f.1 == Pairing::NoBone)
+        .count();
+    if let Some(ct) = patient.ct {
+        settle_fascia(&candidates, &mut found, ct, params);
+    }
+    pair_by_neighbours(&candidates, &mut found, patient.surface, params);
+    let mut report = BonePairingReport {
+        columns: candidates.iter().filter(|c| c.held.is_none()).count(),
+        ray_missed_within_model_reach: missed,
+        ..BonePairingReport::default()
+    };
+    let mut held: Vec<HeldPairing> = HELD_NOT_BONE_SETS
+        .iter()
+        .map(|(set, description)| HeldPairing {
+            set: set.to_string(),
+            description: description.to_string(),
+            ..HeldPairing::default()
+        })
+        .collect();
+    let mut ratios = Vec::new();
+    let mut targets = Vec::new();
+    let mut pairings = Vec::with_capacity(found.len());
+    for (column, (target, pairing)) in candidates.iter().zip(found) {
+        if let Some(k) = column.held {
+            let entry = &mut held[k as usize];
+            entry.columns += 1;
+            match pairing {
+                Pairing::Held { capped, .. } => {
+                    entry.at_neighbour_depth += 1;
+                    entry.capped += usize::from(capped);
+                }
+                Pairing::OnFascia { .. } => entry.on_fascia += 1,
+                _ => entry.ray_left_scan += 1,
+            }
+            if let Some(position) = target {
+                targets.push(BoneTarget {
+                    node: column.bottom,
+                    position,
+                });
+            }
+            pairings.push((column.bottom, pairing));
+            continue;
+        }
+        match pairing {
+            Pairing::AlongColumn { clamped, .. } => {
+                report.clamped_to_min_tissue += usize::from(clamped);
+                report.paired_along_column += 1;
+            }
+            Pairing::AlongColumnAtNeighbourDepth { .. } => {
+                report.paired_along_column_at_neighbour_depth += 1
+            }
+            Pairing::ClosestPoint { .. } => report.paired_closest_point += 1,
+            Pairing::OverOpening { capped, .. } => {
+                report.over_opening += 1;
+                report.over_opening_capped += usize::from(capped);
+            }
+            Pairing::NoBone | Pairing::Held { .. } | Pairing::OnFascia { .. } => {
+                report.over_opening += 1
+            }
+            Pairing::LeftScan => report.ray_left_scan += 1,
+        }
+        if pairing.on_bone() {
+            report.paired += 1;
+            ratios.extend(pairing.ratio());
+        }
+        if let Some(position) = target {
+            targets.push(BoneTarget {
+                node: column.bottom,
+                position,
+            });
+        }
+        pairings.push((column.bottom, pairing));
+    }
+    ratios.sort_by(f64::total_cmp);
+    if !ratios.is_empty() {
+        let at = |q: f64| ratios[((q * (ratios.len() - 1) as f64).round()) as usize];
+        report.depth_ratio_p05_p50_p95 = [at(0.05), at(0.5), at(0.95)];
+    }
+    report.held_not_bone = held.into_iter().filter(|h| h.columns > 0).collect();
+    (targets, pairings, report)
+}
+
+/// One column: the first crossing along it from the fitted skin node, within the model's depth
+/// plus the reach; else whether the ray left the scan first; else `NoBone` (paired later from
+/// its neighbours). A `fascia_held` column, when the CT is given, goes to the fascia instead
+/// ([`super::fascia::first_rise`] from the thinnest tissue down to the same reach). Not the
+/// nearest bone point to the model's depth, unconstrained: tried on the sample CT (within 4 mm
+/// of the model's bone node), it paired 220 more columns but slanted them so much that 80
+/// elements inverted and 2 could not be repaired.
+fn pair_one(
+    c: &Column,
+    patient: &PatientBone,
+    params: &BonePairingParams,
+) -> (Option<Vec3>, Pairing) {
+    let reach = c.depth + params.reach_beyond_model_mm;
+    let at = |t: f64| Some(add(c.origin, scale(c.direction, t)));
+    let hit = match (c.held, patient.ct) {
+        (Some(set), Some(ct)) if set == fascia_set() => {
+            let window = (params.min_tissue_mm, reach);
+            if let Some(t) = first_rise(ct, c.origin, c.direction, window, &params.fascia) {
+                let ratio = t / c.depth;
+                return (at(t), Pairing::OnFascia { set, ratio });
+            }
+            None
+        }
+        // Held like bone but not on bone: never paired with the bone.
+        (Some(_), _) => None,
+        (None, _) => patient.surface.first_hit(c.origin, c.direction, 0.0, reach),
+    };
+    if let Some((t, _)) = hit {
+        let clamped = t < params.min_tissue_mm;
+        let t = t.max(params.min_tissue_mm);
+        let ratio = t / c.depth;
+        return (at(t), Pairing::AlongColumn { ratio, clamped });
+    }
+    if let Some(exit) = patient.region.map(|r| ray_exit(c.origin, c.direction, r)) {
+        if exit < reach {
+            return (None, Pairing::LeftScan);
+        }
+    }
+    (None, Pairing::NoBone)
+}
+
+/// Where a ray starting inside the box leaves it (its parameter; 0 when it starts outside).
+fn ray_exit(origin: Vec3, direction: Vec3, (lo, hi): (Vec3, Vec3)) -> f64 {
+    let mut exit = f64::INFINITY;
+    for a in 0..3 {
+        if origin[a] < lo[a] || origin[a] > hi[a] {
+            return 0.0;
+        }
+        if direction[a] > 0.0 {
+            exit = exit.min((hi[a] - origin[a]) / direction[a]);
+        } else if direction[a] < 0.0 {
+            exit = exit.min((lo[a] - origin[a]) / direction[a]);
+        }
+    }
+    exit
+}
+
+#[cfg(test)]
+mod tests;
