@@ -11,6 +11,7 @@ use clap::{Args, Subcommand, ValueEnum};
 use crate::imaging::{read_nifti_volume, write_nifti};
 use crate::mesh::{ImageVolume, Vec3, VoxelData};
 use crate::register::bspline::{self, field_error, Image, Metric, Params};
+use crate::register::qa::sorted_quantile;
 
 #[derive(Subcommand, Debug)]
 pub enum RegisterCommand {
@@ -322,7 +323,8 @@ fn error_tail(field: &[[f32; 3]], pair: &BenchPair) -> ([f64; 2], Vec3, f64) {
     let Some(&(_, worst)) = errors.last() else {
         return ([f64::NAN; 2], [f64::NAN; 3], f64::NAN);
     };
-    let at = |q: f64| errors[((q * (errors.len() - 1) as f64).round()) as usize].0;
+    let sorted: Vec<f64> = errors.iter().map(|e| e.0).collect();
+    let at = |q: f64| sorted_quantile(&sorted, q);
     let [nx, ny, _] = pair.fixed.dims;
     let index = [worst % nx, (worst / nx) % ny, worst / (nx * ny)].map(|i| i as f64);
     (

@@ -38,6 +38,15 @@ pub fn summarize(distances: &[f64]) -> DistanceStats {
     }
 }
 
+/// The `q`-quantile of ascending `sorted` values, at the rank nearest `q (n - 1)`; NaN when
+/// there are none.
+pub fn sorted_quantile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    sorted[((q * (sorted.len() - 1) as f64).round()) as usize]
+}
+
 /// The distance of each point to the surface.
 pub fn distances(points: &[Vec3], surface: &SurfaceIndex) -> Vec<f64> {
     points
@@ -150,10 +159,7 @@ impl FasciaCheck {
         let percentiles = |side: usize| -> [f64; 3] {
             let mut v: Vec<f64> = contrasts.iter().map(|c| c[side]).collect();
             v.sort_by(f64::total_cmp);
-            if v.is_empty() {
-                return [f64::NAN; 3];
-            }
-            [0.05, 0.5, 0.95].map(|q| v[((q * (v.len() - 1) as f64).round()) as usize])
+            [0.05, 0.5, 0.95].map(|q| sorted_quantile(&v, q))
         };
         let on = contrasts
             .iter()

@@ -38,6 +38,7 @@ use crate::mesh::Vec3;
 
 use super::closest::SurfaceIndex;
 use super::fascia::{first_rise, Interface};
+use super::qa::sorted_quantile;
 use super::vec::{add, norm, scale, sub};
 
 mod neighbours;
@@ -383,8 +384,7 @@ pub fn pair_columns_with_bone(
     }
     ratios.sort_by(f64::total_cmp);
     if !ratios.is_empty() {
-        let at = |q: f64| ratios[((q * (ratios.len() - 1) as f64).round()) as usize];
-        report.depth_ratio_p05_p50_p95 = [at(0.05), at(0.5), at(0.95)];
+        report.depth_ratio_p05_p50_p95 = [0.05, 0.5, 0.95].map(|q| sorted_quantile(&ratios, q));
     }
     report.held_not_bone = held.into_iter().filter(|h| h.columns > 0).collect();
     (targets, pairings, report)

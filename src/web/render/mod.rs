@@ -3,6 +3,7 @@
 //! texture, the overlays (threads, landmarks), the translucent "before" ghost, drawn with wgpu to
 //! the page's canvas or to an offscreen texture that is read back (screenshots, tests).
 
+mod bindings;
 pub mod geometry;
 pub mod gpu;
 mod readback;
@@ -10,8 +11,11 @@ mod readback;
 use std::collections::HashMap;
 
 use glam::{Mat4, Vec3};
+
+use bindings::{create_bind_group, create_bind_group_layout, white_texture};
 use wgpu::util::DeviceExt;
 
+pub use bindings::decode_jpeg;
 pub use geometry::{OverlayMesh, ShadedVertex};
 pub use gpu::{BackendChoice, Gpu};
 
@@ -646,110 +650,4 @@ impl Renderer {
                 cache: None,
             })
     }
-}
-
-fn create_bind_group_layout(device: &wgpu::Device) -> wgpu::BindGroupLayout {
-    device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-        label: Some("globals and texture"),
-        entries: &[
-            wgpu::BindGroupLayoutEntry {
-                binding: 0,
-                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Uniform,
-                    has_dynamic_offset: false,
-                    min_binding_size: None,
-                },
-                count: None,
-            },
-            wgpu::BindGroupLayoutEntry {
-                binding: 1,
-                visibility: wgpu::ShaderStages::FRAGMENT,
-                ty: wgpu::BindingType::Texture {
-                    sample_type: wgpu::TextureSampleType::Float { filterable: true },
-                    view_dimension: wgpu::TextureViewDimension::D2,
-                    multisampled: false,
-                },
-                count: None,
-            },
-            wgpu::BindGroupLayoutEntry {
-                binding: 2,
-                visibility: wgpu::ShaderStages::FRAGMENT,
-                ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
-                count: None,
-            },
-        ],
-    })
-}
-
-fn create_bind_group(
-    device: &wgpu::Device,
-    layout: &wgpu::BindGroupLayout,
-    uniforms: &wgpu::Buffer,
-    texture: &wgpu::TextureView,
-    sampler: &wgpu::Sampler,
-) -> wgpu::BindGroup {
-    device.create_bind_group(&wgpu::BindGroupDescriptor {
-        label: Some("globals and texture"),
-        layout,
-        entries: &[
-            wgpu::BindGroupEntry {
-                binding: 0,
-                resource: uniforms.as_entire_binding(),
-            },
-            wgpu::BindGroupEntry {
-                binding: 1,
-                resource: wgpu::BindingResource::TextureView(texture),
-            },
-            wgpu::BindGroupEntry {
-                binding: 2,
-                resource: wgpu::BindingResource::Sampler(sampler),
-            },
-        ],
-    })
-}
-
-/// Decodes the ROM's texture (the JPEG file's bytes) with the browser's image decoder.
-pub async fn decode_jpeg(bytes: &[u8]) -> Result<web_sys::ImageBitmap, String> {
-    use wasm_bindgen::JsCast;
-    let failed = |e: wasm_bindgen::JsValue| format!("the texture JPEG cannot be decoded: {e:?}");
-    let parts = js_sys::Array::of1(&js_sys::Uint8Array::from(bytes));
-    let options = web_sys::BlobPropertyBag::new();
-    options.set_type("image/jpeg");
-    let blob =
-        web_sys::Blob::new_with_u8_array_sequence_and_options(&parts, &options).map_err(failed)?;
-    let window = web_sys::window().ok_or("no window to decode the texture in")?;
-    let promise = window
-        .create_image_bitmap_with_blob(&blob)
-        .map_err(failed)?;
-    wasm_bindgen_futures::JsFuture::from(promise)
-        .await
-        .map_err(failed)?
-        .dyn_into::<web_sys::ImageBitmap>()
-        .map_err(|_| "the texture JPEG decoded to something other than an image".to_string())
-}
-
-/// A 1 x 1 white texture: bound when the ROM has no photograph.
-fn white_texture(device: &wgpu::Device, queue: &wgpu::Queue) -> wgpu::TextureView {
-    device
-        .create_texture_with_data(
-            queue,
-            &wgpu::TextureDescriptor {
-                label: Some("white"),
-                size: wgpu::Extent3d {
-                    width: 1,
-                    height: 1,
-                    depth_or_array_layers: 1,
-                },
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format: wgpu::TextureFormat::Rgba8Unorm,
-                usage: wgpu::TextureUsages::TEXTURE_BINDING,
-                view_formats: &[],
-            },
-            wgpu::util::TextureDataOrder::LayerMajor,
-            &[255, 255, 255, 255],
-        )
-        .create_view(&Default::default())
 }
