@@ -229,6 +229,7 @@ fn fits_the_coarse_generic_model_to_the_james_scan() {
 /// model, one skin node beside the nose ends 3.4 mm off: the coarse pair is not used here.)
 #[test]
 fn fits_the_generic_model_to_the_ct_without_landmarks() {
+    use facetwin::register::bone::Pairing;
     use facetwin::register::fit::FitParams;
 
     let (model, ct, fitted) = fit_default_model_to_the_ct(&FitParams::default());
@@ -278,12 +279,18 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
         r.warnings
     );
     // Bone: most covered bone-attached columns meet the bone, and their nodes end on it (within
-    // 2 mm, after the repair); every other covered one is over an opening (bone thinner than
-    // +300 HU beside the nose and under the orbits, the frontal bone's gap), counted with them.
+    // 2 mm, after the repair); the others are over an opening (bone thinner than +300 HU beside
+    // the nose), or where the CT shows no bone at all: over the right frontal bone's defect (the
+    // brain under the scalp) or over air with no bone in front of it (the nasal aperture below
+    // this patient's short nasal bones), counted apart.
     let pairing = r.bone_pairing.as_ref().unwrap();
     assert!(pairing.paired * 100 >= pairing.columns * 90, "{pairing:?}");
     assert_eq!(
-        pairing.paired + pairing.over_opening + pairing.ray_left_scan,
+        pairing.paired
+            + pairing.over_opening
+            + pairing.over_skull_defect
+            + pairing.over_air_cavity
+            + pairing.ray_left_scan,
         pairing.columns,
         "{pairing:?}"
     );
@@ -292,17 +299,56 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
     assert!(r.bone_paired_within_2mm_percent.unwrap() >= 100.0, "{r:?}");
     let over = r.bone_distance_over_openings_mm.as_ref().unwrap();
     assert_eq!(over.count, pairing.over_opening, "{over:?}");
+    // The defect (65 columns on 2026-12-22): on the patient's right (RAS x below the nasion's)
+    // and above the brows, as the CT shows it, and nowhere else.
+    let nasion = at("nasion");
+    let defect: Vec<[f64; 3]> = fitted
+        .bone_pairings
+        .iter()
+        .filter(|(_, p)| matches!(p, Pairing::OverSkullDefect { .. }))
+        .map(|(v, _)| fitted.mesh.positions[*v as usize])
+        .collect();
+    assert!((40..=100).contains(&defect.len()), "{pairing:?}");
+    assert_eq!(defect.len(), pairing.over_skull_defect);
+    for p in &defect {
+        assert!(p[0] < nasion[0] - 15.0 && p[2] > nasion[2] + 10.0, "{p:?}");
+    }
+    let defect_distance = r.bone_distance_over_skull_defect_mm.as_ref().unwrap();
+    assert_eq!(defect_distance.count, defect.len());
+    // No bone within 2 mm of the defect's middle (it is a hole, not a miss).
+    assert!(defect_distance.p95 > 5.0, "{defect_distance:?}");
+    // Over air (20): around the nose, below the nasion, and few.
+    let air: Vec<[f64; 3]> = fitted
+        .bone_pairings
+        .iter()
+        .filter(|(_, p)| matches!(p, Pairing::OverAirCavity { .. }))
+        .map(|(v, _)| fitted.mesh.positions[*v as usize])
+        .collect();
+    assert_eq!(air.len(), pairing.over_air_cavity);
+    assert!(air.len() <= 40, "{pairing:?}");
+    for p in &air {
+        let d = (0..3)
+            .map(|a| (p[a] - nasion[a]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        assert!(p[2] < nasion[2] && d < 60.0, "{p:?}");
+    }
     // The honest figure over every covered bone-attached node, the openings included.
     let all = r.bone_distance_mm.as_ref().unwrap();
     assert_eq!(all.count, pairing.paired + pairing.over_opening, "{all:?}");
-    // 94.6 % on 2026-12-22 with the default for a CT, the image fit then the surface fit (90.6 %
-    // with the surface fit from the global start, see the next test; 82.8 % before the columns
-    // over the temporalis and the masseter became `fascia_held`).
+    // 99.7 % on 2026-12-22 with the default for a CT, the image fit then the surface fit; 94.6 %
+    // counting the nodes where the CT shows no bone (90.6 % with the surface fit from the global
+    // start, see the next test; 82.8 % before the columns over the temporalis and the masseter
+    // became `fascia_held`).
     assert_eq!(
         r.method,
         facetwin::register::fit::FitMethod::ImageThenSurface
     );
-    assert!(r.bone_within_2mm_percent.unwrap() >= 92.0, "{r:?}");
+    assert!(r.bone_within_2mm_percent.unwrap() >= 99.0, "{r:?}");
+    assert!(
+        r.bone_within_2mm_percent_counting_no_bone_shown.unwrap() >= 92.0,
+        "{r:?}"
+    );
     // The nodes held over the orbits, over the nasal cartilage and on the deep fascia are not
     // paired with the bone: reported apart, by name, every one placed at its neighbours' depth
     // or, for the fascia, on the CT's fat-to-muscle interface.
@@ -412,8 +458,9 @@ fn ct_fit_places_held_nodes_at_their_neighbours_depth_on_a_synthetic_skull() {
 }
 
 /// The surface fit from the global start alone (`--method surface`) on the real CT: the skin
-/// on the CT's, every element valid, 88 % of the covered bone-attached nodes within 2 mm of the
-/// bone (90.6 % on 2026-12-22; the default for a CT, the image fit first, gives 94.6 %).
+/// on the CT's, every element valid, 95 % of the covered bone-attached nodes within 2 mm of the
+/// bone (97.7 % on 2026-12-22, 90.6 % counting those where the CT shows no bone; the default
+/// for a CT, the image fit first, gives 99.7 %).
 #[test]
 fn surface_fit_from_the_start_on_the_ct() {
     use facetwin::register::fit::{FitMethod, FitParams};
@@ -429,7 +476,11 @@ fn surface_fit_from_the_start_on_the_ct() {
         r.skin_distance_mm.p95 <= 1.0 && r.skin_distance_mm.max <= 2.0,
         "{r:?}"
     );
-    assert!(r.bone_within_2mm_percent.unwrap() >= 88.0, "{r:?}");
+    assert!(r.bone_within_2mm_percent.unwrap() >= 95.0, "{r:?}");
+    assert!(
+        r.bone_within_2mm_percent_counting_no_bone_shown.unwrap() >= 88.0,
+        "{r:?}"
+    );
     assert_eq!(r.jacobian_after_repair.non_positive, 0, "{r:?}");
     assert_eq!(r.jacobian_after_repair.below_threshold, 0, "{r:?}");
 }

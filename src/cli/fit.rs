@@ -119,8 +119,8 @@ pub fn ct_patient(path: &std::path::Path) -> crate::Result<CtPatient> {
 /// the bone pairing needs them; specks (calcifications, noise) are dropped, since a column's ray
 /// would stop on one. The region is the volume's [`scanned_region`].
 pub fn ct_patient_of(volume: &ImageVolume) -> crate::Result<CtPatient> {
-    let skin = largest_component(&extract_isosurface(volume, -300.0)?).0;
-    let bone = major_components(&extract_isosurface(volume, 300.0)?, 0.02);
+    let skin = largest_component(&extract_isosurface(volume, crate::imaging::SKIN_HU)?).0;
+    let bone = major_components(&extract_isosurface(volume, crate::imaging::BONE_HU)?, 0.02);
     if skin.triangles.is_empty() || bone.triangles.is_empty() {
         return Err(crate::Error::Invalid(
             "no skin (-300 HU) or bone (+300 HU) surface found; is it a CT in HU?".into(),

@@ -18,3 +18,11 @@ pub use nifti::{read_nifti, read_nifti_volume, write_nifti};
 pub use surface_io::{check_surface, read_scan, read_surface, write_surface, SurfaceReport, Units};
 
 pub use crate::files::write_atomically as write_atomic;
+
+/// The skin's iso-value on a CT (HU): between air (-1000) and fat (-100), the usual choice for
+/// the skin surface (soft tissue windows put the air-to-skin edge at -500 to -200).
+pub const SKIN_HU: f64 = -300.0;
+
+/// The bone's iso-value on a CT (HU): above muscle and blood (+40 to +80) and cartilage (about
+/// +100), below cortical bone (+700 and more); thin bone shows lower (partial volume).
+pub const BONE_HU: f64 = 300.0;

@@ -86,9 +86,22 @@ pub struct QaReport {
     /// The same over the nodes over an opening of the bone (no bone near their neighbours'
     /// depth): they are not on the bone, and this says how far they are from it.
     pub bone_distance_over_openings_mm: Option<DistanceStats>,
-    /// Share of the covered bone-attached nodes (on the bone or over an opening) within 2 mm of
-    /// the bone surface (%), the target; when a CT gave a bone surface.
+    /// The same over the nodes over a defect of the skull (the brain's soft tissue under the
+    /// scalp, no bone: see `bone_pairing.over_skull_defect`); absent when there are none.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bone_distance_over_skull_defect_mm: Option<DistanceStats>,
+    /// The same over the nodes over an air cavity with no bone in front of it (see
+    /// `bone_pairing.over_air_cavity`); absent when there are none.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bone_distance_over_air_cavity_mm: Option<DistanceStats>,
+    /// Share of the covered bone-attached nodes (on the bone or over an opening; not those where
+    /// the CT shows no bone: over a defect of the skull or an air cavity) within 2 mm of the
+    /// bone surface (%), the target; when a CT gave a bone surface. The image fit pairs
+    /// no columns, so there it counts every bone-attached node inside the scanned region.
     pub bone_within_2mm_percent: Option<f64>,
+    /// The same counting every bone-attached node inside the scanned region, those where the CT
+    /// shows no bone too (%).
+    pub bone_within_2mm_percent_counting_no_bone_shown: Option<f64>,
     /// The same over the nodes put on the bone (%).
     pub bone_paired_within_2mm_percent: Option<f64>,
     /// The nodes held like bone but not on bone (over the orbits, over the nasal cartilage; not
@@ -194,6 +207,17 @@ pub struct ReverseSkinDistance {
     /// more than 70 degrees from the model's outward direction there): the walls of a cavity
     /// whose opening the outward ray escapes through (the nostrils' vestibules), deep folds.
     pub facing_away: usize,
+    /// The measured vertices farther than 2 mm from the model's skin.
+    pub beyond_2mm: usize,
+    /// The farthest measured vertices, farthest first (at most 10): where the maximum lies.
+    pub farthest: Vec<FarPoint>,
+}
+
+/// A patient skin vertex and its distance to the model's skin (RAS mm).
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct FarPoint {
+    pub position_mm: Vec3,
+    pub distance_mm: f64,
 }
 
 /// See [`ReverseSkinDistance`]: `positions` and `triangles` are the fitted model's skin,
@@ -248,14 +272,20 @@ pub fn patient_skin_to_model(
             if enclosed(patient, p, out) {
                 return Reverse::InCavity;
             }
-            Reverse::Measured(hit.distance, super::vec::dot(normals[i], out))
+            if hidden_behind_patient_skin(patient, p, hit.point, hit.distance) {
+                if std::env::var("FT_DBG").is_ok() {
+                    eprintln!("HIDDEN {} {} {} {}", p[0], p[1], p[2], hit.distance);
+                }
+                return Reverse::InCavity;
+            }
+            Reverse::Measured(hit.distance, super::vec::dot(normals[i], out), i as u32)
         })
         .collect();
     // The surface's orientation (outward or inward normals) from the majority of the measured.
     let sign = measured
         .iter()
         .map(|m| match m {
-            Reverse::Measured(_, facing) => facing.signum(),
+            Reverse::Measured(_, facing, _) => facing.signum(),
             _ => 0.0,
         })
         .sum::<f64>()
@@ -264,15 +294,25 @@ pub fn patient_skin_to_model(
     let measured: Vec<Reverse> = measured
         .into_iter()
         .map(|m| match m {
-            Reverse::Measured(_, facing) if sign * facing < facing_out => Reverse::FacingAway,
+            Reverse::Measured(_, facing, _) if sign * facing < facing_out => Reverse::FacingAway,
             m => m,
         })
         .collect();
-    let distances: Vec<f64> = measured
+    let mut kept: Vec<(f64, u32)> = measured
         .iter()
         .filter_map(|m| match m {
-            Reverse::Measured(d, _) => Some(*d),
+            Reverse::Measured(d, _, i) => Some((*d, *i)),
             _ => None,
+        })
+        .collect();
+    let distances: Vec<f64> = kept.iter().map(|k| k.0).collect();
+    kept.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let farthest = kept
+        .iter()
+        .take(10)
+        .map(|&(distance_mm, i)| FarPoint {
+            position_mm: patient.positions()[i as usize],
+            distance_mm,
         })
         .collect();
     let count = |kind: Reverse| measured.iter().filter(|m| **m == kind).count();
@@ -283,6 +323,8 @@ pub fn patient_skin_to_model(
         behind_model_bone: count(Reverse::BehindBone),
         in_cavities: count(Reverse::InCavity),
         facing_away: count(Reverse::FacingAway),
+        beyond_2mm: distances.iter().filter(|&&d| d > 2.0).count(),
+        farthest,
     }
 }
 
@@ -314,11 +356,30 @@ fn enclosed(patient: &SurfaceIndex, p: Vec3, out: Vec3) -> bool {
     hits >= 3
 }
 
+/// Whether the patient's own skin lies between its vertex `p` and the nearest point of the
+/// model's skin `toward` (`distance` away): then `p` is an inner wall (a nostril's vestibule, the
+/// airway), hidden behind the outer skin the model's skin lies on.
+fn hidden_behind_patient_skin(
+    patient: &SurfaceIndex,
+    p: Vec3,
+    toward: Vec3,
+    distance: f64,
+) -> bool {
+    if distance < 1e-9 {
+        return false;
+    }
+    let direction = super::vec::scale(super::vec::sub(toward, p), 1.0 / distance);
+    patient
+        .first_hit(p, direction, 0.3, distance + 0.5)
+        .is_some()
+}
+
 /// What became of one patient skin vertex in [`patient_skin_to_model`].
 #[derive(Clone, Copy, PartialEq)]
 enum Reverse {
-    /// The distance (mm) and the cosine between the patient's normal and the model's outward.
-    Measured(f64, f64),
+    /// The distance (mm), the cosine between the patient's normal and the model's outward, and
+    /// the vertex.
+    Measured(f64, f64, u32),
     BeyondBorder,
     BehindBone,
     InCavity,
@@ -347,8 +408,8 @@ pub fn within_percent(distances: &[f64], limit: f64) -> f64 {
 /// The code of a bone pairing in the fit's VTU (point field `bone_pairing`): -1 no column's
 /// deepest node or not paired, 0 first crossing along the column, 1 along the column at the
 /// neighbours' depth, 2 closest bone point near that depth, 3 over an opening, 4 ray left the
-/// scan, 5 held on the deep fascia (the CT's fat-to-muscle rise), 10 + k held like bone but not
-/// on bone at the neighbours' depth (`HELD_NOT_BONE_SETS[k]`: 10 over the orbit, 11 over the
+/// scan, 5 held on the deep fascia (the CT's fat-to-muscle rise), 6 over a defect of the skull,
+/// 7 over an air cavity with no bone in front of it, 10 + k held like bone but not on bone at the neighbours' depth (`HELD_NOT_BONE_SETS[k]`: 10 over the orbit, 11 over the
 /// nasal cartilage, 12 `fascia_held` where the CT shows no fascia).
 pub fn pairing_code(pairing: &super::bone::Pairing) -> i64 {
     use super::bone::Pairing;
@@ -359,6 +420,8 @@ pub fn pairing_code(pairing: &super::bone::Pairing) -> i64 {
         Pairing::OverOpening { .. } | Pairing::NoBone => 3,
         Pairing::LeftScan => 4,
         Pairing::OnFascia { .. } => 5,
+        Pairing::OverSkullDefect { .. } => 6,
+        Pairing::OverAirCavity { .. } => 7,
         Pairing::Held { set, .. } => 10 + i64::from(*set),
     }
 }

@@ -18,7 +18,9 @@
 //! slanted much and at most 1.5 mm off the column), so that a column over an opening is not
 //! pulled onto the rim or the far wall of the orbit; where there is no bone near it, the bone node goes to the predicted depth
 //! along its column (a smooth continuation of the bone around the opening) and is reported as
-//! over an opening.
+//! over an opening. Of those, the ones where the CT shows no bone at all (over a defect of the
+//! skull, over an air cavity with no bone in front of it) are told apart ([`beneath`]): the
+//! report does not count them as covered by the bone.
 //!
 //! Columns ending on a node held like bone but not on bone (the model's `orbit_held` and
 //! `nasal_cartilage_held`: over the eye and the orbital fat, over the nasal cartilage) are not
@@ -41,7 +43,9 @@ use super::fascia::{first_rise, Interface};
 use super::qa::sorted_quantile;
 use super::vec::{add, norm, scale, sub};
 
+mod beneath;
 mod neighbours;
+pub use beneath::{air_without_bone_beneath, soft_tissue_beneath, BeneathRule};
 use neighbours::{pair_by_neighbours, settle_fascia};
 
 /// Settings of the pairing.
@@ -83,6 +87,9 @@ pub struct BonePairingParams {
     pub min_bottom_edge_fraction: f64,
     /// What marks the deep fascia on the CT for the `fascia_held` columns.
     pub fascia: Interface,
+    /// What marks, on the CT, the columns over an opening where it shows no bone: over a defect
+    /// of the skull, over an air cavity with no bone in front of it.
+    pub beneath: BeneathRule,
 }
 
 impl Default for BonePairingParams {
@@ -97,6 +104,7 @@ impl Default for BonePairingParams {
             neighbour_rounds: 3,
             min_bottom_edge_fraction: 0.25,
             fascia: Interface::default(),
+            beneath: BeneathRule::default(),
         }
     }
 }
@@ -167,10 +175,18 @@ pub struct BonePairingReport {
     /// pairing).
     pub ray_missed_within_model_reach: usize,
     /// Columns with no bone near their neighbours' depth (over the orbits' openings, the nasal
-    /// aperture and the nose's cartilage, a defect of the skull): their bone node goes to the
-    /// depth their neighbours predict, along the column (a smooth continuation of the
-    /// surrounding bone), not onto the bone.
+    /// aperture and the nose's cartilage, thin bone): their bone node goes to the depth their
+    /// neighbours predict, along the column (a smooth continuation of the surrounding bone), not
+    /// onto the bone. Those where the CT shows no bone at all are counted apart (the next two).
     pub over_opening: usize,
+    /// Columns over a defect of the skull (no bone, the brain's soft tissue beneath; see
+    /// [`BeneathRule`]), placed like those over an opening: the CT shows no bone under them.
+    /// Not covered: the patient has no bone there to be near.
+    pub over_skull_defect: usize,
+    /// Columns over an air cavity with no bone in front of it (the nasal aperture beyond the
+    /// model's `nasal_cartilage_held`, a sinus wall too thin to show), placed like those over an
+    /// opening. Not covered, as the CT shows no bone under them.
+    pub over_air_cavity: usize,
     /// Of those, the ones continued shallower than their neighbours predict so that the columns
     /// do not cross (see `min_bottom_edge_fraction`).
     pub over_opening_capped: usize,
@@ -195,6 +211,13 @@ pub enum Pairing {
     /// No bone near the neighbours' depth: placed at that depth along the column (`capped`:
     /// shallower, where the columns converge).
     OverOpening { ratio: f64, capped: bool },
+    /// Over a defect of the skull: no bone near the neighbours' depth and the brain's soft
+    /// tissue beneath (see [`BeneathRule`]); placed as over an opening.
+    OverSkullDefect { ratio: f64, capped: bool },
+    /// Over an air cavity with no bone in front of it: no bone near the neighbours' depth and,
+    /// from the skin, soft tissue and cartilage over air (see [`BeneathRule`]); placed as over
+    /// an opening.
+    OverAirCavity { ratio: f64, capped: bool },
     /// Held like bone, not on bone (node set `HELD_NOT_BONE_SETS[set]`): placed at the
     /// neighbours' depth along the column (`capped` as for `OverOpening`).
     Held { set: u8, ratio: f64, capped: bool },
@@ -225,6 +248,8 @@ impl Pairing {
             | Pairing::AlongColumnAtNeighbourDepth { ratio }
             | Pairing::ClosestPoint { ratio }
             | Pairing::OverOpening { ratio, .. }
+            | Pairing::OverSkullDefect { ratio, .. }
+            | Pairing::OverAirCavity { ratio, .. }
             | Pairing::Held { ratio, .. }
             | Pairing::OnFascia { ratio, .. } => Some(ratio),
             Pairing::LeftScan | Pairing::NoBone => None,
@@ -315,6 +340,9 @@ pub fn pair_columns_with_bone(
         settle_fascia(&candidates, &mut found, ct, params);
     }
     pair_by_neighbours(&candidates, &mut found, patient.surface, params);
+    if let Some(ct) = patient.ct {
+        beneath::mark_no_bone_shown(&candidates, &mut found, ct, &params.beneath);
+    }
     let mut report = BonePairingReport {
         columns: candidates.iter().filter(|c| c.held.is_none()).count(),
         ray_missed_within_model_reach: missed,
@@ -365,6 +393,8 @@ pub fn pair_columns_with_bone(
                 report.over_opening += 1;
                 report.over_opening_capped += usize::from(capped);
             }
+            Pairing::OverSkullDefect { .. } => report.over_skull_defect += 1,
+            Pairing::OverAirCavity { .. } => report.over_air_cavity += 1,
             Pairing::NoBone | Pairing::Held { .. } | Pairing::OnFascia { .. } => {
                 report.over_opening += 1
             }

@@ -169,27 +169,16 @@ pub(super) fn pair_by_neighbours(
 /// The largest depth ratio (patient over model) to which column `c` can be continued, with
 /// its nearest columns at the same ratio, keeping each bottom edge to them at least `keep` of
 /// its length at the skin (projected on the skin edge), in the start frame; at least 1 (the
-/// model's own depth). The nearest columns: the 8 closest skin anchors (a structured grid's
-/// ring), those within twice the closest one's distance.
+/// model's own depth). The nearest columns: its [`ring`].
 fn convergence_limit(c: &Column, all: &[Column], keep: f64) -> f64 {
-    let mut near: Vec<(f64, &Column)> = all
-        .iter()
-        .map(|o| (norm(sub(o.anchor, c.anchor)), o))
-        .filter(|(d, _)| *d > 1e-9)
-        .collect();
-    let k = near.len().min(8);
-    if k == 0 {
+    let near = ring(c, all);
+    if near.is_empty() {
         return f64::INFINITY;
     }
-    near.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0));
-    near.truncate(k);
-    let closest = near.iter().map(|n| n.0).fold(f64::INFINITY, f64::min);
     let own = scale(c.direction, c.depth);
     let mut limit = f64::INFINITY;
-    for (d, o) in near {
-        if d > 2.0 * closest {
-            continue;
-        }
+    for (_, o) in near {
+        let o = &all[o];
         let edge = sub(o.anchor, c.anchor);
         let closing = dot(sub(scale(o.direction, o.depth), own), edge);
         if closing < 0.0 {
@@ -197,6 +186,27 @@ fn convergence_limit(c: &Column, all: &[Column], keep: f64) -> f64 {
         }
     }
     limit.max(1.0)
+}
+
+/// The columns around `c` (their distances at the skin, start frame, and indices into `all`):
+/// of the 8 closest skin anchors (a structured grid's ring), those within twice the closest
+/// one's distance (not across an opening of the grid).
+pub(super) fn ring(c: &Column, all: &[Column]) -> Vec<(f64, usize)> {
+    let mut near: Vec<(f64, usize)> = all
+        .iter()
+        .enumerate()
+        .map(|(i, o)| (norm(sub(o.anchor, c.anchor)), i))
+        .filter(|(d, _)| *d > 1e-9)
+        .collect();
+    let k = near.len().min(8);
+    if k == 0 {
+        return near;
+    }
+    near.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0));
+    near.truncate(k);
+    let closest = near.iter().map(|n| n.0).fold(f64::INFINITY, f64::min);
+    near.retain(|(d, _)| *d <= 2.0 * closest);
+    near
 }
 
 /// Gaussian-weighted mean of the known depth ratios around `anchor` (within 3 sigma); 1 (the

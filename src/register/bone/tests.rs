@@ -207,13 +207,18 @@ fn fascia_columns_end_on_the_muscle_and_the_others_on_the_bone() {
 
 /// A bone shell (r = 40) with a round opening of [`OPENING`] about +z.
 fn shell_with_opening() -> crate::mesh::TriSurface {
+    shell_with_hole(OPENING)
+}
+
+/// A bone shell (r = 40) with a round opening of angular radius `hole` (rad) about +z.
+fn shell_with_hole(hole: f64) -> crate::mesh::TriSurface {
     let mut shell = sphere(40.0, 96);
     let positions = shell.positions.clone();
     shell.triangles.retain(|t| {
         let centroid = t
             .iter()
             .fold([0.0; 3], |acc, &v| add(acc, positions[v as usize]));
-        polar_angle(centroid) > OPENING
+        polar_angle(centroid) > hole
     });
     shell
 }
@@ -379,4 +384,146 @@ fn held_columns_are_placed_at_their_neighbours_depth_and_counted_apart() {
     }
     // The ring over the bone was held too, not paired.
     assert!(over_bone >= 20, "{over_bone}");
+}
+
+/// A CT of the cap over a skull with a round hole of angular radius `hole` about +z (0.5 mm
+/// voxels): skin from r = 50 to 48.5 (+30 HU), fat (-100) to the bone's outer table at r = 40,
+/// bone (+1000) to r = 34, and `beneath` (HU) inside it and in the hole.
+fn skull_ct(hole: f64, beneath: f32) -> ImageVolume {
+    let h = 0.5;
+    let (lo, n) = ([-32.0, -32.0, 14.0], [129, 129, 78]);
+    let mut data = Vec::with_capacity(n[0] * n[1] * n[2]);
+    for k in 0..n[2] {
+        for j in 0..n[1] {
+            for i in 0..n[0] {
+                let p = [
+                    lo[0] + i as f64 * h,
+                    lo[1] + j as f64 * h,
+                    lo[2] + k as f64 * h,
+                ];
+                let r = norm(p);
+                data.push(match r {
+                    r if r > 50.0 => -1000.0,
+                    r if r > 48.5 => 30.0,
+                    r if r > 40.0 => -100.0,
+                    r if r > 34.0 && polar_angle(p) > hole => 1000.0,
+                    _ => beneath,
+                });
+            }
+        }
+    }
+    ImageVolume::new(
+        n,
+        ImageVolume::axis_aligned_affine([h; 3], lo),
+        crate::mesh::VoxelData::F32(data),
+    )
+    .unwrap()
+}
+
+/// The pairing of the radial cap over a shell with a hole of angular radius `hole`, with the
+/// CT [`skull_ct`] of it (`beneath` in the hole and under the bone).
+fn pair_over_hole(hole: f64, beneath: f32) -> (Vec<(u32, Pairing)>, BonePairingReport) {
+    let index = SurfaceIndex::new(&shell_with_hole(hole)).unwrap();
+    let ct = skull_ct(hole, beneath);
+    let (start, columns, _) = radial_cap();
+    let covered = vec![ColumnBottom::Bone; start.len()];
+    let patient = PatientBone {
+        surface: &index,
+        ct: Some(&ct),
+        region: None,
+    };
+    let params = BonePairingParams::default();
+    let (_, pairings, report) =
+        pair_columns_with_bone(&columns, &start, &start, &covered, &patient, &params);
+    (pairings, report)
+}
+
+/// Over a 20 mm hole in the skull with the brain's soft tissue (+35 HU) beneath, the columns
+/// continued over it are over a defect of the skull, every one (21 columns, as over the plain
+/// opening); over the same hole with air beneath (a sinus, the nasal cavity) they are over an
+/// air cavity instead; over a hole 9.6 mm across the soft tissue is not taken for a defect,
+/// which must be 10 mm across. The columns over the bone are paired either way.
+#[test]
+fn tells_a_defect_of_the_skull_and_an_air_cavity_from_an_opening() {
+    let kinds = |pairings: &[(u32, Pairing)]| {
+        let count = |keep: fn(&Pairing) -> bool| pairings.iter().filter(|(_, p)| keep(p)).count();
+        [
+            count(|p| matches!(p, Pairing::OverOpening { .. })),
+            count(|p| matches!(p, Pairing::OverSkullDefect { .. })),
+            count(|p| matches!(p, Pairing::OverAirCavity { .. })),
+        ]
+    };
+    let (brain, report) = pair_over_hole(OPENING, 35.0);
+    let [open, defect, air] = kinds(&brain);
+    assert_eq!((defect, air), (21, 0), "{report:?}");
+    assert_eq!(report.over_skull_defect, defect);
+    assert_eq!(
+        report.paired + open + defect + air,
+        report.columns,
+        "{report:?}"
+    );
+    assert!(report.paired >= 240, "{report:?}");
+    let (sinus, report) = pair_over_hole(OPENING, -1000.0);
+    let [_, defect, air] = kinds(&sinus);
+    assert_eq!((defect, air), (0, 21), "{report:?}");
+    assert_eq!(report.over_air_cavity, air);
+    // A hole 9.6 mm across: 5 columns continued over it, fewer than a 10 mm patch holds.
+    let (small, report) = pair_over_hole(0.12, 35.0);
+    let [open, defect, air] = kinds(&small);
+    assert_eq!((open, defect, air), (5, 0, 0), "{report:?}");
+}
+
+/// The CT's profile along one column: soft tissue for the window is a defect's, not with fat or
+/// bone in it; air behind cartilage is an air cavity's, not behind thin bone (+200 HU).
+#[test]
+fn reads_what_lies_beneath_a_column() {
+    let rule = BeneathRule::default();
+    let column = |layers: &[(f64, f32)]| -> ImageVolume {
+        // Along +z from z = 0, 0.5 mm voxels: each layer (up to depth, value).
+        let (h, n) = (0.5, 80);
+        let data = (0..n)
+            .flat_map(|k| {
+                let z = k as f64 * h;
+                let v = layers.iter().find(|(to, _)| z < *to).map_or(35.0, |l| l.1);
+                std::iter::repeat_n(v, 9)
+            })
+            .collect();
+        ImageVolume::new(
+            [3, 3, n],
+            ImageVolume::axis_aligned_affine([h; 3], [-0.5, -0.5, 0.0]),
+            crate::mesh::VoxelData::F32(data),
+        )
+        .unwrap()
+    };
+    let down = [0.0, 0.0, 1.0];
+    let soft = |layers: &[(f64, f32)]| soft_tissue_beneath(&column(layers), [0.0; 3], down, &rule);
+    assert!(soft(&[]));
+    // 0.5 mm of fat is a vessel's or a septum's (within 5 % of the window); 3 mm is not.
+    assert!(soft(&[(0.5, -100.0)]));
+    assert!(!soft(&[(3.0, -100.0)]));
+    assert!(!soft(&[(10.0, 35.0), (14.0, 1000.0)]));
+    // The window leaving the volume (40 mm deep) says nothing.
+    assert!(!soft_tissue_beneath(
+        &column(&[]),
+        [0.0, 0.0, 25.0],
+        down,
+        &rule
+    ));
+    let air = |layers: &[(f64, f32)]| {
+        air_without_bone_beneath(&column(layers), [0.0; 3], down, 5.0, &rule)
+    };
+    assert!(air(&[
+        (2.0, 30.0),
+        (6.0, -100.0),
+        (8.0, 110.0),
+        (40.0, -1000.0)
+    ]));
+    assert!(!air(&[
+        (2.0, 30.0),
+        (6.0, -100.0),
+        (7.0, 200.0),
+        (40.0, -1000.0)
+    ]));
+    // Air beyond the window (depth 5 + 20 mm) is not under this column's tissue.
+    assert!(!air(&[(2.0, 30.0), (27.0, -100.0), (40.0, -1000.0)]));
 }

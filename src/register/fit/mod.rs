@@ -92,8 +92,9 @@ pub enum FitMethod {
     Image,
     /// The image fit as the start of the surface fit: the columns' directions and the depths
     /// over the openings come from the registered model, the skin and the bone from the
-    /// surfaces. On the sample CT it puts 94.6 % of the covered bone-attached nodes within 2 mm
-    /// of the bone, against 90.6 % from the global start (BENCHMARKS.md).
+    /// surfaces. On the sample CT it puts 99.7 % of the covered bone-attached nodes within 2 mm
+    /// of the bone, against 97.7 % from the global start (94.6 and 90.6 % counting those where
+    /// the CT shows no bone; BENCHMARKS.md).
     ImageThenSurface,
 }
 
@@ -326,22 +327,34 @@ pub fn fit_with_progress(
     };
     let bone_distance =
         |index: &SurfaceIndex, nodes: &[u32]| summarize(&bone_distances(index, nodes));
-    let [bone_within, bone_paired_within] = match &bone_fit {
-        Some((index, nodes)) => [&nodes.covered, &nodes.on_bone]
-            .map(|set| Some(within_percent(&bone_distances(index, set), 2.0))),
-        None => [None, None],
+    let [bone_within, bone_paired_within, bone_all_within] = match &bone_fit {
+        Some((index, nodes)) => {
+            let all = [
+                nodes.covered.as_slice(),
+                &nodes.over_skull_defect,
+                &nodes.over_air_cavity,
+            ]
+            .concat();
+            [&nodes.covered, &nodes.on_bone, &all]
+                .map(|set| Some(within_percent(&bone_distances(index, set), 2.0)))
+        }
+        None => [None, None, None],
     };
-    let [bone_all, bone_paired, bone_along, bone_near, bone_openings] = match &bone_fit {
-        Some((index, nodes)) => [
-            &nodes.covered,
-            &nodes.on_bone,
-            &nodes.along_column,
-            &nodes.near_predicted_depth,
-            &nodes.over_opening,
-        ]
-        .map(|set| Some(bone_distance(index, set))),
-        None => [None, None, None, None, None],
-    };
+    let [bone_all, bone_paired, bone_along, bone_near, bone_openings, bone_defect, bone_air] =
+        match &bone_fit {
+            Some((index, nodes)) => [
+                &nodes.covered,
+                &nodes.on_bone,
+                &nodes.along_column,
+                &nodes.near_predicted_depth,
+                &nodes.over_opening,
+                &nodes.over_skull_defect,
+                &nodes.over_air_cavity,
+            ]
+            .map(|set| Some(bone_distance(index, set))),
+            None => [None, None, None, None, None, None, None],
+        };
+    let [bone_defect, bone_air] = [bone_defect, bone_air].map(|d| d.filter(|d| d.count > 0));
     let fascia = patient
         .ct
         .and_then(|ct| fascia_check(ct, &mesh, &bone_columns, &bone_pairings, &params.bone));
@@ -375,8 +388,11 @@ pub fn fit_with_progress(
         bone_distance_along_column_mm: bone_along,
         bone_distance_near_predicted_depth_mm: bone_near,
         bone_distance_over_openings_mm: bone_openings,
+        bone_distance_over_skull_defect_mm: bone_defect,
+        bone_distance_over_air_cavity_mm: bone_air,
         bone_distance_held_not_bone_mm: held_distance,
         bone_within_2mm_percent: bone_within,
+        bone_within_2mm_percent_counting_no_bone_shown: bone_all_within,
         bone_paired_within_2mm_percent: bone_paired_within,
         patient_skin_to_model: Some(patient_to_model),
         skin_hausdorff_both_ways_mm: hausdorff,
@@ -433,9 +449,14 @@ fn fascia_check(
 
 /// The covered bone-attached nodes by how they were placed, for the bone distances.
 struct BoneNodes {
-    /// Every bone-attached column's bone node whose ray did not leave the scan first: the CT
-    /// shows the bone (or the opening) under it.
+    /// Every bone-attached column's bone node whose ray did not leave the scan first and where
+    /// the CT shows bone: on the bone or over an opening, not over a defect of the skull or an
+    /// air cavity with no bone in front of it.
     covered: Vec<u32>,
+    /// Over a defect of the skull: the CT shows no bone under it (not in `covered`).
+    over_skull_defect: Vec<u32>,
+    /// Over an air cavity with no bone in front of it (not in `covered`).
+    over_air_cavity: Vec<u32>,
     /// Put on the bone (the next two together).
     on_bone: Vec<u32>,
     /// First crossing along the column within the model's depth + reach.
@@ -458,6 +479,8 @@ impl BoneNodes {
             along_column: Vec::new(),
             near_predicted_depth: Vec::new(),
             over_opening: Vec::new(),
+            over_skull_defect: Vec::new(),
+            over_air_cavity: Vec::new(),
             held: vec![Vec::new(); HELD_NOT_BONE_SETS.len()],
         }
     }
@@ -474,9 +497,15 @@ impl BoneNodes {
             covered: select(&|p| {
                 !matches!(
                     p,
-                    Pairing::LeftScan | Pairing::Held { .. } | Pairing::OnFascia { .. }
+                    Pairing::LeftScan
+                        | Pairing::Held { .. }
+                        | Pairing::OnFascia { .. }
+                        | Pairing::OverSkullDefect { .. }
+                        | Pairing::OverAirCavity { .. }
                 )
             }),
+            over_skull_defect: select(&|p| matches!(p, Pairing::OverSkullDefect { .. })),
+            over_air_cavity: select(&|p| matches!(p, Pairing::OverAirCavity { .. })),
             on_bone: select(&|p| p.on_bone()),
             along_column: select(&|p| matches!(p, Pairing::AlongColumn { .. })),
             near_predicted_depth: select(&|p| {

@@ -239,8 +239,20 @@ fn bone_pairing_warnings(
     let mut warnings = Vec::new();
     if report.over_opening > 0 {
         warnings.push(format!(
-        "{} of {} bone-attached nodes inside the scanned region found no bone (+300 HU) within {} mm of the depth their paired neighbours predict (bone thinner than the threshold shows, a defect of the skull, an opening outside the model's held-but-not-bone sets): they lie at that depth along their column, not on the bone (see bone_distance_over_openings_mm)",
+        "{} of {} bone-attached nodes inside the scanned region found no bone (+300 HU) within {} mm of the depth their paired neighbours predict (bone thinner than the threshold shows, an opening outside the model's held-but-not-bone sets): they lie at that depth along their column, not on the bone (see bone_distance_over_openings_mm)",
         report.over_opening, report.columns, params.neighbour_reach_mm
+    ));
+    }
+    if report.over_skull_defect > 0 {
+        warnings.push(format!(
+        "{} bone-attached nodes lie over a defect of the skull: no bone near the depth their neighbours predict and the CT shows soft tissue, not bone, fat or air, for {} mm beneath them (the dura and the brain; a craniectomy, a burr hole): they lie at that depth along their column and are not counted as covered (see bone_distance_over_skull_defect_mm and bone_within_2mm_percent_counting_no_bone_shown); check the scenario's boundary there",
+        report.over_skull_defect, params.beneath.window_mm
+    ));
+    }
+    if report.over_air_cavity > 0 {
+        warnings.push(format!(
+        "{} bone-attached nodes lie over an air cavity with no bone in front of it: no bone near the depth their neighbours predict and, from the skin, only soft tissue and cartilage (below {} HU) over air (the nasal aperture beyond the model's nasal_cartilage_held, a sinus wall too thin to show): they lie at that depth along their column and are not counted as covered (see bone_distance_over_air_cavity_mm and bone_within_2mm_percent_counting_no_bone_shown)",
+        report.over_air_cavity, params.beneath.thin_bone_hu
     ));
     }
     for held in &report.held_not_bone {

@@ -1,0 +1,219 @@
+//! What the CT shows beneath the columns over an opening, for the ones where it shows no bone
+//! at all: a defect of the skull, or an air cavity with no bone in front of it. Neither has a
+//! bone surface for the node to be near, so the report counts them apart from the covered nodes.
+//!
+//! A column over an opening found no bone near the depth its neighbours predict. Under an
+//! anatomical opening the CT shows what fills it: the orbit's fat (about -100 HU), the air of the
+//! nasal cavity or a sinus (-1000), or bone deeper than the prediction.
+//!
+//! - **A defect of the skull** (a craniectomy, a cranioplasty's site, a burr hole): the dura and
+//!   the brain (+20 to +45 HU) right under the scalp, soft tissue, neither fat nor air nor bone,
+//!   for centimetres. A column is over one when, over `window_mm` beyond the depth it was placed
+//!   at, the CT stays below the bone's value and at or above `soft_tissue_min_hu` (the
+//!   fat-to-muscle midpoint) at all but `outlier_fraction` of the samples, and it belongs to a
+//!   patch of such columns at least `min_defect_diameter_mm` across: a single column over soft
+//!   tissue is more likely a muscle or gland the model's attachments missed than a hole in the
+//!   skull. The sample CT (InVesalius' cranium 0051, a cranioplasty case) has such a defect in
+//!   the right frontal bone.
+//! - **An air cavity with no bone in front of it**: from the skin down to `window_mm` beyond the
+//!   placed depth the CT reaches air (below `air_hu`) with nothing at or above `thin_bone_hu`
+//!   before it: skin, fat, cartilage (+80 to +130 HU) and mucosa over the air. That is the nasal
+//!   aperture beyond the model's `nasal_cartilage_held` (the nasal bones end higher in this
+//!   patient than in the generic model), or a sinus wall too thin to show. Thin bone shows
+//!   above `thin_bone_hu` even at partial volume, and such a column stays covered.
+//!
+//! Units: mm and HU.
+
+use crate::mesh::{ImageVolume, Vec3};
+
+use super::super::fascia::STEP_MM;
+use super::super::vec::{add, dist, scale};
+use super::neighbours::ring;
+use super::{Column, Pairing};
+
+/// What marks the columns over an opening where the CT shows no bone.
+#[derive(Clone, Copy, Debug)]
+pub struct BeneathRule {
+    /// How far beyond the column's placed depth the CT is read (mm): deeper than the skull is
+    /// thick (5 to 10 mm over the forehead), so that bone under a thin gap is found.
+    pub window_mm: f64,
+    /// The least value that is soft tissue and not fat (HU).
+    pub soft_tissue_min_hu: f64,
+    /// The bone's value (HU), the bone surface's iso-value.
+    pub bone_hu: f64,
+    /// The share of the samples that may be below `soft_tissue_min_hu` over a defect (a
+    /// vessel, a thin layer of fat under the scalp).
+    pub outlier_fraction: f64,
+    /// The smallest defect counted (mm across): a burr hole is 10 to 14 mm.
+    pub min_defect_diameter_mm: f64,
+    /// Air (HU): below fat (-100) and the skin's iso-value.
+    pub air_hu: f64,
+    /// The least value that is bone, however thin, and not cartilage (HU).
+    pub thin_bone_hu: f64,
+}
+
+impl Default for BeneathRule {
+    fn default() -> Self {
+        BeneathRule {
+            window_mm: 20.0,
+            soft_tissue_min_hu: -30.0,
+            bone_hu: crate::imaging::BONE_HU,
+            outlier_fraction: 0.05,
+            min_defect_diameter_mm: 10.0,
+            air_hu: -400.0,
+            thin_bone_hu: 150.0,
+        }
+    }
+}
+
+/// The CT's values along a column from `at` (unit `direction`), `from` to `to` mm, every
+/// [`STEP_MM`]; `None` when they leave the volume.
+fn profile(ct: &ImageVolume, at: Vec3, direction: Vec3, from: f64, to: f64) -> Option<Vec<f64>> {
+    let steps = ((to - from) / STEP_MM).round().max(0.0) as usize;
+    (0..=steps)
+        .map(|i| ct.sample_world(add(at, scale(direction, from + i as f64 * STEP_MM)), 0))
+        .collect()
+}
+
+/// Whether the column from the skin point `skin` (unit `direction`) reaches air within
+/// `depth` + the rule's window with no value at or above `thin_bone_hu` before it (from 1 mm
+/// under the skin, past its iso-surface); `false` when it leaves the volume first.
+pub fn air_without_bone_beneath(
+    ct: &ImageVolume,
+    skin: Vec3,
+    direction: Vec3,
+    depth: f64,
+    rule: &BeneathRule,
+) -> bool {
+    let Some(values) = profile(ct, skin, direction, 1.0, depth + rule.window_mm) else {
+        return false;
+    };
+    match values.iter().position(|&v| v < rule.air_hu) {
+        Some(air) => values[..air].iter().all(|&v| v < rule.thin_bone_hu),
+        None => false,
+    }
+}
+
+/// Whether the CT beneath `at` (along the unit `direction`) is soft tissue with no bone for the
+/// rule's window; `false` when the window leaves the volume.
+pub fn soft_tissue_beneath(
+    ct: &ImageVolume,
+    at: Vec3,
+    direction: Vec3,
+    rule: &BeneathRule,
+) -> bool {
+    let Some(values) = profile(ct, at, direction, 0.0, rule.window_mm) else {
+        return false;
+    };
+    let fat_or_air = values
+        .iter()
+        .filter(|&&v| v < rule.soft_tissue_min_hu)
+        .count();
+    values.iter().all(|&v| v < rule.bone_hu)
+        && fat_or_air as f64 <= rule.outlier_fraction * values.len() as f64
+}
+
+/// Turns the columns over an opening where the CT shows no bone into
+/// [`Pairing::OverSkullDefect`] (soft tissue beneath, [`soft_tissue_beneath`], in a patch at
+/// least the rule's diameter across: its area over the grid's spacing squared, the spacing the
+/// median distance from a column's skin anchor to its nearest other's) or
+/// [`Pairing::OverAirCavity`] ([`air_without_bone_beneath`]).
+pub(super) fn mark_no_bone_shown(
+    candidates: &[Column],
+    found: &mut [(Option<Vec3>, Pairing)],
+    ct: &ImageVolume,
+    rule: &BeneathRule,
+) {
+    let open: Vec<usize> = (0..found.len())
+        .filter(|&i| matches!(found[i].1, Pairing::OverOpening { .. }))
+        .collect();
+    for &i in &open {
+        let c = &candidates[i];
+        let Pairing::OverOpening { ratio, capped } = found[i].1 else {
+            continue;
+        };
+        if air_without_bone_beneath(ct, c.origin, c.direction, ratio * c.depth, rule) {
+            found[i].1 = Pairing::OverAirCavity { ratio, capped };
+        }
+    }
+    let soft: Vec<usize> = open
+        .into_iter()
+        .filter(|&i| matches!(found[i].1, Pairing::OverOpening { .. }))
+        .filter(|&i| {
+            let at = found[i].0.unwrap_or(candidates[i].origin);
+            soft_tissue_beneath(ct, at, candidates[i].direction, rule)
+        })
+        .collect();
+    if soft.is_empty() {
+        return;
+    }
+    let spacing = grid_spacing(candidates);
+    let area = std::f64::consts::PI * (rule.min_defect_diameter_mm / 2.0).powi(2);
+    let min_columns = (area / (spacing * spacing)).ceil() as usize;
+    for patch in patches(&soft, candidates) {
+        if patch.len() < min_columns.max(2) {
+            continue;
+        }
+        for i in patch {
+            if let Pairing::OverOpening { ratio, capped } = found[i].1 {
+                found[i].1 = Pairing::OverSkullDefect { ratio, capped };
+            }
+        }
+    }
+}
+
+/// The median distance from a column's skin anchor to the nearest other one's (mm).
+fn grid_spacing(columns: &[Column]) -> f64 {
+    let mut nearest: Vec<f64> = columns
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            columns
+                .iter()
+                .enumerate()
+                .filter(|&(j, _)| j != i)
+                .map(|(_, o)| dist(c.anchor, o.anchor))
+                .fold(f64::INFINITY, f64::min)
+        })
+        .filter(|d| d.is_finite())
+        .collect();
+    nearest.sort_by(f64::total_cmp);
+    nearest.get(nearest.len() / 2).copied().unwrap_or(1.0)
+}
+
+/// The connected groups of `members` (indices into `columns`), two linked when one is in the
+/// other's [`ring`].
+fn patches(members: &[usize], columns: &[Column]) -> Vec<Vec<usize>> {
+    let member: std::collections::HashMap<usize, usize> =
+        members.iter().enumerate().map(|(k, &m)| (m, k)).collect();
+    let mut links = vec![Vec::new(); members.len()];
+    for (k, &m) in members.iter().enumerate() {
+        for (_, o) in ring(&columns[m], columns) {
+            if let Some(&l) = member.get(&o) {
+                links[k].push(l);
+                links[l].push(k);
+            }
+        }
+    }
+    let mut seen = vec![false; members.len()];
+    let mut groups = Vec::new();
+    for start in 0..members.len() {
+        if seen[start] {
+            continue;
+        }
+        seen[start] = true;
+        let mut group = vec![start];
+        let mut next = 0;
+        while next < group.len() {
+            for &l in &links[group[next]] {
+                if !seen[l] {
+                    seen[l] = true;
+                    group.push(l);
+                }
+            }
+            next += 1;
+        }
+        groups.push(group.into_iter().map(|k| members[k]).collect());
+    }
+    groups
+}
