@@ -37,12 +37,12 @@ pub struct GenericArgs {
     /// Where to write the model (JSON, the facetwin face model format).
     #[arg(long)]
     pub out: PathBuf,
-    /// Grid refinement: 1 is a 3 mm skin grid (23,640 nodes, 18,760 hexahedra with two
+    /// Grid refinement: 1 is a 3 mm skin grid (23,580 nodes, 18,650 hexahedra with two
     /// through the fat); 2 halves the spacing (4x the elements). From 0.2 to 4.
     #[arg(long, default_value_t = 1.0)]
     pub resolution: f64,
     /// Hexahedra through the hypodermis (fat, up to 16 mm thick in the cheek); skin, dermis and
-    /// muscle have one each. From 1 to 8; each adds 3,940 nodes and 3,752 hexahedra at
+    /// muscle have one each. From 1 to 8; each adds 3,930 nodes and 3,730 hexahedra at
     /// resolution 1. The default 2 is within 1 % of 4 at the lip commissure under a thread.
     #[arg(long, default_value_t = crate::model::layers::DEFAULT_HYPODERMIS_LAYERS)]
     pub hypodermis_layers: usize,

@@ -1,7 +1,7 @@
 //! `build`: the generic layered hexahedral face model from the MediaPipe canonical face.
 //!
 //! 1. Read the canonical face and scale cm -> mm ([`super::canonical`]).
-//! 2. Resample it to a structured quad grid with the eyes and the mouth slit open
+//! 2. Resample it to a structured quad grid with the eyes, the nostrils and the mouth slit open
 //!    ([`super::grid`]); spacing [`BASE_SPACING`] / resolution.
 //! 3. Smooth the surface normals over the grid (a diffusion over [`NORMAL_SMOOTHING_LENGTH`]).
 //! 4. Extrude inwards along the smoothed normals to the bone at the regional soft-tissue depth

@@ -9,9 +9,10 @@
 //!
 //! Every grid point is found in its UV triangle and placed by barycentric interpolation, so the
 //! skin nodes lie exactly on the MediaPipe surface. A cell is kept when its corners and a 5×5 set
-//! of points inside it lie on the face and outside the eye and mouth openings (the eyelid margins
-//! and the inner lip contour of the MediaPipe annotations), so the eyes are holes and the lips are
-//! separated by a slit of removed cells that can open. Only the largest edge-connected set of
+//! of points inside it lie on the face and outside the eye, mouth and nostril openings (the
+//! eyelid margins and the inner lip contour of the MediaPipe annotations, and a nostril rim drawn
+//! on the canonical face's closed nasal base), so the eyes and the nostrils are holes and the
+//! lips are separated by a slit of removed cells that can open. Only the largest edge-connected set of
 //! cells is kept.
 //!
 //! The grid is built for the subject's right half (x < 0) and mirrored, so the model is exactly
@@ -25,6 +26,15 @@ use crate::{Error, Result};
 pub const RIGHT_EYE_OPENING: [u32; 16] = [
     33, 246, 161, 160, 159, 158, 157, 173, 133, 155, 154, 153, 145, 144, 163, 7,
 ];
+
+/// The rim of the subject's right nostril, a closed polygon in UV. The canonical face has no
+/// nostril (its nasal base is closed), so the rim is drawn through its vertices around vertex 79,
+/// where the nostril's vault would be: the tip lobule's underside (239, 238), the columella's
+/// side (20), the sill (60), the alar base (75) and the alar rim (166); about 12 mm long and 8 mm
+/// wide at the canonical face's scale, an adult nostril's size. Open, so that a patient's
+/// nostrils are not under the model's skin (the CT's skin inside them lay up to 5.5 mm from a
+/// closed nasal base) and the alar base can move apart from the columella.
+pub const RIGHT_NOSTRIL_OPENING: [u32; 6] = [239, 238, 20, 60, 75, 166];
 
 /// The inner lip contour (`lipsUpperInner` then `lipsLowerInner` reversed).
 pub const MOUTH_OPENING: [u32; 20] = [
@@ -217,6 +227,10 @@ pub fn build_grid(surface: &TriSurface, spacing: f64) -> Result<FaceGrid> {
     let sampler = SurfaceSampler::new(surface)?;
     let eye: Vec<[f64; 2]> = RIGHT_EYE_OPENING.iter().map(|&v| sampler.uv(v)).collect();
     let mouth: Vec<[f64; 2]> = MOUTH_OPENING.iter().map(|&v| sampler.uv(v)).collect();
+    let nostril: Vec<[f64; 2]> = RIGHT_NOSTRIL_OPENING
+        .iter()
+        .map(|&v| sampler.uv(v))
+        .collect();
     let (u_lines, v_lines) = grid_lines(&sampler, spacing)?;
     let half_columns = u_lines.len() - 1; // columns 0..=half_columns, midline at half_columns
     let columns = 2 * half_columns + 1;
@@ -253,7 +267,7 @@ pub fn build_grid(surface: &TriSurface, spacing: f64) -> Result<FaceGrid> {
                     &sampler,
                     [u_lines[i], u_lines[i + 1]],
                     [v_lines[j], v_lines[j + 1]],
-                    &[&eye, &mouth],
+                    &[&eye, &mouth, &nostril],
                 );
             let ok = ok && quad_is_shapely(&samples, columns, i, j);
             keep[j * (columns - 1) + i] = ok;

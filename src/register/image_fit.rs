@@ -103,7 +103,7 @@ pub fn fit_to_ct_image(
 /// model does not describe: those nearer its bone surface than its skin (behind the skull's
 /// bone layer: brain, sinuses) and those whose closest skin point lies on a triangle at the
 /// skin's border (beside the model's outline, where the patient's head goes on, and in front of
-/// the eye openings and the mouth slit). Without it the model's edges, air all round, were
+/// the eye and nostril openings and the mouth slit). Without it the model's edges, air all round, were
 /// pulled onto the patient's continuing tissue (on a synthetic cap the skin ended 6.5 mm off,
 /// from 2 mm at the start).
 fn leave_out_beyond_the_model(

@@ -195,7 +195,7 @@ pub struct ReverseSkinDistance {
     /// Patient skin vertices inside the scanned region.
     pub vertices_in_region: usize,
     /// Of those, nearest to a border triangle of the model's skin (beyond the face the model
-    /// covers: scalp, ears, neck; or in its eye openings and mouth slit).
+    /// covers: scalp, ears, neck; or in its eye and nostril openings and mouth slit).
     pub beyond_model_border: usize,
     /// Of those, deeper below the model's skin than the model's bone there (the other side of
     /// the head, the airway behind the face).
@@ -270,12 +270,6 @@ pub fn patient_skin_to_model(
                 return Reverse::BehindBone;
             }
             if enclosed(patient, p, out) {
-                return Reverse::InCavity;
-            }
-            if hidden_behind_patient_skin(patient, p, hit.point, hit.distance) {
-                if std::env::var("FT_DBG").is_ok() {
-                    eprintln!("HIDDEN {} {} {} {}", p[0], p[1], p[2], hit.distance);
-                }
                 return Reverse::InCavity;
             }
             Reverse::Measured(hit.distance, super::vec::dot(normals[i], out), i as u32)
@@ -354,24 +348,6 @@ fn enclosed(patient: &SurfaceIndex, p: Vec3, out: Vec3) -> bool {
         })
         .count();
     hits >= 3
-}
-
-/// Whether the patient's own skin lies between its vertex `p` and the nearest point of the
-/// model's skin `toward` (`distance` away): then `p` is an inner wall (a nostril's vestibule, the
-/// airway), hidden behind the outer skin the model's skin lies on.
-fn hidden_behind_patient_skin(
-    patient: &SurfaceIndex,
-    p: Vec3,
-    toward: Vec3,
-    distance: f64,
-) -> bool {
-    if distance < 1e-9 {
-        return false;
-    }
-    let direction = super::vec::scale(super::vec::sub(toward, p), 1.0 / distance);
-    patient
-        .first_hit(p, direction, 0.3, distance + 0.5)
-        .is_some()
 }
 
 /// What became of one patient skin vertex in [`patient_skin_to_model`].

@@ -46,6 +46,9 @@ pub struct RepairReport {
     pub bad_elements_after: usize,
     pub moved_nodes: usize,
     pub largest_move_mm: f64,
+    /// Where the node moved the most lies after the repair (model frame, mm), and its id.
+    pub largest_move_at_mm: Option<Vec3>,
+    pub largest_move_node_id: Option<u64>,
     /// Rounds of neighbourhood relaxation used.
     pub rounds: usize,
     /// Fixed nodes (skin, bone) freed as a last resort.
@@ -244,11 +247,15 @@ pub fn repair(mesh: &mut VolumeMesh, params: &RepairParams) -> crate::Result<Rep
     let still: BTreeSet<usize> = current.iter().copied().collect();
     report.repaired_elements = bad.iter().filter(|e| !still.contains(e)).count();
     report.unrepaired_element_ids = current.iter().map(|&e| mesh.element_ids[e]).collect();
-    for (a, b) in start.iter().zip(&mesh.positions) {
+    for (v, (a, b)) in start.iter().zip(&mesh.positions).enumerate() {
         let d = dist(*a, *b);
         if d > 0.0 {
             report.moved_nodes += 1;
-            report.largest_move_mm = report.largest_move_mm.max(d);
+        }
+        if d > report.largest_move_mm {
+            report.largest_move_mm = d;
+            report.largest_move_at_mm = Some(*b);
+            report.largest_move_node_id = Some(mesh.node_ids[v]);
         }
     }
     Ok(report)

@@ -94,6 +94,66 @@ pub fn air_without_bone_beneath(
     }
 }
 
+/// The depth (mm from the skin point `skin` along the unit `direction`) where the column first
+/// meets air between 1 mm under the skin and `depth`: where the patient's tissue ends on a
+/// cavity (the nasal cavity behind the cartilage, a sinus); `None` when it meets none there or
+/// leaves the volume first. Interpolated between the two samples around the crossing.
+pub fn air_before(
+    ct: &ImageVolume,
+    skin: Vec3,
+    direction: Vec3,
+    depth: f64,
+    rule: &BeneathRule,
+) -> Option<f64> {
+    let from = 1.0;
+    let values = profile(ct, skin, direction, from, depth)?;
+    let air = values.iter().position(|&v| v < rule.air_hu)?;
+    if air == 0 {
+        return Some(from);
+    }
+    let (before, at) = (values[air - 1], values[air]);
+    let t = from + STEP_MM * ((air - 1) as f64 + (before - rule.air_hu) / (before - at));
+    Some(t)
+}
+
+/// Ends the columns placed at a predicted depth (over an opening, where the CT shows no bone,
+/// held like bone but not on bone) on the air their column meets before that depth, at the
+/// air's wall: a node at a depth its neighbours predict may otherwise lie inside the patient's
+/// nasal cavity (on the sample CT 21 of the 106 `nasal_cartilage_held` nodes did). Never
+/// shallower than `min_tissue_mm`. Returns how many columns it ended so.
+pub(super) fn stop_at_air(
+    candidates: &[Column],
+    found: &mut [(Option<Vec3>, Pairing)],
+    ct: &ImageVolume,
+    rule: &BeneathRule,
+    min_tissue_mm: f64,
+) -> usize {
+    let mut stopped = 0;
+    for (c, (target, pairing)) in candidates.iter().zip(found.iter_mut()) {
+        let predicted = matches!(
+            pairing,
+            Pairing::OverOpening { .. }
+                | Pairing::OverSkullDefect { .. }
+                | Pairing::OverAirCavity { .. }
+                | Pairing::Held { .. }
+        );
+        let Some(at) = target.filter(|_| predicted) else {
+            continue;
+        };
+        let depth = dist(at, c.origin);
+        let Some(wall) = air_before(ct, c.origin, c.direction, depth, rule) else {
+            continue;
+        };
+        let wall = wall.max(min_tissue_mm);
+        if wall < depth {
+            *target = Some(add(c.origin, scale(c.direction, wall)));
+            pairing.set_ratio(wall / c.depth);
+            stopped += 1;
+        }
+    }
+    stopped
+}
+
 /// Whether the CT beneath `at` (along the unit `direction`) is soft tissue with no bone for the
 /// rule's window; `false` when the window leaves the volume.
 pub fn soft_tissue_beneath(

@@ -45,7 +45,7 @@ use super::vec::{add, norm, scale, sub};
 
 mod beneath;
 mod neighbours;
-pub use beneath::{air_without_bone_beneath, soft_tissue_beneath, BeneathRule};
+pub use beneath::{air_before, air_without_bone_beneath, soft_tissue_beneath, BeneathRule};
 use neighbours::{pair_by_neighbours, settle_fascia};
 
 /// Settings of the pairing.
@@ -190,6 +190,10 @@ pub struct BonePairingReport {
     /// Of those, the ones continued shallower than their neighbours predict so that the columns
     /// do not cross (see `min_bottom_edge_fraction`).
     pub over_opening_capped: usize,
+    /// Columns placed at a predicted depth (over an opening, where the CT shows no bone, held
+    /// but not on bone) that met air before it and end on the air's wall instead (the nasal
+    /// cavity behind the cartilage), so that no node lies in the patient's airway.
+    pub stopped_at_air: usize,
     /// Columns whose bone lay shallower than `min_tissue_mm` (placed at that depth).
     pub clamped_to_min_tissue: usize,
     /// Patient tissue depth over the model's, over the paired columns: 5th, 50th, 95th percentile.
@@ -239,6 +243,18 @@ impl Pairing {
                 | Pairing::AlongColumnAtNeighbourDepth { .. }
                 | Pairing::ClosestPoint { .. }
         )
+    }
+
+    /// Sets the depth ratio of a column placed at a predicted depth (over an opening, where the
+    /// CT shows no bone, held); the others keep theirs.
+    fn set_ratio(&mut self, depth_ratio: f64) {
+        match self {
+            Pairing::OverOpening { ratio, .. }
+            | Pairing::OverSkullDefect { ratio, .. }
+            | Pairing::OverAirCavity { ratio, .. }
+            | Pairing::Held { ratio, .. } => *ratio = depth_ratio,
+            _ => {}
+        }
     }
 
     /// The patient's tissue depth over the model's, for the columns with a target.
@@ -340,12 +356,21 @@ pub fn pair_columns_with_bone(
         settle_fascia(&candidates, &mut found, ct, params);
     }
     pair_by_neighbours(&candidates, &mut found, patient.surface, params);
+    let mut stopped_at_air = 0;
     if let Some(ct) = patient.ct {
         beneath::mark_no_bone_shown(&candidates, &mut found, ct, &params.beneath);
+        stopped_at_air = beneath::stop_at_air(
+            &candidates,
+            &mut found,
+            ct,
+            &params.beneath,
+            params.min_tissue_mm,
+        );
     }
     let mut report = BonePairingReport {
         columns: candidates.iter().filter(|c| c.held.is_none()).count(),
         ray_missed_within_model_reach: missed,
+        stopped_at_air,
         ..BonePairingReport::default()
     };
     let mut held: Vec<HeldPairing> = HELD_NOT_BONE_SETS
@@ -447,7 +472,15 @@ fn pair_one(
         (Some(_), _) => None,
         (None, _) => patient.surface.first_hit(c.origin, c.direction, 0.0, reach),
     };
-    if let Some((t, _)) = hit {
+    // Bone behind air (the nasal cavity's far wall, the septum, behind a sinus) is not the bone
+    // under this piece of skin: the column is over the cavity.
+    let behind_air = |t: f64| {
+        patient.ct.is_some_and(|ct| {
+            c.held.is_none()
+                && beneath::air_before(ct, c.origin, c.direction, t, &params.beneath).is_some()
+        })
+    };
+    if let Some((t, _)) = hit.filter(|&(t, _)| !behind_air(t)) {
         let clamped = t < params.min_tissue_mm;
         let t = t.max(params.min_tissue_mm);
         let ratio = t / c.depth;

@@ -526,4 +526,86 @@ fn reads_what_lies_beneath_a_column() {
     ]));
     // Air beyond the window (depth 5 + 20 mm) is not under this column's tissue.
     assert!(!air(&[(2.0, 30.0), (27.0, -100.0), (40.0, -1000.0)]));
+    // Where the air begins: between the samples at 6 and 6.25 mm (fat, then air).
+    let wall = air_before(
+        &column(&[(6.1, -100.0), (40.0, -1000.0)]),
+        [0.0; 3],
+        down,
+        10.0,
+        &rule,
+    )
+    .unwrap();
+    assert!((5.9..=6.6).contains(&wall), "{wall}");
+    assert!(air_before(&column(&[(20.0, -100.0)]), [0.0; 3], down, 10.0, &rule).is_none());
+}
+
+/// Over a 20 mm hole in a skull whose tissue ends on air 3 mm above the bone's level (r = 43:
+/// fat over a cavity) with a far wall of bone behind the air (r = 28 to 30, as the septum lies
+/// behind the nasal cavity): the columns over the hole must not pair with the far wall (it is
+/// within their reach, but behind air), and end on the air's wall, not in the air at the depth
+/// their neighbours predict (r = 40).
+#[test]
+fn columns_over_a_cavity_end_on_its_wall_and_not_on_the_bone_behind_it() {
+    let hole = OPENING;
+    let (h, lo, n) = (0.5, [-32.0, -32.0, 14.0], [129, 129, 78]);
+    let mut data = Vec::with_capacity(n[0] * n[1] * n[2]);
+    for k in 0..n[2] {
+        for j in 0..n[1] {
+            for i in 0..n[0] {
+                let p = [
+                    lo[0] + i as f64 * h,
+                    lo[1] + j as f64 * h,
+                    lo[2] + k as f64 * h,
+                ];
+                let (r, over_hole) = (norm(p), polar_angle(p) <= hole);
+                data.push(match r {
+                    r if r > 50.0 => -1000.0,
+                    r if r > 48.5 => 30.0,
+                    r if r > 43.0 => -100.0,
+                    r if r > 40.0 && !over_hole => -100.0,
+                    r if r > 34.0 && !over_hole => 1000.0,
+                    r if r > 30.0 => -1000.0,
+                    r if r > 28.0 => 1000.0,
+                    _ => 35.0,
+                });
+            }
+        }
+    }
+    let ct = ImageVolume::new(
+        n,
+        ImageVolume::axis_aligned_affine([h; 3], lo),
+        crate::mesh::VoxelData::F32(data),
+    )
+    .unwrap();
+    // The bone surfaces: the shell with its hole and the far wall.
+    let mut bone = shell_with_hole(hole);
+    let far = sphere(30.0, 96);
+    let offset = bone.positions.len() as u32;
+    bone.positions.extend(&far.positions);
+    bone.triangles
+        .extend(far.triangles.iter().map(|t| t.map(|v| v + offset)));
+    let index = SurfaceIndex::new(&bone).unwrap();
+    let (start, columns, _) = radial_cap();
+    let covered = vec![ColumnBottom::Bone; start.len()];
+    let patient = PatientBone {
+        surface: &index,
+        ct: Some(&ct),
+        region: None,
+    };
+    let params = BonePairingParams::default();
+    let (targets, pairings, report) =
+        pair_columns_with_bone(&columns, &start, &start, &covered, &patient, &params);
+    let mut over_air = 0;
+    for (target, (_, pairing)) in targets.iter().zip(&pairings) {
+        let r = norm(target.position);
+        assert!(r > 35.0, "paired behind the air: {pairing:?} at r = {r:.2}");
+        if matches!(pairing, Pairing::OverAirCavity { .. }) {
+            // On the wall, within the CT's 0.5 mm voxel.
+            assert!((r - 43.0).abs() < 0.5, "{pairing:?} at r = {r:.2}");
+            over_air += 1;
+        }
+    }
+    assert_eq!(over_air, 21, "{report:?}");
+    assert_eq!(report.over_air_cavity, over_air);
+    assert!(report.stopped_at_air >= over_air, "{report:?}");
 }

@@ -529,10 +529,11 @@ impl BoneNodes {
 /// The patient's skin to the fitted model's skin (the reverse direction of `skin_distance_mm`)
 /// over the face: the patient's skin vertices inside the scanned region whose closest point on
 /// the model's skin is on an inner triangle (one with no node on the model's border: the face
-/// outline, the eye openings and the mouth slit; the patient's scalp, ears and closed eyelids
-/// are nearest the border and are not the model's), and which are on the outer skin (a ray
-/// outward along the model's normal there does not meet the patient's skin again: else the
-/// vertex lies in a cavity, the nostrils or the airway, that the model does not have).
+/// outline, the eye and nostril openings and the mouth slit; the patient's scalp, ears, closed
+/// eyelids and nostrils' vestibules are nearest the border and are not the model's), and which
+/// are on the outer skin (a ray outward along the model's normal there does not meet the
+/// patient's skin again: else the vertex lies in a cavity, the airway, that the model does not
+/// have).
 fn patient_skin_to_model(
     mesh: &VolumeMesh,
     model: &FitModel,
