@@ -304,7 +304,7 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
     assert!(off.round() <= r.repair.released_fixed_nodes as f64, "{r:?}");
     let over = r.bone_distance_over_openings_mm.as_ref().unwrap();
     assert_eq!(over.count, pairing.over_opening, "{over:?}");
-    // The defect (32 columns on 2026-12-22; the defect is about 30 by 35 mm): on the patient's
+    // The defect (39 columns on 2026-12-22; the defect is about 30 by 35 mm): on the patient's
     // right (RAS x below the nasion's) and above the brows, as the CT shows it, and nowhere
     // else.
     let nasion = at("nasion");
@@ -345,7 +345,7 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
     // The honest figure over every covered bone-attached node, the openings included.
     let all = r.bone_distance_mm.as_ref().unwrap();
     assert_eq!(all.count, pairing.paired + pairing.over_opening, "{all:?}");
-    // 98.55 % on 2026-12-22 with the default for a CT, the image fit then the surface fit;
+    // 99.0 % on 2026-12-22 with the default for a CT, the image fit then the surface fit;
     // 95.65 % counting the nodes where the CT shows no bone (97.4 and 90.7 % with the surface
     // fit from the global start, see the next test; 82.8 % before the columns over the
     // temporalis and the masseter became `fascia_held`).
@@ -353,7 +353,7 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
         r.method,
         facetwin::register::fit::FitMethod::ImageThenSurface
     );
-    assert!(r.bone_within_2mm_percent.unwrap() >= 98.0, "{r:?}");
+    assert!(r.bone_within_2mm_percent.unwrap() >= 98.5, "{r:?}");
     assert!(
         r.bone_within_2mm_percent_counting_no_bone_shown.unwrap() >= 92.0,
         "{r:?}"
@@ -473,7 +473,7 @@ fn ct_fit_places_held_nodes_at_their_neighbours_depth_on_a_synthetic_skull() {
 /// The surface fit from the global start alone (`--method surface`) on the real CT: the skin
 /// on the CT's both ways, every element valid, 95 % of the covered bone-attached nodes within
 /// 2 mm of the bone (97.4 % on 2026-12-22, 90.7 % counting those where the CT shows no bone; the
-/// default for a CT, the image fit first, gives 98.55 %).
+/// default for a CT, the image fit first, gives 99.0 %).
 #[test]
 fn surface_fit_from_the_start_on_the_ct() {
     use facetwin::register::fit::{FitMethod, FitParams};

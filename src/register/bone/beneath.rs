@@ -9,8 +9,10 @@
 //! - **A defect of the skull** (a craniectomy, a cranioplasty's site, a burr hole): the dura and
 //!   the brain (+20 to +45 HU) right under the scalp, soft tissue, neither fat nor air nor bone,
 //!   for centimetres. A column is over one when, over `window_mm` beyond the depth it was placed
-//!   at, the CT stays below the bone's value and at or above `soft_tissue_min_hu` (the
-//!   fat-to-muscle midpoint) at all but `outlier_fraction` of the samples, and it belongs to a
+//!   at (past at most `scalp_fat_mm` of fat right under it: a node placed a little shallow lies
+//!   in the scalp's fat), the CT stays below the bone's value and at or above
+//!   `soft_tissue_min_hu` (the fat-to-muscle midpoint) at all but `outlier_fraction` of the
+//!   samples, and it belongs to a
 //!   patch of such columns at least `min_defect_diameter_mm` across: a single column over soft
 //!   tissue is more likely a muscle or gland the model's attachments missed than a hole in the
 //!   skull. The sample CT (InVesalius' cranium 0051, a cranioplasty case) has such a defect in
@@ -44,6 +46,9 @@ pub struct BeneathRule {
     /// The share of the samples that may be below `soft_tissue_min_hu` over a defect (a
     /// vessel, a thin layer of fat under the scalp).
     pub outlier_fraction: f64,
+    /// The most fat right under a node that is passed before the window over a defect begins
+    /// (mm): the scalp's fat is a few mm thick; the orbit's fat, 10 mm and more, is not passed.
+    pub scalp_fat_mm: f64,
     /// The smallest defect counted (mm across): a burr hole is 10 to 14 mm.
     pub min_defect_diameter_mm: f64,
     /// Air (HU): below fat (-100) and the skin's iso-value.
@@ -59,6 +64,7 @@ impl Default for BeneathRule {
             soft_tissue_min_hu: -30.0,
             bone_hu: crate::imaging::BONE_HU,
             outlier_fraction: 0.05,
+            scalp_fat_mm: 3.0,
             min_defect_diameter_mm: 10.0,
             air_hu: -400.0,
             thin_bone_hu: 150.0,
@@ -155,16 +161,25 @@ pub(super) fn stop_at_air(
 }
 
 /// Whether the CT beneath `at` (along the unit `direction`) is soft tissue with no bone for the
-/// rule's window; `false` when the window leaves the volume.
+/// rule's window, past at most `scalp_fat_mm` of fat right under `at`; `false` when the window
+/// leaves the volume.
 pub fn soft_tissue_beneath(
     ct: &ImageVolume,
     at: Vec3,
     direction: Vec3,
     rule: &BeneathRule,
 ) -> bool {
-    let Some(values) = profile(ct, at, direction, 0.0, rule.window_mm) else {
+    let Some(all) = profile(ct, at, direction, 0.0, rule.scalp_fat_mm + rule.window_mm) else {
         return false;
     };
+    let most_fat = (rule.scalp_fat_mm / STEP_MM).round() as usize;
+    let fat = all
+        .iter()
+        .take(most_fat)
+        .take_while(|&&v| v < rule.soft_tissue_min_hu && v >= rule.air_hu)
+        .count();
+    let window = (rule.window_mm / STEP_MM).round() as usize + 1;
+    let values = &all[fat..(fat + window).min(all.len())];
     let fat_or_air = values
         .iter()
         .filter(|&&v| v < rule.soft_tissue_min_hu)
@@ -174,10 +189,11 @@ pub fn soft_tissue_beneath(
 }
 
 /// Turns the columns over an opening where the CT shows no bone into
-/// [`Pairing::OverSkullDefect`] (soft tissue beneath, [`soft_tissue_beneath`], in a patch at
-/// least the rule's diameter across: its area over the grid's spacing squared, the spacing the
-/// median distance from a column's skin anchor to its nearest other's) or
-/// [`Pairing::OverAirCavity`] ([`air_without_bone_beneath`]).
+/// [`Pairing::OverAirCavity`] ([`air_without_bone_beneath`]) or [`Pairing::OverSkullDefect`]
+/// (soft tissue beneath, [`soft_tissue_beneath`], in a patch of columns with no bone under them,
+/// soft tissue or air, at least the rule's diameter across: its area over the grid's spacing
+/// squared, the spacing the median distance from a column's skin anchor to its nearest
+/// other's).
 pub(super) fn mark_no_bone_shown(
     candidates: &[Column],
     found: &mut [(Option<Vec3>, Pairing)],
@@ -207,10 +223,16 @@ pub(super) fn mark_no_bone_shown(
     if soft.is_empty() {
         return;
     }
+    // A defect that opens a sinus has air under part of it: the hole in the bone is both.
+    let no_bone: Vec<usize> = (0..found.len())
+        .filter(|&i| {
+            soft.binary_search(&i).is_ok() || matches!(found[i].1, Pairing::OverAirCavity { .. })
+        })
+        .collect();
     let spacing = grid_spacing(candidates);
     let area = std::f64::consts::PI * (rule.min_defect_diameter_mm / 2.0).powi(2);
     let min_columns = (area / (spacing * spacing)).ceil() as usize;
-    for patch in patches(&soft, candidates) {
+    for patch in patches(&no_bone, candidates) {
         if patch.len() < min_columns.max(2) {
             continue;
         }

@@ -388,8 +388,8 @@ fn held_columns_are_placed_at_their_neighbours_depth_and_counted_apart() {
 
 /// A CT of the cap over a skull with a round hole of angular radius `hole` about +z (0.5 mm
 /// voxels): skin from r = 50 to 48.5 (+30 HU), fat (-100) to the bone's outer table at r = 40,
-/// bone (+1000) to r = 34, and `beneath` (HU) inside it and in the hole.
-fn skull_ct(hole: f64, beneath: f32) -> ImageVolume {
+/// bone (+1000) to r = 34, and `beneath(p)` (HU) inside it and in the hole.
+fn skull_ct(hole: f64, beneath: fn(Vec3) -> f32) -> ImageVolume {
     let h = 0.5;
     let (lo, n) = ([-32.0, -32.0, 14.0], [129, 129, 78]);
     let mut data = Vec::with_capacity(n[0] * n[1] * n[2]);
@@ -407,7 +407,7 @@ fn skull_ct(hole: f64, beneath: f32) -> ImageVolume {
                     r if r > 48.5 => 30.0,
                     r if r > 40.0 => -100.0,
                     r if r > 34.0 && polar_angle(p) > hole => 1000.0,
-                    _ => beneath,
+                    _ => beneath(p),
                 });
             }
         }
@@ -422,7 +422,7 @@ fn skull_ct(hole: f64, beneath: f32) -> ImageVolume {
 
 /// The pairing of the radial cap over a shell with a hole of angular radius `hole`, with the
 /// CT [`skull_ct`] of it (`beneath` in the hole and under the bone).
-fn pair_over_hole(hole: f64, beneath: f32) -> (Vec<(u32, Pairing)>, BonePairingReport) {
+fn pair_over_hole(hole: f64, beneath: fn(Vec3) -> f32) -> (Vec<(u32, Pairing)>, BonePairingReport) {
     let index = SurfaceIndex::new(&shell_with_hole(hole)).unwrap();
     let ct = skull_ct(hole, beneath);
     let (start, columns, _) = radial_cap();
@@ -442,7 +442,8 @@ fn pair_over_hole(hole: f64, beneath: f32) -> (Vec<(u32, Pairing)>, BonePairingR
 /// continued over it are over a defect of the skull, every one (21 columns, as over the plain
 /// opening); over the same hole with air beneath (a sinus, the nasal cavity) they are over an
 /// air cavity instead; over a hole 9.6 mm across the soft tissue is not taken for a defect,
-/// which must be 10 mm across. The columns over the bone are paired either way.
+/// which must be 10 mm across, but over a 20 mm hole with the brain under a small part of it
+/// and a sinus under the rest it is. The columns over the bone are paired either way.
 #[test]
 fn tells_a_defect_of_the_skull_and_an_air_cavity_from_an_opening() {
     let kinds = |pairings: &[(u32, Pairing)]| {
@@ -453,7 +454,7 @@ fn tells_a_defect_of_the_skull_and_an_air_cavity_from_an_opening() {
             count(|p| matches!(p, Pairing::OverAirCavity { .. })),
         ]
     };
-    let (brain, report) = pair_over_hole(OPENING, 35.0);
+    let (brain, report) = pair_over_hole(OPENING, |_| 35.0);
     let [open, defect, air] = kinds(&brain);
     assert_eq!((defect, air), (21, 0), "{report:?}");
     assert_eq!(report.over_skull_defect, defect);
@@ -463,14 +464,21 @@ fn tells_a_defect_of_the_skull_and_an_air_cavity_from_an_opening() {
         "{report:?}"
     );
     assert!(report.paired >= 240, "{report:?}");
-    let (sinus, report) = pair_over_hole(OPENING, -1000.0);
+    let (sinus, report) = pair_over_hole(OPENING, |_| -1000.0);
     let [_, defect, air] = kinds(&sinus);
     assert_eq!((defect, air), (0, 21), "{report:?}");
     assert_eq!(report.over_air_cavity, air);
     // A hole 9.6 mm across: 5 columns continued over it, fewer than a 10 mm patch holds.
-    let (small, report) = pair_over_hole(0.12, 35.0);
+    let (small, report) = pair_over_hole(0.12, |_| 35.0);
     let [open, defect, air] = kinds(&small);
     assert_eq!((open, defect, air), (5, 0, 0), "{report:?}");
+    // The 20 mm hole over the brain at one side (x > 2 mm: 3 columns, fewer than a 10 mm patch
+    // holds) and over a sinus elsewhere: the hole is both, 21 columns, and its soft part is over
+    // the defect.
+    let (opened_sinus, report) =
+        pair_over_hole(OPENING, |p| if p[0] > 2.0 { 35.0 } else { -1000.0 });
+    let [_, defect, air] = kinds(&opened_sinus);
+    assert_eq!((defect, air), (3, 18), "{report:?}");
 }
 
 /// The CT's profile along one column: soft tissue for the window is a defect's, not with fat or
@@ -498,9 +506,13 @@ fn reads_what_lies_beneath_a_column() {
     let down = [0.0, 0.0, 1.0];
     let soft = |layers: &[(f64, f32)]| soft_tissue_beneath(&column(layers), [0.0; 3], down, &rule);
     assert!(soft(&[]));
-    // 0.5 mm of fat is a vessel's or a septum's (within 5 % of the window); 3 mm is not.
-    assert!(soft(&[(0.5, -100.0)]));
-    assert!(!soft(&[(3.0, -100.0)]));
+    // Up to 3 mm of fat right under the node is the scalp's, passed; 0.5 mm within the window
+    // is a vessel's or a septum's (within 5 % of it); 3 mm within it is not, nor 6 mm under the
+    // node (the orbit's fat).
+    assert!(soft(&[(2.5, -100.0)]));
+    assert!(soft(&[(5.0, 35.0), (5.5, -100.0)]));
+    assert!(!soft(&[(5.0, 35.0), (8.0, -100.0)]));
+    assert!(!soft(&[(6.0, -100.0)]));
     assert!(!soft(&[(10.0, 35.0), (14.0, 1000.0)]));
     // The window leaving the volume (40 mm deep) says nothing.
     assert!(!soft_tissue_beneath(

@@ -92,8 +92,8 @@ pub enum FitMethod {
     Image,
     /// The image fit as the start of the surface fit: the columns' directions and the depths
     /// over the openings come from the registered model, the skin and the bone from the
-    /// surfaces. On the sample CT it puts 99.7 % of the covered bone-attached nodes within 2 mm
-    /// of the bone, against 97.7 % from the global start (94.6 and 90.6 % counting those where
+    /// surfaces. On the sample CT it puts 99.0 % of the covered bone-attached nodes within 2 mm
+    /// of the bone, against 97.4 % from the global start (95.7 and 90.7 % counting those where
     /// the CT shows no bone; BENCHMARKS.md).
     ImageThenSurface,
 }
