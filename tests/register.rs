@@ -308,12 +308,15 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
     // right (RAS x below the nasion's) and above the brows, as the CT shows it, and nowhere
     // else.
     let nasion = at("nasion");
-    let defect: Vec<[f64; 3]> = fitted
-        .bone_pairings
-        .iter()
-        .filter(|(_, p)| matches!(p, Pairing::OverSkullDefect { .. }))
-        .map(|(v, _)| fitted.mesh.positions[*v as usize])
-        .collect();
+    let placed = |kind: fn(&Pairing) -> bool| -> Vec<[f64; 3]> {
+        fitted
+            .bone_pairings
+            .iter()
+            .filter(|(_, p)| kind(p))
+            .map(|(v, _)| fitted.mesh.positions[*v as usize])
+            .collect()
+    };
+    let defect = placed(|p| matches!(p, Pairing::OverSkullDefect { .. }));
     assert!((20..=100).contains(&defect.len()), "{pairing:?}");
     assert_eq!(defect.len(), pairing.over_skull_defect);
     for p in &defect {
@@ -325,12 +328,7 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
     assert!(defect_distance.p95 > 5.0, "{defect_distance:?}");
     // Over air (17): around the nose, below the nasion, or over the right frontal sinus, whose
     // front wall the defect took; and few.
-    let air: Vec<[f64; 3]> = fitted
-        .bone_pairings
-        .iter()
-        .filter(|(_, p)| matches!(p, Pairing::OverAirCavity { .. }))
-        .map(|(v, _)| fitted.mesh.positions[*v as usize])
-        .collect();
+    let air = placed(|p| matches!(p, Pairing::OverAirCavity { .. }));
     assert_eq!(air.len(), pairing.over_air_cavity);
     assert!(air.len() <= 40, "{pairing:?}");
     for p in &air {

@@ -95,27 +95,30 @@ fn polar_angle(p: Vec3) -> f64 {
 /// muscle (+50) from r = 44 down to the bone where 0.12 < theta: over the muscle the fascia
 /// lies at r = 44, and where the muscle is missing (theta < 0.12) on the bone itself.
 fn fascia_ct() -> ImageVolume {
+    cap_ct(28.0, 50, |p| match norm(p) {
+        r if r > 50.0 => -1000.0,
+        r if r > 48.5 => 30.0,
+        r if r > 44.0 => -100.0,
+        r if r > 40.0 && polar_angle(p) > 0.12 => 50.0,
+        r if r > 40.0 => -100.0,
+        _ => 1000.0,
+    })
+}
+
+/// A CT around the cap's axis (+z): 0.5 mm voxels, x and y from -32 to +32 mm, `slices` of them
+/// from z = `z_from` up, each voxel's value (HU) `value(its centre)`.
+fn cap_ct(z_from: f64, slices: usize, value: impl Fn(Vec3) -> f32) -> ImageVolume {
     let h = 0.5;
-    let (lo, n) = ([-32.0, -32.0, 28.0], [129, 129, 50]);
+    let (lo, n) = ([-32.0, -32.0, z_from], [129, 129, slices]);
     let mut data = Vec::with_capacity(n[0] * n[1] * n[2]);
     for k in 0..n[2] {
         for j in 0..n[1] {
             for i in 0..n[0] {
-                let p = [
+                data.push(value([
                     lo[0] + i as f64 * h,
                     lo[1] + j as f64 * h,
                     lo[2] + k as f64 * h,
-                ];
-                let r = norm(p);
-                let value = match r {
-                    r if r > 50.0 => -1000.0,
-                    r if r > 48.5 => 30.0,
-                    r if r > 44.0 => -100.0,
-                    r if r > 40.0 && polar_angle(p) > 0.12 => 50.0,
-                    r if r > 40.0 => -100.0,
-                    _ => 1000.0,
-                };
-                data.push(value);
+                ]));
             }
         }
     }
@@ -390,52 +393,37 @@ fn held_columns_are_placed_at_their_neighbours_depth_and_counted_apart() {
 /// voxels): skin from r = 50 to 48.5 (+30 HU), fat (-100) to the bone's outer table at r = 40,
 /// bone (+1000) to r = 34, and `beneath(p)` (HU) inside it and in the hole.
 fn skull_ct(hole: f64, beneath: fn(Vec3) -> f32) -> ImageVolume {
-    let h = 0.5;
-    let (lo, n) = ([-32.0, -32.0, 14.0], [129, 129, 78]);
-    let mut data = Vec::with_capacity(n[0] * n[1] * n[2]);
-    for k in 0..n[2] {
-        for j in 0..n[1] {
-            for i in 0..n[0] {
-                let p = [
-                    lo[0] + i as f64 * h,
-                    lo[1] + j as f64 * h,
-                    lo[2] + k as f64 * h,
-                ];
-                let r = norm(p);
-                data.push(match r {
-                    r if r > 50.0 => -1000.0,
-                    r if r > 48.5 => 30.0,
-                    r if r > 40.0 => -100.0,
-                    r if r > 34.0 && polar_angle(p) > hole => 1000.0,
-                    _ => beneath(p),
-                });
-            }
-        }
-    }
-    ImageVolume::new(
-        n,
-        ImageVolume::axis_aligned_affine([h; 3], lo),
-        crate::mesh::VoxelData::F32(data),
-    )
-    .unwrap()
+    cap_ct(14.0, 78, |p| match norm(p) {
+        r if r > 50.0 => -1000.0,
+        r if r > 48.5 => 30.0,
+        r if r > 40.0 => -100.0,
+        r if r > 34.0 && polar_angle(p) > hole => 1000.0,
+        _ => beneath(p),
+    })
 }
 
 /// The pairing of the radial cap over a shell with a hole of angular radius `hole`, with the
 /// CT [`skull_ct`] of it (`beneath` in the hole and under the bone).
 fn pair_over_hole(hole: f64, beneath: fn(Vec3) -> f32) -> (Vec<(u32, Pairing)>, BonePairingReport) {
-    let index = SurfaceIndex::new(&shell_with_hole(hole)).unwrap();
-    let ct = skull_ct(hole, beneath);
+    let (_, pairings, report) = pair_cap(&shell_with_hole(hole), &skull_ct(hole, beneath));
+    (pairings, report)
+}
+
+/// The radial cap's columns, every one bone-attached, paired with `bone` and the CT `ct`.
+fn pair_cap(
+    bone: &crate::mesh::TriSurface,
+    ct: &ImageVolume,
+) -> (Vec<BoneTarget>, Vec<(u32, Pairing)>, BonePairingReport) {
+    let index = SurfaceIndex::new(bone).unwrap();
     let (start, columns, _) = radial_cap();
     let covered = vec![ColumnBottom::Bone; start.len()];
     let patient = PatientBone {
         surface: &index,
-        ct: Some(&ct),
+        ct: Some(ct),
         region: None,
     };
     let params = BonePairingParams::default();
-    let (_, pairings, report) =
-        pair_columns_with_bone(&columns, &start, &start, &covered, &patient, &params);
-    (pairings, report)
+    pair_columns_with_bone(&columns, &start, &start, &covered, &patient, &params)
 }
 
 /// Over a 20 mm hole in the skull with the brain's soft tissue (+35 HU) beneath, the columns
@@ -559,36 +547,19 @@ fn reads_what_lies_beneath_a_column() {
 #[test]
 fn columns_over_a_cavity_end_on_its_wall_and_not_on_the_bone_behind_it() {
     let hole = OPENING;
-    let (h, lo, n) = (0.5, [-32.0, -32.0, 14.0], [129, 129, 78]);
-    let mut data = Vec::with_capacity(n[0] * n[1] * n[2]);
-    for k in 0..n[2] {
-        for j in 0..n[1] {
-            for i in 0..n[0] {
-                let p = [
-                    lo[0] + i as f64 * h,
-                    lo[1] + j as f64 * h,
-                    lo[2] + k as f64 * h,
-                ];
-                let (r, over_hole) = (norm(p), polar_angle(p) <= hole);
-                data.push(match r {
-                    r if r > 50.0 => -1000.0,
-                    r if r > 48.5 => 30.0,
-                    r if r > 43.0 => -100.0,
-                    r if r > 40.0 && !over_hole => -100.0,
-                    r if r > 34.0 && !over_hole => 1000.0,
-                    r if r > 30.0 => -1000.0,
-                    r if r > 28.0 => 1000.0,
-                    _ => 35.0,
-                });
-            }
+    let ct = cap_ct(14.0, 78, |p| {
+        let over_hole = polar_angle(p) <= hole;
+        match norm(p) {
+            r if r > 50.0 => -1000.0,
+            r if r > 48.5 => 30.0,
+            r if r > 43.0 => -100.0,
+            r if r > 40.0 && !over_hole => -100.0,
+            r if r > 34.0 && !over_hole => 1000.0,
+            r if r > 30.0 => -1000.0,
+            r if r > 28.0 => 1000.0,
+            _ => 35.0,
         }
-    }
-    let ct = ImageVolume::new(
-        n,
-        ImageVolume::axis_aligned_affine([h; 3], lo),
-        crate::mesh::VoxelData::F32(data),
-    )
-    .unwrap();
+    });
     // The bone surfaces: the shell with its hole and the far wall.
     let mut bone = shell_with_hole(hole);
     let far = sphere(30.0, 96);
@@ -596,17 +567,7 @@ fn columns_over_a_cavity_end_on_its_wall_and_not_on_the_bone_behind_it() {
     bone.positions.extend(&far.positions);
     bone.triangles
         .extend(far.triangles.iter().map(|t| t.map(|v| v + offset)));
-    let index = SurfaceIndex::new(&bone).unwrap();
-    let (start, columns, _) = radial_cap();
-    let covered = vec![ColumnBottom::Bone; start.len()];
-    let patient = PatientBone {
-        surface: &index,
-        ct: Some(&ct),
-        region: None,
-    };
-    let params = BonePairingParams::default();
-    let (targets, pairings, report) =
-        pair_columns_with_bone(&columns, &start, &start, &covered, &patient, &params);
+    let (targets, pairings, report) = pair_cap(&bone, &ct);
     let mut over_air = 0;
     for (target, (_, pairing)) in targets.iter().zip(&pairings) {
         let r = norm(target.position);
