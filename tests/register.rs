@@ -294,14 +294,12 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
         pairing.columns,
         "{pairing:?}"
     );
-    // The nodes on the bone end on it after the repair, but for the few the repair had to free
-    // and move where adjacent columns meet the bone at very different depths (at the lateral
-    // orbital rim, one 14.5 mm deep beside one 2.5 mm: 2 of 1,496 beyond 2 mm on 2026-12-22).
+    // The nodes on the bone end on it after the repair (1.15 mm at most on 2026-12-22; 2.65 mm
+    // before the rays that slipped past a rim were paired again from their neighbours).
     let paired = r.bone_distance_paired_mm.as_ref().unwrap();
-    assert!(paired.p95 <= 0.1 && paired.max <= 4.0, "{paired:?}");
-    let off = (100.0 - r.bone_paired_within_2mm_percent.unwrap()) * paired.count as f64 / 100.0;
-    assert!(off.round() <= 3.0, "{off} {r:?}");
-    assert!(off.round() <= r.repair.released_fixed_nodes as f64, "{r:?}");
+    assert!(paired.p95 <= 0.1 && paired.max <= 2.0, "{paired:?}");
+    assert!(r.bone_paired_within_2mm_percent.unwrap() >= 100.0, "{r:?}");
+    assert!(pairing.slipped_past_a_rim > 0, "{pairing:?}");
     let over = r.bone_distance_over_openings_mm.as_ref().unwrap();
     assert_eq!(over.count, pairing.over_opening, "{over:?}");
     // The defect (39 columns on 2026-12-22; the defect is about 30 by 35 mm): on the patient's

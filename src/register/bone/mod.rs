@@ -171,6 +171,11 @@ pub struct BonePairingReport {
     /// Columns whose ray left the scanned region before meeting bone: the CT does not show the
     /// bone under them (e.g. just above its last slice). Not covered.
     pub ray_left_scan: usize,
+    /// Columns whose first crossing lay more than `neighbour_reach_mm` deeper than the median of
+    /// their ring's (the ray slipped past a rim, the orbit's or the nasal bones' edge, to bone far
+    /// behind it, beside columns on the rim itself): paired again from their neighbours, as the
+    /// misses are (counted with them below).
+    pub slipped_past_a_rim: usize,
     /// Columns whose ray met no bone within the model's depth + reach (before the neighbour
     /// pairing).
     pub ray_missed_within_model_reach: usize,
@@ -347,6 +352,7 @@ pub fn pair_columns_with_bone(
         .par_iter()
         .map(|c| pair_one(c, patient, params))
         .collect();
+    let slipped = neighbours::unpair_slips(&candidates, &mut found, params);
     let missed = candidates
         .iter()
         .zip(&found)
@@ -371,6 +377,7 @@ pub fn pair_columns_with_bone(
         columns: candidates.iter().filter(|c| c.held.is_none()).count(),
         ray_missed_within_model_reach: missed,
         stopped_at_air,
+        slipped_past_a_rim: slipped,
         ..BonePairingReport::default()
     };
     let mut held: Vec<HeldPairing> = HELD_NOT_BONE_SETS

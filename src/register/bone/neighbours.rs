@@ -93,6 +93,48 @@ fn weighted_median_ratio(anchor: Vec3, known: &[(Vec3, f64)], sigma: f64) -> Opt
     near.last().map(|n| n.0)
 }
 
+/// Unpairs the columns whose first crossing along the column lies more than
+/// `neighbour_reach_mm` deeper than the median of their [`ring`]'s first crossings (at least 3
+/// of them paired): such a ray slipped past a rim (the lateral orbital rim, the end of the
+/// nasal bones) to bone far behind it, and the elements between it and its neighbours on the
+/// rim invert (on the sample CT a column 14.5 mm deep beside one 2.3 mm deep: the repair moved
+/// the bone node 6.2 mm). They are paired again from their neighbours, like the misses. One
+/// pass, on the first crossings only, so that an unpaired column does not unpair the next.
+/// Returns how many.
+pub(super) fn unpair_slips(
+    candidates: &[Column],
+    found: &mut [(Option<Vec3>, Pairing)],
+    params: &BonePairingParams,
+) -> usize {
+    let depth = |i: usize| match found[i].1 {
+        Pairing::AlongColumn { ratio, .. } if candidates[i].held.is_none() => {
+            Some(ratio * candidates[i].depth)
+        }
+        _ => None,
+    };
+    let slipped: Vec<usize> = (0..found.len())
+        .into_par_iter()
+        .filter(|&i| {
+            let Some(own) = depth(i) else {
+                return false;
+            };
+            let mut around: Vec<f64> = ring(&candidates[i], candidates)
+                .into_iter()
+                .filter_map(|(_, o)| depth(o))
+                .collect();
+            if around.len() < 3 {
+                return false;
+            }
+            around.sort_by(f64::total_cmp);
+            own > around[around.len() / 2] + params.neighbour_reach_mm
+        })
+        .collect();
+    for &i in &slipped {
+        found[i] = (None, Pairing::NoBone);
+    }
+    slipped.len()
+}
+
 /// The columns whose ray missed: each gets the depth ratio its paired neighbours predict
 /// (Gaussian weights over the start frame's skin), then the bone near that depth (along the
 /// column, else the closest point with the checks of [`closest_near`]), else that depth along

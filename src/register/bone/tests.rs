@@ -582,3 +582,40 @@ fn columns_over_a_cavity_end_on_its_wall_and_not_on_the_bone_behind_it() {
     assert_eq!(report.over_air_cavity, over_air);
     assert!(report.stopped_at_air >= over_air, "{report:?}");
 }
+
+/// A pinhole in the shell (0.05 rad, 2 mm at r = 40) over a far wall at r = 30: the central
+/// column's ray slips through it and meets the far wall 20 mm deep, beside neighbours on the
+/// shell 10 mm deep. It must be unpaired as a slip past a rim and continued at its neighbours'
+/// depth (r = 40), not left on the far wall, where its elements would invert.
+#[test]
+fn a_ray_that_slips_past_a_rim_is_paired_from_its_neighbours() {
+    let mut bone = shell_with_hole(0.05);
+    let far = sphere(30.0, 96);
+    let offset = bone.positions.len() as u32;
+    bone.positions.extend(&far.positions);
+    bone.triangles
+        .extend(far.triangles.iter().map(|t| t.map(|v| v + offset)));
+    let index = SurfaceIndex::new(&bone).unwrap();
+    let (start, columns, directions) = radial_cap();
+    let covered = vec![ColumnBottom::Bone; start.len()];
+    let params = BonePairingParams::default();
+    let (targets, pairings, report) = pair_columns_with_bone(
+        &columns,
+        &start,
+        &start,
+        &covered,
+        &surface(&index),
+        &params,
+    );
+    assert_eq!(report.slipped_past_a_rim, 1, "{report:?}");
+    for ((target, (_, pairing)), d) in targets.iter().zip(&pairings).zip(&directions) {
+        let r = norm(target.position);
+        assert!((r - 40.0).abs() < 0.1, "{pairing:?} at r = {r:.2}");
+        if polar_angle(*d) < 0.01 {
+            assert!(
+                !matches!(pairing, Pairing::AlongColumn { .. }),
+                "{pairing:?}"
+            );
+        }
+    }
+}
