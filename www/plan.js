@@ -747,6 +747,17 @@ function fillOutlines() {
   fillSkinSources();
 }
 
+/// The bone figure of a fit's QA: over the covered bone-attached nodes, and, when the CT shows
+/// no bone under some (a defect of the skull, air with no bone in front of it), over all of them.
+function boneWithin(r) {
+  const covered = `${r.bone_within_2mm_percent.toFixed(1)} % of the covered bone-attached nodes`;
+  const p = r.bone_pairing;
+  const apart = (p?.over_skull_defect ?? 0) + (p?.over_air_cavity ?? 0);
+  if (!apart || r.bone_within_2mm_percent_counting_no_bone_shown == null) return covered;
+  const all = r.bone_within_2mm_percent_counting_no_bone_shown.toFixed(1);
+  return `${covered}; ${all} % counting the ${p.over_skull_defect} over a defect of the skull and the ${p.over_air_cavity} over air, where the CT shows no bone`;
+}
+
 /// The QA figures of the fit whose model is outlined.
 function showQa() {
   const model = $('#outline').value;
@@ -756,14 +767,17 @@ function showQa() {
   if (!r) return;
   const mm = (v) => `${v.toFixed(2)} mm`;
   const d = r.skin_distance_mm;
+  const back = r.patient_skin_to_model?.distance_mm;
   const figures = [
     ['start', r.start.replaceAll('_', ' ')],
     // Which fit ran: surface, image, or image then surface (the default for a CT).
     ['method', (r.method ?? 'surface').replaceAll('_', ' ')],
     ['skin distance', `mean ${mm(d.mean)}, p95 ${mm(d.p95)}, max ${mm(d.max)} (${d.count} nodes)`],
     ['within 2 mm', `${r.within_2mm_percent.toFixed(1)} % of the measured skin nodes`],
+    // The other direction: the patient's skin over the face to the model's.
+    ...(back?.count ? [['patient skin to model', `p95 ${mm(back.p95)}, max ${mm(back.max)} (${back.count} vertices)`]] : []),
     ...(r.bone_distance_mm ? [['bone distance', `mean ${mm(r.bone_distance_mm.mean)}, p95 ${mm(r.bone_distance_mm.p95)}, max ${mm(r.bone_distance_mm.max)}`]] : []),
-    ...(r.bone_within_2mm_percent != null ? [['bone within 2 mm', `${r.bone_within_2mm_percent.toFixed(1)} % of the covered bone-attached nodes`]] : []),
+    ...(r.bone_within_2mm_percent != null ? [['bone within 2 mm', boneWithin(r)]] : []),
     ['Jacobians', `min scaled ${r.min_scaled_jacobian.toFixed(3)}; ${r.jacobian_after_repair.non_positive} inverted and ${r.jacobian_after_repair.below_threshold} below ${r.jacobian_after_repair.threshold} after the repair (${r.jacobian_before_repair.below_threshold} before)`],
     ['repaired', `${r.repaired_elements} elements`],
     ['time', `${r.seconds.toFixed(1)} s`],

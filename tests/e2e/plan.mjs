@@ -378,6 +378,7 @@ async function main() {
     const qa = await page.textContent('#qa-figures');
     check(/skin distance/.test(qa) && /min scaled/.test(qa), `the fit's QA figures are shown: ${qa}`);
     check(/method\s*surface/.test(qa), `the QA says which fit ran (a scan: the surface fit): ${qa}`);
+    check(/patient skin to model\s*p95 \d+\.\d\d mm, max \d+\.\d\d mm \(\d+ vertices\)/.test(qa), `the QA gives the other direction too, the patient's skin to the model's: ${qa}`);
     check((await page.inputValue('#outline')).endsWith('fitted.json'), 'the fitted model is outlined');
     await page.locator('figure[data-plane=coronal] input').fill('25');
     const outlined = () => page.evaluate(() => {
