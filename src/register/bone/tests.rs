@@ -405,21 +405,21 @@ fn skull_ct(hole: f64, beneath: fn(Vec3) -> f32) -> ImageVolume {
 /// The pairing of the radial cap over a shell with a hole of angular radius `hole`, with the
 /// CT [`skull_ct`] of it (`beneath` in the hole and under the bone).
 fn pair_over_hole(hole: f64, beneath: fn(Vec3) -> f32) -> (Vec<(u32, Pairing)>, BonePairingReport) {
-    let (_, pairings, report) = pair_cap(&shell_with_hole(hole), &skull_ct(hole, beneath));
+    let (_, pairings, report) = pair_cap(&shell_with_hole(hole), Some(&skull_ct(hole, beneath)));
     (pairings, report)
 }
 
 /// The radial cap's columns, every one bone-attached, paired with `bone` and the CT `ct`.
 fn pair_cap(
     bone: &crate::mesh::TriSurface,
-    ct: &ImageVolume,
+    ct: Option<&ImageVolume>,
 ) -> (Vec<BoneTarget>, Vec<(u32, Pairing)>, BonePairingReport) {
     let index = SurfaceIndex::new(bone).unwrap();
     let (start, columns, _) = radial_cap();
     let covered = vec![ColumnBottom::Bone; start.len()];
     let patient = PatientBone {
         surface: &index,
-        ct: Some(ct),
+        ct,
         region: None,
     };
     let params = BonePairingParams::default();
@@ -560,14 +560,7 @@ fn columns_over_a_cavity_end_on_its_wall_and_not_on_the_bone_behind_it() {
             _ => 35.0,
         }
     });
-    // The bone surfaces: the shell with its hole and the far wall.
-    let mut bone = shell_with_hole(hole);
-    let far = sphere(30.0, 96);
-    let offset = bone.positions.len() as u32;
-    bone.positions.extend(&far.positions);
-    bone.triangles
-        .extend(far.triangles.iter().map(|t| t.map(|v| v + offset)));
-    let (targets, pairings, report) = pair_cap(&bone, &ct);
+    let (targets, pairings, report) = pair_cap(&with_far_wall(shell_with_hole(hole)), Some(&ct));
     let mut over_air = 0;
     for (target, (_, pairing)) in targets.iter().zip(&pairings) {
         let r = norm(target.position);
@@ -589,24 +582,8 @@ fn columns_over_a_cavity_end_on_its_wall_and_not_on_the_bone_behind_it() {
 /// depth (r = 40), not left on the far wall, where its elements would invert.
 #[test]
 fn a_ray_that_slips_past_a_rim_is_paired_from_its_neighbours() {
-    let mut bone = shell_with_hole(0.05);
-    let far = sphere(30.0, 96);
-    let offset = bone.positions.len() as u32;
-    bone.positions.extend(&far.positions);
-    bone.triangles
-        .extend(far.triangles.iter().map(|t| t.map(|v| v + offset)));
-    let index = SurfaceIndex::new(&bone).unwrap();
-    let (start, columns, directions) = radial_cap();
-    let covered = vec![ColumnBottom::Bone; start.len()];
-    let params = BonePairingParams::default();
-    let (targets, pairings, report) = pair_columns_with_bone(
-        &columns,
-        &start,
-        &start,
-        &covered,
-        &surface(&index),
-        &params,
-    );
+    let (targets, pairings, report) = pair_cap(&with_far_wall(shell_with_hole(0.05)), None);
+    let (_, _, directions) = radial_cap();
     assert_eq!(report.slipped_past_a_rim, 1, "{report:?}");
     for ((target, (_, pairing)), d) in targets.iter().zip(&pairings).zip(&directions) {
         let r = norm(target.position);
@@ -618,4 +595,15 @@ fn a_ray_that_slips_past_a_rim_is_paired_from_its_neighbours() {
             );
         }
     }
+}
+
+/// `shell` and a far wall of bone behind it, a sphere of r = 30.
+fn with_far_wall(mut shell: crate::mesh::TriSurface) -> crate::mesh::TriSurface {
+    let far = sphere(30.0, 96);
+    let offset = shell.positions.len() as u32;
+    shell.positions.extend(&far.positions);
+    shell
+        .triangles
+        .extend(far.triangles.iter().map(|t| t.map(|v| v + offset)));
+    shell
 }
