@@ -17,28 +17,25 @@ fn surface(index: &SurfaceIndex) -> PatientBone<'_> {
 /// bone node lies between the walls, nearer the inner one, must still pair with the outer.
 #[test]
 fn pairs_with_the_outer_wall_along_the_column() {
-    let outer = sphere(40.0, 48);
-    let inner = sphere(34.0, 48);
-    let mut both = outer.clone();
-    let offset = both.positions.len() as u32;
-    both.positions.extend(&inner.positions);
-    both.triangles
-        .extend(inner.triangles.iter().map(|t| t.map(|v| v + offset)));
+    let both = joined(sphere(40.0, 48), &sphere(34.0, 48));
     let index = SurfaceIndex::new(&both).unwrap();
     // Skin at r = 46, the model's bone at r = 35.5 (closest wall: the inner one), on a
     // radius off the sphere's vertices.
     let radial = |r: f64| [0.8 * r, 0.48 * r, 0.36 * r];
     let start = vec![radial(46.0), radial(35.5)];
-    let fitted = start.clone();
     let columns = vec![vec![0, 1]];
-    let (targets, _, report) = pair_columns_with_bone(
-        &columns,
-        &start,
-        &fitted,
-        &[ColumnBottom::Bone; 2],
-        &surface(&index),
-        &BonePairingParams::default(),
-    );
+    // The one column, its start and fitted positions the same.
+    let pair = |positions: &[Vec3], patient: &PatientBone| {
+        pair_columns_with_bone(
+            &columns,
+            positions,
+            positions,
+            &[ColumnBottom::Bone; 2],
+            patient,
+            &BonePairingParams::default(),
+        )
+    };
+    let (targets, _, report) = pair(&start, &surface(&index));
     assert_eq!(report.paired, 1, "{report:?}");
     assert!(index.closest(start[1]).distance < 2.0);
     assert!(
@@ -48,14 +45,7 @@ fn pairs_with_the_outer_wall_along_the_column() {
     assert!((report.depth_ratio_p05_p50_p95[1] - 6.0 / 10.5).abs() < 0.02);
     // No bone within reach (the ray is aimed away from the walls): not paired.
     let away = vec![radial(46.0), radial(60.0)];
-    let (targets, _, report) = pair_columns_with_bone(
-        &columns,
-        &away,
-        &away,
-        &[ColumnBottom::Bone; 2],
-        &surface(&index),
-        &BonePairingParams::default(),
-    );
+    let (targets, _, report) = pair(&away, &surface(&index));
     // With no paired neighbour to predict its depth, it keeps the model's depth along its
     // column (here outward), reported as over an opening, not on the bone.
     assert_eq!(report.paired, 0, "{report:?}");
@@ -67,16 +57,12 @@ fn pairs_with_the_outer_wall_along_the_column() {
         "{targets:?}"
     );
     // The same ray inside a scanned box that it leaves within reach: not covered.
-    let (_, pairing, report) = pair_columns_with_bone(
-        &columns,
+    let (_, pairing, report) = pair(
         &away,
-        &away,
-        &[ColumnBottom::Bone; 2],
         &PatientBone {
             region: Some(([-50.0; 3], [40.0, 50.0, 50.0])),
             ..surface(&index)
         },
-        &BonePairingParams::default(),
     );
     assert_eq!(pairing, vec![(1, Pairing::LeftScan)]);
     assert_eq!(report.ray_left_scan, 1);
@@ -598,12 +584,15 @@ fn a_ray_that_slips_past_a_rim_is_paired_from_its_neighbours() {
 }
 
 /// `shell` and a far wall of bone behind it, a sphere of r = 30.
-fn with_far_wall(mut shell: crate::mesh::TriSurface) -> crate::mesh::TriSurface {
-    let far = sphere(30.0, 96);
-    let offset = shell.positions.len() as u32;
-    shell.positions.extend(&far.positions);
-    shell
-        .triangles
-        .extend(far.triangles.iter().map(|t| t.map(|v| v + offset)));
-    shell
+fn with_far_wall(shell: crate::mesh::TriSurface) -> crate::mesh::TriSurface {
+    joined(shell, &sphere(30.0, 96))
+}
+
+/// The two surfaces as one.
+fn joined(mut a: crate::mesh::TriSurface, b: &crate::mesh::TriSurface) -> crate::mesh::TriSurface {
+    let offset = a.positions.len() as u32;
+    a.positions.extend(&b.positions);
+    a.triangles
+        .extend(b.triangles.iter().map(|t| t.map(|v| v + offset)));
+    a
 }

@@ -14,7 +14,7 @@
 
 use std::time::Instant;
 
-use crate::mesh::face_model::{FASCIA_HELD, HELD_NOT_BONE_SETS};
+use crate::mesh::face_model::HELD_NOT_BONE_SETS;
 use crate::mesh::ImageVolume;
 use crate::mesh::{Landmarks, TriSurface, Vec3, VolumeMesh};
 
@@ -26,11 +26,12 @@ use super::closest::SurfaceIndex;
 use super::image_fit::ImageFitParams;
 use super::qa::{distances, summarize, within_percent, QaReport};
 use super::repair::{jacobian_stats, repair, RepairParams};
-use super::surface::{boundary_surface, skin_columns, ElasticParams};
+use super::surface::{boundary_surface, ElasticParams};
 use super::tps::ThinPlateSpline;
 
+mod report;
 mod stages;
-use super::vec::{norm, scale, sub};
+use report::{bone_figures, fascia_check, patient_skin_to_model, BoneNodes};
 use stages::{place_by_image, place_by_surfaces, AfterStart, Placed};
 
 /// The generic model as the fit sees it.
@@ -235,13 +236,23 @@ pub fn fit_with_progress(
         held_set: &held_set,
     };
     let method = params.method.resolve(patient.ct.is_some());
-    let placed = match method {
-        FitMethod::Image => place_by_image(&mut mesh, &after, &mut stages, &mut laps, progress)?,
-        FitMethod::ImageThenSurface => {
-            let image = place_by_image(&mut mesh, &after, &mut stages, &mut laps, progress)?;
-            let registered = mesh.positions.clone();
+    let image = match method {
+        FitMethod::Image | FitMethod::ImageThenSurface => Some(place_by_image(
+            &mut mesh,
+            &after,
+            &mut stages,
+            &mut laps,
+            progress,
+        )?),
+        FitMethod::Surface | FitMethod::Auto => None,
+    };
+    let placed = match image {
+        Some(image) if method == FitMethod::Image => image,
+        image => {
+            // After the image fit, the registered model is the surface fit's start.
+            let registered = image.as_ref().map(|_| mesh.positions.clone());
             let after = AfterStart {
-                start: &registered,
+                start: registered.as_deref().unwrap_or(after.start),
                 ..after
             };
             let mut placed = place_by_surfaces(
@@ -252,17 +263,9 @@ pub fn fit_with_progress(
                 &mut laps,
                 progress,
             )?;
-            placed.image_registration = image.image_registration;
+            placed.image_registration = image.and_then(|i| i.image_registration);
             placed
         }
-        FitMethod::Surface | FitMethod::Auto => place_by_surfaces(
-            &mut mesh,
-            &after,
-            &mut warnings,
-            &mut stages,
-            &mut laps,
-            progress,
-        )?,
     };
     let Placed {
         known,
@@ -320,58 +323,10 @@ pub fn fit_with_progress(
     for (&v, &dv) in measured.iter().zip(&d) {
         node_distance[v as usize] = dv;
     }
-    // Measured after the repair, over every covered bone-attached node (dropped matches too).
-    let bone_distances = |index: &SurfaceIndex, nodes: &[u32]| {
-        let points: Vec<Vec3> = nodes.iter().map(|&v| mesh.positions[v as usize]).collect();
-        distances(&points, index)
-    };
-    let bone_distance =
-        |index: &SurfaceIndex, nodes: &[u32]| summarize(&bone_distances(index, nodes));
-    let [bone_within, bone_paired_within, bone_all_within] = match &bone_fit {
-        Some((index, nodes)) => {
-            let all = [
-                nodes.covered.as_slice(),
-                &nodes.over_skull_defect,
-                &nodes.over_air_cavity,
-            ]
-            .concat();
-            [&nodes.covered, &nodes.on_bone, &all]
-                .map(|set| Some(within_percent(&bone_distances(index, set), 2.0)))
-        }
-        None => [None, None, None],
-    };
-    let [bone_all, bone_paired, bone_along, bone_near, bone_openings, bone_defect, bone_air] =
-        match &bone_fit {
-            Some((index, nodes)) => [
-                &nodes.covered,
-                &nodes.on_bone,
-                &nodes.along_column,
-                &nodes.near_predicted_depth,
-                &nodes.over_opening,
-                &nodes.over_skull_defect,
-                &nodes.over_air_cavity,
-            ]
-            .map(|set| Some(bone_distance(index, set))),
-            None => [None, None, None, None, None, None, None],
-        };
-    let [bone_defect, bone_air] = [bone_defect, bone_air].map(|d| d.filter(|d| d.count > 0));
     let fascia = patient
         .ct
         .and_then(|ct| fascia_check(ct, &mesh, &bone_columns, &bone_pairings, &params.bone));
-    let held_distance: Vec<super::qa::HeldDistance> = match &bone_fit {
-        Some((index, nodes)) => HELD_NOT_BONE_SETS
-            .iter()
-            .zip(&nodes.held)
-            .filter(|(_, set)| !set.is_empty())
-            .map(|((set, description), nodes)| super::qa::HeldDistance {
-                set: set.to_string(),
-                description: description.to_string(),
-                distance_mm: bone_distance(index, nodes),
-                fascia: fascia.clone().filter(|_| *set == FASCIA_HELD),
-            })
-            .collect(),
-        None => Vec::new(),
-    };
+    let bone = bone_figures(&mesh, bone_fit.as_ref(), fascia);
     let patient_to_model =
         patient_skin_to_model(&mesh, model, patient, &skin_index, &skin_triangles);
     let hausdorff = summarize(&d).max.max(patient_to_model.distance_mm.max);
@@ -383,17 +338,17 @@ pub fn fit_with_progress(
         stage_seconds: stages,
         skin_distance_mm: summarize(&d),
         within_2mm_percent: within_percent(&d, 2.0),
-        bone_distance_mm: bone_all,
-        bone_distance_paired_mm: bone_paired,
-        bone_distance_along_column_mm: bone_along,
-        bone_distance_near_predicted_depth_mm: bone_near,
-        bone_distance_over_openings_mm: bone_openings,
-        bone_distance_over_skull_defect_mm: bone_defect,
-        bone_distance_over_air_cavity_mm: bone_air,
-        bone_distance_held_not_bone_mm: held_distance,
-        bone_within_2mm_percent: bone_within,
-        bone_within_2mm_percent_counting_no_bone_shown: bone_all_within,
-        bone_paired_within_2mm_percent: bone_paired_within,
+        bone_distance_mm: bone.covered,
+        bone_distance_paired_mm: bone.on_bone,
+        bone_distance_along_column_mm: bone.along_column,
+        bone_distance_near_predicted_depth_mm: bone.near_predicted_depth,
+        bone_distance_over_openings_mm: bone.over_opening,
+        bone_distance_over_skull_defect_mm: bone.over_skull_defect,
+        bone_distance_over_air_cavity_mm: bone.over_air_cavity,
+        bone_distance_held_not_bone_mm: bone.held,
+        bone_within_2mm_percent: bone.covered_within_2mm,
+        bone_within_2mm_percent_counting_no_bone_shown: bone.all_within_2mm,
+        bone_paired_within_2mm_percent: bone.on_bone_within_2mm,
         patient_skin_to_model: Some(patient_to_model),
         skin_hausdorff_both_ways_mm: hausdorff,
         bone_pairing,
@@ -416,154 +371,6 @@ pub fn fit_with_progress(
         node_distance,
         bone_pairings,
     })
-}
-
-/// The nodes placed on the deep fascia, read back from the CT along their final column (skin
-/// node to deep node) after the repair; `None` when no node was.
-fn fascia_check(
-    ct: &ImageVolume,
-    mesh: &VolumeMesh,
-    columns: &[Vec<u32>],
-    pairings: &[(u32, Pairing)],
-    params: &BonePairingParams,
-) -> Option<super::qa::FasciaCheck> {
-    let top: std::collections::HashMap<u32, u32> = columns
-        .iter()
-        .filter_map(|c| Some((*c.last()?, *c.first()?)))
-        .collect();
-    let contrasts: Vec<[f64; 2]> = pairings
-        .iter()
-        .filter(|(_, p)| matches!(p, Pairing::OnFascia { .. }))
-        .filter_map(|(bottom, _)| {
-            let deep = mesh.positions[*bottom as usize];
-            let skin = mesh.positions[*top.get(bottom)? as usize];
-            let axis = sub(deep, skin);
-            let length = norm(axis);
-            (length > 0.0).then_some(())?;
-            super::fascia::contrast(ct, deep, scale(axis, 1.0 / length))
-        })
-        .collect();
-    (!contrasts.is_empty())
-        .then(|| super::qa::FasciaCheck::of(&contrasts, params.fascia.threshold_hu))
-}
-
-/// The covered bone-attached nodes by how they were placed, for the bone distances.
-struct BoneNodes {
-    /// Every bone-attached column's bone node whose ray did not leave the scan first and where
-    /// the CT shows bone: on the bone or over an opening, not over a defect of the skull or an
-    /// air cavity with no bone in front of it.
-    covered: Vec<u32>,
-    /// Over a defect of the skull: the CT shows no bone under it (not in `covered`).
-    over_skull_defect: Vec<u32>,
-    /// Over an air cavity with no bone in front of it (not in `covered`).
-    over_air_cavity: Vec<u32>,
-    /// Put on the bone (the next two together).
-    on_bone: Vec<u32>,
-    /// First crossing along the column within the model's depth + reach.
-    along_column: Vec<u32>,
-    /// Bone near the neighbours' predicted depth (along the column or the closest point).
-    near_predicted_depth: Vec<u32>,
-    /// Over an opening: at the depth the neighbours predict.
-    over_opening: Vec<u32>,
-    /// The nodes held like bone but not on bone, placed at the neighbours' depth, per
-    /// [`HELD_NOT_BONE_SETS`] entry (not in `covered`).
-    held: Vec<Vec<u32>>,
-}
-
-impl BoneNodes {
-    /// Only the covered bone-attached nodes, for a fit without a bone pairing.
-    fn covered_only(covered: Vec<u32>) -> Self {
-        BoneNodes {
-            covered,
-            on_bone: Vec::new(),
-            along_column: Vec::new(),
-            near_predicted_depth: Vec::new(),
-            over_opening: Vec::new(),
-            over_skull_defect: Vec::new(),
-            over_air_cavity: Vec::new(),
-            held: vec![Vec::new(); HELD_NOT_BONE_SETS.len()],
-        }
-    }
-
-    fn of(pairings: &[(u32, Pairing)]) -> Self {
-        let select = |keep: &dyn Fn(&Pairing) -> bool| -> Vec<u32> {
-            pairings
-                .iter()
-                .filter(|(_, p)| keep(p))
-                .map(|(v, _)| *v)
-                .collect()
-        };
-        BoneNodes {
-            covered: select(&|p| {
-                !matches!(
-                    p,
-                    Pairing::LeftScan
-                        | Pairing::Held { .. }
-                        | Pairing::OnFascia { .. }
-                        | Pairing::OverSkullDefect { .. }
-                        | Pairing::OverAirCavity { .. }
-                )
-            }),
-            over_skull_defect: select(&|p| matches!(p, Pairing::OverSkullDefect { .. })),
-            over_air_cavity: select(&|p| matches!(p, Pairing::OverAirCavity { .. })),
-            on_bone: select(&|p| p.on_bone()),
-            along_column: select(&|p| matches!(p, Pairing::AlongColumn { .. })),
-            near_predicted_depth: select(&|p| {
-                p.on_bone() && !matches!(p, Pairing::AlongColumn { .. })
-            }),
-            over_opening: select(&|p| matches!(p, Pairing::OverOpening { .. })),
-            held: (0..HELD_NOT_BONE_SETS.len())
-                .map(|k| {
-                    select(&|p| match p {
-                        Pairing::Held { set, .. } | Pairing::OnFascia { set, .. } => {
-                            *set as usize == k
-                        }
-                        _ => false,
-                    })
-                })
-                .collect(),
-        }
-    }
-}
-
-/// The patient's skin to the fitted model's skin (the reverse direction of `skin_distance_mm`)
-/// over the face: the patient's skin vertices inside the scanned region whose closest point on
-/// the model's skin is on an inner triangle (one with no node on the model's border: the face
-/// outline, the eye and nostril openings and the mouth slit; the patient's scalp, ears, closed
-/// eyelids and nostrils' vestibules are nearest the border and are not the model's), and which
-/// are on the outer skin (a ray outward along the model's normal there does not meet the
-/// patient's skin again: else the vertex lies in a cavity, the airway, that the model does not
-/// have).
-fn patient_skin_to_model(
-    mesh: &VolumeMesh,
-    model: &FitModel,
-    patient: &Patient,
-    patient_skin: &SurfaceIndex,
-    skin_triangles: &[[u32; 3]],
-) -> super::qa::ReverseSkinDistance {
-    let outward = outward_at_skin(mesh, model.skin_nodes);
-    super::qa::patient_skin_to_model(
-        &mesh.positions,
-        skin_triangles,
-        &outward,
-        patient_skin,
-        patient.scanned_region,
-    )
-}
-
-/// Each skin node's outward direction: from its column's deepest node to it (zero for the
-/// nodes of no column).
-fn outward_at_skin(mesh: &VolumeMesh, skin: &[u32]) -> Vec<Vec3> {
-    let mut outward = vec![[0.0; 3]; mesh.node_count()];
-    for column in skin_columns(mesh, skin) {
-        if let (Some(&top), Some(&bottom)) = (column.first(), column.last()) {
-            outward[top as usize] = sub(
-                mesh.positions[top as usize],
-                mesh.positions[bottom as usize],
-            );
-        }
-    }
-    outward
 }
 
 fn inside(region: Option<(Vec3, Vec3)>, p: Vec3) -> bool {

@@ -53,14 +53,7 @@ pub(super) fn place_by_image(
     laps: &mut Laps,
     progress: &dyn Fn(&str),
 ) -> crate::Result<Placed> {
-    let AfterStart {
-        model,
-        patient,
-        params,
-        skin_index,
-        start: after_start,
-        ..
-    } = *after;
+    let (model, patient) = (after.model, after.patient);
     let region = patient.scanned_region;
     let n = mesh.node_count();
     let mut bone_fit = None;
@@ -78,10 +71,16 @@ pub(super) fn place_by_image(
             .map(|&v| mesh.positions[v as usize])
             .filter(|&p| inside(region, p))
             .collect();
-        summarize(&distances(&points, skin_index))
+        summarize(&distances(&points, after.skin_index))
     };
     let before = skin_distance(mesh);
-    let mut outcome = fit_to_ct_image(mesh, model.skin_nodes, model.bone_nodes, ct, &params.image)?;
+    let mut outcome = fit_to_ct_image(
+        mesh,
+        model.skin_nodes,
+        model.bone_nodes,
+        ct,
+        &after.params.image,
+    )?;
     outcome.skin_distance_before_mm = Some(before);
     let image_registration = Some(outcome);
     if let Some(bone) = patient.bone {
@@ -89,7 +88,7 @@ pub(super) fn place_by_image(
             .bone_nodes
             .iter()
             .copied()
-            .filter(|&v| inside(region, after_start[v as usize]))
+            .filter(|&v| inside(region, after.start[v as usize]))
             .collect();
         bone_fit = Some((SurfaceIndex::new(bone)?, BoneNodes::covered_only(covered)));
     }

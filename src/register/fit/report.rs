@@ -1,0 +1,232 @@
+//! The fit's measurements after the repair, for its report: the bone-attached nodes by how the
+//! pairing placed them and their distances to the bone, the nodes on the deep fascia read back
+//! from the CT, and the patient's skin to the model's. Units: mm.
+
+use crate::mesh::face_model::{FASCIA_HELD, HELD_NOT_BONE_SETS};
+use crate::mesh::{ImageVolume, Vec3, VolumeMesh};
+
+use super::super::bone::{BonePairingParams, Pairing};
+use super::super::closest::SurfaceIndex;
+use super::super::qa::{
+    distances, summarize, within_percent, DistanceStats, FasciaCheck, HeldDistance,
+};
+use super::super::surface::skin_columns;
+use super::super::vec::{norm, scale, sub};
+use super::{FitModel, Patient};
+
+/// The bone figures of the report: distances (mm) to the bone surface of each group of
+/// [`BoneNodes`] and the shares within 2 mm (%); all `None` (and `held` empty) without a bone
+/// surface.
+#[derive(Default)]
+pub(super) struct BoneFigures {
+    pub covered: Option<DistanceStats>,
+    pub on_bone: Option<DistanceStats>,
+    pub along_column: Option<DistanceStats>,
+    pub near_predicted_depth: Option<DistanceStats>,
+    pub over_opening: Option<DistanceStats>,
+    /// `None` also when there are none.
+    pub over_skull_defect: Option<DistanceStats>,
+    /// `None` also when there are none.
+    pub over_air_cavity: Option<DistanceStats>,
+    pub held: Vec<HeldDistance>,
+    pub covered_within_2mm: Option<f64>,
+    pub on_bone_within_2mm: Option<f64>,
+    /// Over the covered nodes and those where the CT shows no bone.
+    pub all_within_2mm: Option<f64>,
+}
+
+/// Measures the bone-attached nodes of `mesh` after the repair against the bone surface, by
+/// group (dropped matches too); `fascia` goes with the `fascia_held` set's entry.
+pub(super) fn bone_figures(
+    mesh: &VolumeMesh,
+    bone_fit: Option<&(SurfaceIndex, BoneNodes)>,
+    fascia: Option<FasciaCheck>,
+) -> BoneFigures {
+    let Some((index, nodes)) = bone_fit else {
+        return BoneFigures::default();
+    };
+    let to_bone = |set: &[u32]| {
+        let points: Vec<Vec3> = set.iter().map(|&v| mesh.positions[v as usize]).collect();
+        distances(&points, index)
+    };
+    let stats = |set: &[u32]| Some(summarize(&to_bone(set)));
+    let within = |set: &[u32]| Some(within_percent(&to_bone(set), 2.0));
+    let some = |set: &[u32]| (!set.is_empty()).then(|| summarize(&to_bone(set)));
+    let all = [
+        nodes.covered.as_slice(),
+        &nodes.over_skull_defect,
+        &nodes.over_air_cavity,
+    ]
+    .concat();
+    let held = HELD_NOT_BONE_SETS
+        .iter()
+        .zip(&nodes.held)
+        .filter(|(_, set)| !set.is_empty())
+        .map(|((set, description), nodes)| HeldDistance {
+            set: set.to_string(),
+            description: description.to_string(),
+            distance_mm: summarize(&to_bone(nodes)),
+            fascia: fascia.clone().filter(|_| *set == FASCIA_HELD),
+        })
+        .collect();
+    BoneFigures {
+        covered: stats(&nodes.covered),
+        on_bone: stats(&nodes.on_bone),
+        along_column: stats(&nodes.along_column),
+        near_predicted_depth: stats(&nodes.near_predicted_depth),
+        over_opening: stats(&nodes.over_opening),
+        over_skull_defect: some(&nodes.over_skull_defect),
+        over_air_cavity: some(&nodes.over_air_cavity),
+        held,
+        covered_within_2mm: within(&nodes.covered),
+        on_bone_within_2mm: within(&nodes.on_bone),
+        all_within_2mm: within(&all),
+    }
+}
+
+/// The nodes placed on the deep fascia, read back from the CT along their final column (skin
+/// node to deep node) after the repair; `None` when no node was.
+pub(super) fn fascia_check(
+    ct: &ImageVolume,
+    mesh: &VolumeMesh,
+    columns: &[Vec<u32>],
+    pairings: &[(u32, Pairing)],
+    params: &BonePairingParams,
+) -> Option<FasciaCheck> {
+    let top: std::collections::HashMap<u32, u32> = columns
+        .iter()
+        .filter_map(|c| Some((*c.last()?, *c.first()?)))
+        .collect();
+    let contrasts: Vec<[f64; 2]> = pairings
+        .iter()
+        .filter(|(_, p)| matches!(p, Pairing::OnFascia { .. }))
+        .filter_map(|(bottom, _)| {
+            let deep = mesh.positions[*bottom as usize];
+            let skin = mesh.positions[*top.get(bottom)? as usize];
+            let axis = sub(deep, skin);
+            let length = norm(axis);
+            (length > 0.0).then_some(())?;
+            super::super::fascia::contrast(ct, deep, scale(axis, 1.0 / length))
+        })
+        .collect();
+    (!contrasts.is_empty()).then(|| FasciaCheck::of(&contrasts, params.fascia.threshold_hu))
+}
+
+/// The covered bone-attached nodes by how they were placed, for the bone distances.
+pub(super) struct BoneNodes {
+    /// Every bone-attached column's bone node whose ray did not leave the scan first and where
+    /// the CT shows bone: on the bone or over an opening, not over a defect of the skull or an
+    /// air cavity with no bone in front of it.
+    covered: Vec<u32>,
+    /// Over a defect of the skull: the CT shows no bone under it (not in `covered`).
+    over_skull_defect: Vec<u32>,
+    /// Over an air cavity with no bone in front of it (not in `covered`).
+    over_air_cavity: Vec<u32>,
+    /// Put on the bone (the next two together).
+    on_bone: Vec<u32>,
+    /// First crossing along the column within the model's depth + reach.
+    along_column: Vec<u32>,
+    /// Bone near the neighbours' predicted depth (along the column or the closest point).
+    near_predicted_depth: Vec<u32>,
+    /// Over an opening: at the depth the neighbours predict.
+    over_opening: Vec<u32>,
+    /// The nodes held like bone but not on bone, placed at the neighbours' depth, per
+    /// [`HELD_NOT_BONE_SETS`] entry (not in `covered`).
+    held: Vec<Vec<u32>>,
+}
+
+impl BoneNodes {
+    /// Only the covered bone-attached nodes, for a fit without a bone pairing.
+    pub(super) fn covered_only(covered: Vec<u32>) -> Self {
+        BoneNodes {
+            covered,
+            on_bone: Vec::new(),
+            along_column: Vec::new(),
+            near_predicted_depth: Vec::new(),
+            over_opening: Vec::new(),
+            over_skull_defect: Vec::new(),
+            over_air_cavity: Vec::new(),
+            held: vec![Vec::new(); HELD_NOT_BONE_SETS.len()],
+        }
+    }
+
+    pub(super) fn of(pairings: &[(u32, Pairing)]) -> Self {
+        let select = |keep: &dyn Fn(&Pairing) -> bool| -> Vec<u32> {
+            pairings
+                .iter()
+                .filter(|(_, p)| keep(p))
+                .map(|(v, _)| *v)
+                .collect()
+        };
+        BoneNodes {
+            covered: select(&|p| {
+                !matches!(
+                    p,
+                    Pairing::LeftScan
+                        | Pairing::Held { .. }
+                        | Pairing::OnFascia { .. }
+                        | Pairing::OverSkullDefect { .. }
+                        | Pairing::OverAirCavity { .. }
+                )
+            }),
+            over_skull_defect: select(&|p| matches!(p, Pairing::OverSkullDefect { .. })),
+            over_air_cavity: select(&|p| matches!(p, Pairing::OverAirCavity { .. })),
+            on_bone: select(&|p| p.on_bone()),
+            along_column: select(&|p| matches!(p, Pairing::AlongColumn { .. })),
+            near_predicted_depth: select(&|p| {
+                p.on_bone() && !matches!(p, Pairing::AlongColumn { .. })
+            }),
+            over_opening: select(&|p| matches!(p, Pairing::OverOpening { .. })),
+            held: (0..HELD_NOT_BONE_SETS.len())
+                .map(|k| {
+                    select(&|p| match p {
+                        Pairing::Held { set, .. } | Pairing::OnFascia { set, .. } => {
+                            *set as usize == k
+                        }
+                        _ => false,
+                    })
+                })
+                .collect(),
+        }
+    }
+}
+
+/// The patient's skin to the fitted model's skin (the reverse direction of `skin_distance_mm`)
+/// over the face: the patient's skin vertices inside the scanned region whose closest point on
+/// the model's skin is on an inner triangle (one with no node on the model's border: the face
+/// outline, the eye and nostril openings and the mouth slit; the patient's scalp, ears, closed
+/// eyelids and nostrils' vestibules are nearest the border and are not the model's), and which
+/// are on the outer skin (a ray outward along the model's normal there does not meet the
+/// patient's skin again: else the vertex lies in a cavity, the airway, that the model does not
+/// have).
+pub(super) fn patient_skin_to_model(
+    mesh: &VolumeMesh,
+    model: &FitModel,
+    patient: &Patient,
+    patient_skin: &SurfaceIndex,
+    skin_triangles: &[[u32; 3]],
+) -> super::super::qa::ReverseSkinDistance {
+    let outward = outward_at_skin(mesh, model.skin_nodes);
+    super::super::qa::patient_skin_to_model(
+        &mesh.positions,
+        skin_triangles,
+        &outward,
+        patient_skin,
+        patient.scanned_region,
+    )
+}
+
+/// Each skin node's outward direction: from its column's deepest node to it (zero for the
+/// nodes of no column).
+fn outward_at_skin(mesh: &VolumeMesh, skin: &[u32]) -> Vec<Vec3> {
+    let mut outward = vec![[0.0; 3]; mesh.node_count()];
+    for column in skin_columns(mesh, skin) {
+        if let (Some(&top), Some(&bottom)) = (column.first(), column.last()) {
+            outward[top as usize] = sub(
+                mesh.positions[top as usize],
+                mesh.positions[bottom as usize],
+            );
+        }
+    }
+    outward
+}
