@@ -290,14 +290,22 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
             + pairing.over_opening
             + pairing.over_skull_defect
             + pairing.over_air_cavity
+            + pairing.over_soft_tissue
             + pairing.ray_left_scan,
         pairing.columns,
         "{pairing:?}"
     );
-    // The nodes on the bone end on it after the repair (1.15 mm at most on 2026-12-22; 2.65 mm
-    // before the rays that slipped past a rim were paired again from their neighbours).
+    // The nodes on the bone end on it after the repair (0.35 mm at most on 2026-12-22 since the
+    // repair slides them along the bone; 1.15 mm before; 2.65 mm before the rays that slipped
+    // past a rim were paired again from their neighbours).
     let paired = r.bone_distance_paired_mm.as_ref().unwrap();
-    assert!(paired.p95 <= 0.1 && paired.max <= 2.0, "{paired:?}");
+    assert!(paired.p95 <= 0.1 && paired.max <= 1.0, "{paired:?}");
+    // Some on a bony wall too thin for the +300 HU surface, in front of a cavity (8: the maxilla
+    // over the sinus, beside the nose), within 2 mm of it.
+    let thin = r.bone_distance_on_thin_wall_mm.as_ref().unwrap();
+    assert!(pairing.on_thin_wall > 0, "{pairing:?}");
+    assert_eq!(thin.count, pairing.on_thin_wall, "{thin:?}");
+    assert!(thin.max <= 2.0, "{thin:?}");
     assert!(r.bone_paired_within_2mm_percent.unwrap() >= 100.0, "{r:?}");
     assert!(pairing.slipped_past_a_rim > 0, "{pairing:?}");
     let over = r.bone_distance_over_openings_mm.as_ref().unwrap();
@@ -324,8 +332,8 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
     assert_eq!(defect_distance.count, defect.len());
     // No bone within 2 mm of the defect's middle (it is a hole, not a miss).
     assert!(defect_distance.p95 > 5.0, "{defect_distance:?}");
-    // Over air (17): around the nose, below the nasion, or over the right frontal sinus, whose
-    // front wall the defect took; and few.
+    // Over air (22 on 2026-12-22; 17 before air was read from -200 HU): around the nose, below
+    // the nasion, or over the right frontal sinus, whose front wall the defect took; and few.
     let air = placed(|p| matches!(p, Pairing::OverAirCavity { .. }));
     assert_eq!(air.len(), pairing.over_air_cavity);
     assert!(air.len() <= 40, "{pairing:?}");
@@ -338,18 +346,27 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
         let frontal_sinus = p[0] < nasion[0] - 15.0 && p[2] > nasion[2] + 10.0;
         assert!(nose || frontal_sinus, "{p:?}");
     }
+    // Over soft tissue in a patch too small for a defect (2, low over the left masseter): few,
+    // and lateral, not on the midface.
+    let soft = placed(|p| matches!(p, Pairing::OverSoftTissue { .. }));
+    assert_eq!(soft.len(), pairing.over_soft_tissue);
+    assert!(soft.len() <= 10, "{pairing:?}");
+    for p in &soft {
+        assert!((p[0] - nasion[0]).abs() > 30.0, "{p:?}");
+    }
     // The honest figure over every covered bone-attached node, the openings included.
     let all = r.bone_distance_mm.as_ref().unwrap();
     assert_eq!(all.count, pairing.paired + pairing.over_opening, "{all:?}");
-    // 99.0 % on 2026-12-22 with the default for a CT, the image fit then the surface fit;
-    // 95.65 % counting the nodes where the CT shows no bone (97.4 and 90.7 % with the surface
+    // 99.73 % on 2026-12-22 with the default for a CT, the image fit then the surface fit
+    // (99.0 % before the thin walls, air read from -200 HU and the repair's sliding);
+    // 95.9 % counting the nodes where the CT shows no bone (97.4 and 90.7 % with the surface
     // fit from the global start, see the next test; 82.8 % before the columns over the
     // temporalis and the masseter became `fascia_held`).
     assert_eq!(
         r.method,
         facetwin::register::fit::FitMethod::ImageThenSurface
     );
-    assert!(r.bone_within_2mm_percent.unwrap() >= 98.5, "{r:?}");
+    assert!(r.bone_within_2mm_percent.unwrap() >= 99.5, "{r:?}");
     assert!(
         r.bone_within_2mm_percent_counting_no_bone_shown.unwrap() >= 92.0,
         "{r:?}"

@@ -74,7 +74,7 @@ pub struct QaReport {
     /// bone or over an opening (the held-but-not-bone nodes are apart, in
     /// `bone_distance_held_not_bone_mm`).
     pub bone_distance_mm: Option<DistanceStats>,
-    /// The same over the nodes put on the bone (the next two groups together; see
+    /// The same over the nodes put on the bone (the next three groups together; see
     /// `bone_pairing`).
     pub bone_distance_paired_mm: Option<DistanceStats>,
     /// The same over the nodes whose column met the bone within the model's depth + reach
@@ -83,6 +83,12 @@ pub struct QaReport {
     /// The same over the nodes whose column missed it there but found bone near the depth
     /// their paired neighbours predict (along the column farther, or the closest bone point).
     pub bone_distance_near_predicted_depth_mm: Option<DistanceStats>,
+    /// The same over the nodes whose column met no bone surface but a bony wall too thin for it
+    /// in front of a cavity (see `bone_pairing.on_thin_wall`), measured to that wall as the CT
+    /// shows it along the node's final column where it is nearer than the bone surface; absent
+    /// when there are none.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bone_distance_on_thin_wall_mm: Option<DistanceStats>,
     /// The same over the nodes over an opening of the bone (no bone near their neighbours'
     /// depth): they are not on the bone, and this says how far they are from it.
     pub bone_distance_over_openings_mm: Option<DistanceStats>,
@@ -94,9 +100,13 @@ pub struct QaReport {
     /// `bone_pairing.over_air_cavity`); absent when there are none.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub bone_distance_over_air_cavity_mm: Option<DistanceStats>,
+    /// The same over the nodes over soft tissue with no bone beneath, in too small a patch to
+    /// be a defect (see `bone_pairing.over_soft_tissue`); absent when there are none.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bone_distance_over_soft_tissue_mm: Option<DistanceStats>,
     /// Share of the covered bone-attached nodes (on the bone or over an opening; not those where
-    /// the CT shows no bone: over a defect of the skull or an air cavity) within 2 mm of the
-    /// bone surface (%), the target; when a CT gave a bone surface. The image fit pairs
+    /// the CT shows no bone: over a defect of the skull, an air cavity or soft tissue) within
+    /// 2 mm of the bone surface (%), the target; when a CT gave a bone surface. The image fit pairs
     /// no columns, so there it counts every bone-attached node inside the scanned region.
     pub bone_within_2mm_percent: Option<f64>,
     /// The same counting every bone-attached node inside the scanned region, those where the CT
@@ -385,8 +395,11 @@ pub fn within_percent(distances: &[f64], limit: f64) -> f64 {
 /// deepest node or not paired, 0 first crossing along the column, 1 along the column at the
 /// neighbours' depth, 2 closest bone point near that depth, 3 over an opening, 4 ray left the
 /// scan, 5 held on the deep fascia (the CT's fat-to-muscle rise), 6 over a defect of the skull,
-/// 7 over an air cavity with no bone in front of it, 10 + k held like bone but not on bone at the neighbours' depth (`HELD_NOT_BONE_SETS[k]`: 10 over the orbit, 11 over the
-/// nasal cartilage, 12 `fascia_held` where the CT shows no fascia).
+/// 7 over an air cavity with no bone in front of it, 8 on a bony wall too thin for the bone's
+/// iso-surface, 9 over soft tissue with no bone beneath (too small a patch for a defect),
+/// 10 + k held like bone but not on bone at the neighbours' depth (`HELD_NOT_BONE_SETS[k]`:
+/// 10 over the orbit, 11 over the nasal cartilage, 12 `fascia_held` where the CT shows no
+/// fascia).
 pub fn pairing_code(pairing: &super::bone::Pairing) -> i64 {
     use super::bone::Pairing;
     match pairing {
@@ -398,6 +411,8 @@ pub fn pairing_code(pairing: &super::bone::Pairing) -> i64 {
         Pairing::OnFascia { .. } => 5,
         Pairing::OverSkullDefect { .. } => 6,
         Pairing::OverAirCavity { .. } => 7,
+        Pairing::OnThinWall { .. } => 8,
+        Pairing::OverSoftTissue { .. } => 9,
         Pairing::Held { set, .. } => 10 + i64::from(*set),
     }
 }

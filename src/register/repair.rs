@@ -36,6 +36,15 @@ pub struct RepairParams {
     /// When elements stay bad with the fixed nodes held, free the fixed nodes of those elements
     /// and try again (their move then shows in the QA distances).
     pub release_fixed: bool,
+    /// The fixed nodes placed by a guess rather than on the patient's data (a fit's bone nodes
+    /// over an opening, at the depth their neighbours predict), released before the others:
+    /// moving a guess loses nothing the patient showed. Empty: none.
+    pub guessed: Vec<bool>,
+    /// Per node, the normal of the patient surface a fixed node lies on (unit; a fit's skin
+    /// and bone nodes): released next, such a node slides in its tangent plane, so that it stays
+    /// on the surface it was put on where that is flat over the move. Only what is still bad
+    /// then frees them outright. Empty: none.
+    pub surface_normals: Vec<Option<Vec3>>,
 }
 
 /// What the repair did.
@@ -223,25 +232,50 @@ pub fn repair(mesh: &mut VolumeMesh, params: &RepairParams) -> crate::Result<Rep
     };
     // Target a little above the threshold so repaired elements do not sit on the edge.
     let target = (threshold + 0.15).min(0.9);
+    let reach = local_lengths(mesh, &incident);
     let relax = Relaxation {
         incident: &incident,
         target,
         start: &start,
-        reach: local_lengths(mesh, &incident),
+        reach: &reach,
+        slide: &[],
     };
     let mut current = relax.rounds(mesh, bad.clone(), params, &params.fixed, &mut report);
-    if !current.is_empty() && params.release_fixed {
-        // Last resort: an element whose fixed nodes (skin, bone) are themselves folded cannot be
-        // repaired below them; let those nodes move too. The QA measures them after the repair.
-        let mut fixed = params.fixed.clone();
+    let mut fixed = params.fixed.clone();
+    let guessed = |n: usize| params.guessed.get(n).copied().unwrap_or(false);
+    let normal = |n: usize| params.surface_normals.get(n).copied().flatten();
+    let mut slide = vec![None; mesh.node_count()];
+    // Last resort: an element whose fixed nodes (skin, bone) are themselves folded cannot be
+    // repaired below them; let those nodes move too: the guessed ones, then the others along
+    // their surface, then outright. The QA measures them after the repair.
+    for stage in [Release::Guessed, Release::Sliding, Release::Outright] {
+        if current.is_empty() || !params.release_fixed {
+            break;
+        }
+        let mut released = 0;
         for &e in &current {
             for &n in mesh.elements[e].node_slice() {
-                if std::mem::replace(&mut fixed[n as usize], false) {
-                    report.released_fixed_nodes += 1;
+                let n = n as usize;
+                let (free, along) = match stage {
+                    Release::Guessed => (fixed[n] && guessed(n), None),
+                    Release::Sliding => (fixed[n] && normal(n).is_some(), normal(n)),
+                    Release::Outright => (fixed[n] || slide[n].is_some(), None),
+                };
+                if free {
+                    released += usize::from(fixed[n]);
+                    fixed[n] = false;
+                    slide[n] = along;
                 }
             }
         }
-        current = relax.rounds(mesh, current, params, &fixed, &mut report);
+        if released > 0 || stage == Release::Outright {
+            report.released_fixed_nodes += released;
+            let stage_relax = Relaxation {
+                slide: &slide,
+                ..relax
+            };
+            current = stage_relax.rounds(mesh, current, params, &fixed, &mut report);
+        }
     }
     report.bad_elements_after = current.len();
     let still: BTreeSet<usize> = current.iter().copied().collect();
@@ -325,7 +359,20 @@ struct Relaxation<'a> {
     start: &'a [Vec3],
     /// Per node, the longest distance to a node of its elements before the repair (mm): the
     /// scale of its steps and of how far it may go, so that a node cannot run away.
-    reach: Vec<f64>,
+    reach: &'a [f64],
+    /// Per node (or empty), the normal of the plane a released surface node slides in.
+    slide: &'a [Option<Vec3>],
+}
+
+/// Which fixed nodes of the still-bad elements the repair lets move, in turn.
+#[derive(Clone, Copy, PartialEq)]
+enum Release {
+    /// Those placed by a guess ([`RepairParams::guessed`]).
+    Guessed,
+    /// Those on a surface, along it ([`RepairParams::surface_normals`]).
+    Sliding,
+    /// All, sliding ones too, freely.
+    Outright,
 }
 
 /// Per node, the longest distance to a node sharing an element with it (mm).
@@ -423,13 +470,12 @@ impl Relaxation<'_> {
         // A weak pull (per mm^2, relative to the element size) keeps nodes near the warp.
         let pull = 1e-3 / (length * length);
         let anchor = self.start[n as usize];
+        let slide = self.slide.get(n as usize).copied().flatten();
         let energy = |x: Vec3, gradient: bool| {
             let (e, g) = local_energy(mesh, elements, n, x, self.target, gradient);
             let d = [x[0] - anchor[0], x[1] - anchor[1], x[2] - anchor[2]];
-            (
-                e + pull * dot(d, d),
-                [0, 1, 2].map(|a| g[a] + 2.0 * pull * d[a]),
-            )
+            let g = [0, 1, 2].map(|a| g[a] + 2.0 * pull * d[a]);
+            (e + pull * dot(d, d), slide.map_or(g, |m| tangential(g, m)))
         };
         let mut x = x0;
         let (mut e, mut g) = energy(x, true);
@@ -464,6 +510,12 @@ impl Relaxation<'_> {
         }
         moved.then_some(x)
     }
+}
+
+/// `v` without its component along the unit `normal`.
+fn tangential(v: Vec3, normal: Vec3) -> Vec3 {
+    let along = dot(v, normal);
+    [0, 1, 2].map(|a| v[a] - along * normal[a])
 }
 
 /// The untangling energy of node `n` placed at `x`, summed over `elements`, and (when asked) its
@@ -608,6 +660,8 @@ mod tests {
             sweeps: 60,
             max_rings: 3,
             release_fixed: false,
+            guessed: Vec::new(),
+            surface_normals: Vec::new(),
         };
         let report = repair(&mut mesh, &params).unwrap();
         let after = jacobian_stats(&mesh, 0.2);
@@ -619,6 +673,70 @@ mod tests {
         for (n, f) in fixed.iter().enumerate() {
             if *f {
                 assert_eq!(mesh.positions[n], original.positions[n]);
+            }
+        }
+    }
+
+    /// A block whose every boundary node is fixed, with the bottom face's node at (4, 4, 0) mm
+    /// pushed in its plane past its neighbours, folding the elements around it: only moving
+    /// that fixed node repairs them.
+    fn folded_bottom() -> (VolumeMesh, Vec<bool>, usize) {
+        let size = 10.0;
+        let mut mesh = VolumeMesh::block([size; 3], [5, 5, 5]);
+        let fixed = interior_fixed(&mesh, size);
+        let folded = 2 + 6 * 2;
+        mesh.positions[folded] = [6.6, 6.4, 0.0];
+        (mesh, fixed, folded)
+    }
+
+    fn params(fixed: Vec<bool>) -> RepairParams {
+        RepairParams {
+            min_scaled_jacobian: 0.2,
+            fixed,
+            sweeps: 60,
+            max_rings: 3,
+            release_fixed: true,
+            guessed: Vec::new(),
+            surface_normals: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn released_surface_nodes_slide_in_their_plane_before_moving_freely() {
+        let (mut mesh, fixed, _) = folded_bottom();
+        let before = mesh.positions.clone();
+        assert!(jacobian_stats(&mesh, 0.2).non_positive > 0);
+        let mut params = params(fixed.clone());
+        params.surface_normals = before
+            .iter()
+            .map(|p| (p[2] == 0.0).then_some([0.0, 0.0, 1.0]))
+            .collect();
+        let report = repair(&mut mesh, &params).unwrap();
+        let after = jacobian_stats(&mesh, 0.2);
+        assert_eq!(after.below_threshold, 0, "{report:?}");
+        assert!(report.released_fixed_nodes > 0, "{report:?}");
+        for (v, (a, b)) in before.iter().zip(&mesh.positions).enumerate() {
+            if a[2] == 0.0 {
+                assert_eq!(b[2], 0.0, "bottom node {v} left its plane: {b:?}");
+            } else if fixed[v] {
+                assert_eq!(a, b, "fixed node {v} off the bottom moved");
+            }
+        }
+    }
+
+    #[test]
+    fn guessed_fixed_nodes_are_released_before_the_others() {
+        let (mut mesh, fixed, folded) = folded_bottom();
+        let before = mesh.positions.clone();
+        let mut params = params(fixed.clone());
+        params.guessed = (0..mesh.node_count()).map(|v| v == folded).collect();
+        let report = repair(&mut mesh, &params).unwrap();
+        assert_eq!(jacobian_stats(&mesh, 0.2).below_threshold, 0, "{report:?}");
+        assert_eq!(report.released_fixed_nodes, 1, "{report:?}");
+        assert!(dist(mesh.positions[folded], before[folded]) > 0.5);
+        for (v, (a, b)) in before.iter().zip(&mesh.positions).enumerate() {
+            if fixed[v] && v != folded {
+                assert_eq!(a, b, "fixed node {v} moved");
             }
         }
     }

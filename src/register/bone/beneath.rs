@@ -1,6 +1,8 @@
 //! What the CT shows beneath the columns over an opening, for the ones where it shows no bone
-//! at all: a defect of the skull, or an air cavity with no bone in front of it. Neither has a
-//! bone surface for the node to be near, so the report counts them apart from the covered nodes.
+//! at all: a defect of the skull, an air cavity with no bone in front of it, soft tissue; and
+//! the thin bony walls in front of a cavity that the bone's iso-surface misses. The first three
+//! have no bone surface for the node to be near, so the report counts them apart from the
+//! covered nodes.
 //!
 //! A column over an opening found no bone near the depth its neighbours predict. Under an
 //! anatomical opening the CT shows what fills it: the orbit's fat (about -100 HU), the air of the
@@ -22,7 +24,11 @@
 //!   before it: skin, fat, cartilage (+80 to +130 HU) and mucosa over the air. That is the nasal
 //!   aperture beyond the model's `nasal_cartilage_held` (the nasal bones end higher in this
 //!   patient than in the generic model), or a sinus wall too thin to show. Thin bone shows
-//!   above `thin_bone_hu` even at partial volume, and such a column stays covered.
+//!   above `thin_bone_hu` even at partial volume: a column whose ray meets such a wall in front
+//!   of air ([`thin_wall`]) is put on the wall's front and stays covered.
+//! - **Soft tissue in a patch too small for a defect**: the same reading as over a defect, but
+//!   fewer columns than `min_defect_diameter_mm` holds: a muscle or gland the model's attachment
+//!   missed (the masseter's front). Not covered either, and counted apart.
 //!
 //! Units: mm and HU.
 
@@ -51,10 +57,15 @@ pub struct BeneathRule {
     pub scalp_fat_mm: f64,
     /// The smallest defect counted (mm across): a burr hole is 10 to 14 mm.
     pub min_defect_diameter_mm: f64,
-    /// Air (HU): below fat (-100) and the skin's iso-value.
+    /// Air (HU): below the fat's window (-190 to -30 HU). Not lower: a narrow cavity (the
+    /// nasal cavity under the dorsum, 2 to 3 mm across) shows -200 to -350 HU at partial volume
+    /// on a CT of 1 mm voxels, never -1000.
     pub air_hu: f64,
     /// The least value that is bone, however thin, and not cartilage (HU).
     pub thin_bone_hu: f64,
+    /// How far beyond a thin wall's front the cavity it closes may begin (mm): the wall and
+    /// the mucosa lining the cavity (a sinus's is 1 to 5 mm thick on a CT).
+    pub wall_to_air_mm: f64,
 }
 
 impl Default for BeneathRule {
@@ -66,8 +77,9 @@ impl Default for BeneathRule {
             outlier_fraction: 0.05,
             scalp_fat_mm: 3.0,
             min_defect_diameter_mm: 10.0,
-            air_hu: -400.0,
+            air_hu: -200.0,
             thin_bone_hu: 150.0,
+            wall_to_air_mm: 6.0,
         }
     }
 }
@@ -79,6 +91,57 @@ fn profile(ct: &ImageVolume, at: Vec3, direction: Vec3, from: f64, to: f64) -> O
     (0..=steps)
         .map(|i| ct.sample_world(add(at, scale(direction, from + i as f64 * STEP_MM)), 0))
         .collect()
+}
+
+/// The index of the first value of a profile read from 1 mm under the skin that is air (below
+/// `air_hu`), past the skin's own edge: where the CT blurs the skin over a few mm (thick slices,
+/// a column oblique to them) the first values may still read below `air_hu` while they rise
+/// from the skin's iso-value (-300 HU) toward the tissue; those are the skin, not a cavity.
+fn first_air(values: &[f64], air_hu: f64) -> Option<usize> {
+    let edge = values
+        .windows(2)
+        .take_while(|w| w[0] < air_hu && w[1] > w[0])
+        .count();
+    values[edge..]
+        .iter()
+        .position(|&v| v < air_hu)
+        .map(|i| edge + i)
+}
+
+/// The depth (mm from the skin point `skin` along the unit `direction`) of the front of a bony
+/// wall too thin for the bone's iso-surface, between 1 mm under the skin and `reach`: the first
+/// value at or above `thin_bone_hu` (interpolated), with no air before it and air within
+/// `wall_to_air_mm` beyond it. Such a wall is a sinus's or the nasal cavity's (the maxilla's
+/// front over the maxillary sinus, the piriform aperture's rim): under a mm thick, it shows
+/// +150 to +300 HU at partial volume, where cartilage stays below +130. `None` when there is
+/// none or the column leaves the volume first.
+pub fn thin_wall(
+    ct: &ImageVolume,
+    skin: Vec3,
+    direction: Vec3,
+    reach: f64,
+    rule: &BeneathRule,
+) -> Option<f64> {
+    let from = 1.0;
+    let values = profile(ct, skin, direction, from, reach + rule.wall_to_air_mm)?;
+    let within = ((reach - from) / STEP_MM).floor().max(0.0) as usize + 1;
+    let wall = values
+        .iter()
+        .take(within)
+        .position(|&v| v >= rule.thin_bone_hu)?;
+    if first_air(&values[..wall], rule.air_hu).is_some() {
+        return None;
+    }
+    let behind = (rule.wall_to_air_mm / STEP_MM).round() as usize;
+    let end = (wall + behind + 1).min(values.len());
+    if !values[wall..end].iter().any(|&v| v < rule.air_hu) {
+        return None;
+    }
+    if wall == 0 {
+        return Some(from);
+    }
+    let (before, at) = (values[wall - 1], values[wall]);
+    Some(from + STEP_MM * ((wall - 1) as f64 + (rule.thin_bone_hu - before) / (at - before)))
 }
 
 /// Whether the column from the skin point `skin` (unit `direction`) reaches air within
@@ -94,7 +157,7 @@ pub fn air_without_bone_beneath(
     let Some(values) = profile(ct, skin, direction, 1.0, depth + rule.window_mm) else {
         return false;
     };
-    match values.iter().position(|&v| v < rule.air_hu) {
+    match first_air(&values, rule.air_hu) {
         Some(air) => values[..air].iter().all(|&v| v < rule.thin_bone_hu),
         None => false,
     }
@@ -113,9 +176,10 @@ pub fn air_before(
 ) -> Option<f64> {
     let from = 1.0;
     let values = profile(ct, skin, direction, from, depth)?;
-    let air = values.iter().position(|&v| v < rule.air_hu)?;
-    if air == 0 {
-        return Some(from);
+    let air = first_air(&values, rule.air_hu)?;
+    if air == 0 || values[air - 1] < rule.air_hu {
+        // At the first sample, or at the top of the skin's edge (no crossing to interpolate).
+        return Some(from + STEP_MM * air as f64);
     }
     let (before, at) = (values[air - 1], values[air]);
     let t = from + STEP_MM * ((air - 1) as f64 + (before - rule.air_hu) / (before - at));
@@ -136,13 +200,7 @@ pub(super) fn stop_at_air(
 ) -> usize {
     let mut stopped = 0;
     for (c, (target, pairing)) in candidates.iter().zip(found.iter_mut()) {
-        let predicted = matches!(
-            pairing,
-            Pairing::OverOpening { .. }
-                | Pairing::OverSkullDefect { .. }
-                | Pairing::OverAirCavity { .. }
-                | Pairing::Held { .. }
-        );
+        let predicted = pairing.at_predicted_depth();
         let Some(at) = target.filter(|_| predicted) else {
             continue;
         };
@@ -233,12 +291,14 @@ pub(super) fn mark_no_bone_shown(
     let area = std::f64::consts::PI * (rule.min_defect_diameter_mm / 2.0).powi(2);
     let min_columns = (area / (spacing * spacing)).ceil() as usize;
     for patch in patches(&no_bone, candidates) {
-        if patch.len() < min_columns.max(2) {
-            continue;
-        }
+        let defect = patch.len() >= min_columns.max(2);
         for i in patch {
             if let Pairing::OverOpening { ratio, capped } = found[i].1 {
-                found[i].1 = Pairing::OverSkullDefect { ratio, capped };
+                found[i].1 = if defect {
+                    Pairing::OverSkullDefect { ratio, capped }
+                } else {
+                    Pairing::OverSoftTissue { ratio, capped }
+                };
             }
         }
     }

@@ -9,6 +9,11 @@
 //! surface of the bone under that piece of skin, and moving the bone node along its own column
 //! keeps the column straight, so its elements stay valid. Units: mm.
 //!
+//! A column whose ray misses the bone's iso-surface but meets a bony wall too thin for it in
+//! front of a cavity (+150 to +300 HU at partial volume: the maxilla's front over the maxillary
+//! sinus, the piriform aperture's rim; [`beneath::thin_wall`]) within the model's depth + reach
+//! is put on that wall's front and counted as on the bone ([`Pairing::OnThinWall`]).
+//!
 //! Columns whose ray misses the bone within the model's depth + reach (on the sample CT 751 of
 //! 2,670: a defect of the right frontal bone, the orbits' openings and rims, the nasal aperture
 //! and the nose's cartilage, the lateral cheeks where the bone lies deeper than the model's
@@ -19,7 +24,8 @@
 //! pulled onto the rim or the far wall of the orbit; where there is no bone near it, the bone node goes to the predicted depth
 //! along its column (a smooth continuation of the bone around the opening) and is reported as
 //! over an opening. Of those, the ones where the CT shows no bone at all (over a defect of the
-//! skull, over an air cavity with no bone in front of it) are told apart ([`beneath`]): the
+//! skull, over an air cavity with no bone in front of it, over soft tissue in a patch too small
+//! for a defect: a muscle the model's attachment missed) are told apart ([`beneath`]): the
 //! report does not count them as covered by the bone.
 //!
 //! Columns ending on a node held like bone but not on bone (the model's `orbit_held` and
@@ -45,7 +51,9 @@ use super::vec::{add, norm, scale, sub};
 
 mod beneath;
 mod neighbours;
-pub use beneath::{air_before, air_without_bone_beneath, soft_tissue_beneath, BeneathRule};
+pub use beneath::{
+    air_before, air_without_bone_beneath, soft_tissue_beneath, thin_wall, BeneathRule,
+};
 use neighbours::{pair_by_neighbours, settle_fascia};
 
 /// Settings of the pairing.
@@ -157,10 +165,13 @@ pub struct BonePairingReport {
     /// Columns ending on a bone-attached node inside the scanned region (the held-but-not-bone
     /// columns are counted apart, in `held_not_bone`).
     pub columns: usize,
-    /// Columns whose bone node was put on the bone (the three kinds below).
+    /// Columns whose bone node was put on the bone (the four kinds below).
     pub paired: usize,
     /// First crossing of the bone along the column within the model's depth + reach.
     pub paired_along_column: usize,
+    /// No crossing within the model's depth + reach, but a bony wall in front of a cavity too
+    /// thin for the bone's iso-surface (+150 to +300 HU at partial volume): on its front.
+    pub on_thin_wall: usize,
     /// Their ray missed the bone within the model's reach, but crossed it farther, near the
     /// depth the paired neighbours predict (tissue thicker than the model's).
     pub paired_along_column_at_neighbour_depth: usize,
@@ -176,8 +187,8 @@ pub struct BonePairingReport {
     /// behind it, beside columns on the rim itself): paired again from their neighbours, as the
     /// misses are (counted with them below).
     pub slipped_past_a_rim: usize,
-    /// Columns whose ray met no bone within the model's depth + reach (before the neighbour
-    /// pairing).
+    /// Columns whose ray met no bone (nor a thin wall) within the model's depth + reach
+    /// (before the neighbour pairing).
     pub ray_missed_within_model_reach: usize,
     /// Columns with no bone near their neighbours' depth (over the orbits' openings, the nasal
     /// aperture and the nose's cartilage, thin bone): their bone node goes to the depth their
@@ -192,6 +203,10 @@ pub struct BonePairingReport {
     /// model's `nasal_cartilage_held`, a sinus wall too thin to show), placed like those over an
     /// opening. Not covered, as the CT shows no bone under them.
     pub over_air_cavity: usize,
+    /// Columns over soft tissue with no bone beneath for the rule's window, like those over a
+    /// defect, but in too small a patch to be one (a muscle the model's attachment missed),
+    /// placed like those over an opening. Not covered, as the CT shows no bone under them.
+    pub over_soft_tissue: usize,
     /// Of those, the ones continued shallower than their neighbours predict so that the columns
     /// do not cross (see `min_bottom_edge_fraction`).
     pub over_opening_capped: usize,
@@ -213,6 +228,10 @@ pub struct BonePairingReport {
 pub enum Pairing {
     /// First crossing along the column, at this depth over the model's.
     AlongColumn { ratio: f64, clamped: bool },
+    /// No crossing of the bone's iso-surface along the column, but a bony wall too thin for it
+    /// in front of a cavity, within the model's depth + reach (see [`beneath::thin_wall`]): on
+    /// its front, at this depth over the model's.
+    OnThinWall { ratio: f64 },
     /// First crossing along the column beyond the model's reach, near the neighbours' depth.
     AlongColumnAtNeighbourDepth { ratio: f64 },
     /// The closest bone point to the neighbours' depth.
@@ -227,6 +246,10 @@ pub enum Pairing {
     /// from the skin, soft tissue and cartilage over air (see [`BeneathRule`]); placed as over
     /// an opening.
     OverAirCavity { ratio: f64, capped: bool },
+    /// Over soft tissue with no bone beneath, as over a defect, but in too small a patch to be
+    /// one (a muscle or gland the model's attachment missed: the masseter); placed as over an
+    /// opening.
+    OverSoftTissue { ratio: f64, capped: bool },
     /// Held like bone, not on bone (node set `HELD_NOT_BONE_SETS[set]`): placed at the
     /// neighbours' depth along the column (`capped` as for `OverOpening`).
     Held { set: u8, ratio: f64, capped: bool },
@@ -245,8 +268,23 @@ impl Pairing {
         matches!(
             self,
             Pairing::AlongColumn { .. }
+                | Pairing::OnThinWall { .. }
                 | Pairing::AlongColumnAtNeighbourDepth { .. }
                 | Pairing::ClosestPoint { .. }
+        )
+    }
+
+    /// Whether the bone node was placed at the depth its neighbours predict (over an opening,
+    /// where the CT shows no bone, held like bone but not on bone): a guess, not a feature of
+    /// the CT.
+    pub fn at_predicted_depth(&self) -> bool {
+        matches!(
+            self,
+            Pairing::OverOpening { .. }
+                | Pairing::OverSkullDefect { .. }
+                | Pairing::OverAirCavity { .. }
+                | Pairing::OverSoftTissue { .. }
+                | Pairing::Held { .. }
         )
     }
 
@@ -257,6 +295,7 @@ impl Pairing {
             Pairing::OverOpening { ratio, .. }
             | Pairing::OverSkullDefect { ratio, .. }
             | Pairing::OverAirCavity { ratio, .. }
+            | Pairing::OverSoftTissue { ratio, .. }
             | Pairing::Held { ratio, .. } => *ratio = depth_ratio,
             _ => {}
         }
@@ -266,11 +305,13 @@ impl Pairing {
     fn ratio(&self) -> Option<f64> {
         match *self {
             Pairing::AlongColumn { ratio, .. }
+            | Pairing::OnThinWall { ratio }
             | Pairing::AlongColumnAtNeighbourDepth { ratio }
             | Pairing::ClosestPoint { ratio }
             | Pairing::OverOpening { ratio, .. }
             | Pairing::OverSkullDefect { ratio, .. }
             | Pairing::OverAirCavity { ratio, .. }
+            | Pairing::OverSoftTissue { ratio, .. }
             | Pairing::Held { ratio, .. }
             | Pairing::OnFascia { ratio, .. } => Some(ratio),
             Pairing::LeftScan | Pairing::NoBone => None,
@@ -417,6 +458,7 @@ pub fn pair_columns_with_bone(
                 report.clamped_to_min_tissue += usize::from(clamped);
                 report.paired_along_column += 1;
             }
+            Pairing::OnThinWall { .. } => report.on_thin_wall += 1,
             Pairing::AlongColumnAtNeighbourDepth { .. } => {
                 report.paired_along_column_at_neighbour_depth += 1
             }
@@ -427,6 +469,7 @@ pub fn pair_columns_with_bone(
             }
             Pairing::OverSkullDefect { .. } => report.over_skull_defect += 1,
             Pairing::OverAirCavity { .. } => report.over_air_cavity += 1,
+            Pairing::OverSoftTissue { .. } => report.over_soft_tissue += 1,
             Pairing::NoBone | Pairing::Held { .. } | Pairing::OnFascia { .. } => {
                 report.over_opening += 1
             }
@@ -497,6 +540,16 @@ fn pair_one(
         if exit < reach {
             return (None, Pairing::LeftScan);
         }
+    }
+    let wall = match patient.ct {
+        Some(ct) if c.held.is_none() => {
+            beneath::thin_wall(ct, c.origin, c.direction, reach, &params.beneath)
+        }
+        _ => None,
+    };
+    if let Some(t) = wall {
+        let t = t.max(params.min_tissue_mm);
+        return (at(t), Pairing::OnThinWall { ratio: t / c.depth });
     }
     (None, Pairing::NoBone)
 }

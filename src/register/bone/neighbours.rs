@@ -107,7 +107,9 @@ pub(super) fn unpair_slips(
     params: &BonePairingParams,
 ) -> usize {
     let depth = |i: usize| match found[i].1 {
-        Pairing::AlongColumn { ratio, .. } if candidates[i].held.is_none() => {
+        Pairing::AlongColumn { ratio, .. } | Pairing::OnThinWall { ratio }
+            if candidates[i].held.is_none() =>
+        {
             Some(ratio * candidates[i].depth)
         }
         _ => None,

@@ -416,7 +416,7 @@ fn pair_cap(
 /// continued over it are over a defect of the skull, every one (21 columns, as over the plain
 /// opening); over the same hole with air beneath (a sinus, the nasal cavity) they are over an
 /// air cavity instead; over a hole 9.6 mm across the soft tissue is not taken for a defect,
-/// which must be 10 mm across, but over a 20 mm hole with the brain under a small part of it
+/// which must be 10 mm across (it is soft tissue with no bone beneath, a muscle's), but over a 20 mm hole with the brain under a small part of it
 /// and a sinus under the rest it is. The columns over the bone are paired either way.
 #[test]
 fn tells_a_defect_of_the_skull_and_an_air_cavity_from_an_opening() {
@@ -426,11 +426,12 @@ fn tells_a_defect_of_the_skull_and_an_air_cavity_from_an_opening() {
             count(|p| matches!(p, Pairing::OverOpening { .. })),
             count(|p| matches!(p, Pairing::OverSkullDefect { .. })),
             count(|p| matches!(p, Pairing::OverAirCavity { .. })),
+            count(|p| matches!(p, Pairing::OverSoftTissue { .. })),
         ]
     };
     let (brain, report) = pair_over_hole(OPENING, |_| 35.0);
-    let [open, defect, air] = kinds(&brain);
-    assert_eq!((defect, air), (21, 0), "{report:?}");
+    let [open, defect, air, soft] = kinds(&brain);
+    assert_eq!((defect, air, soft), (21, 0, 0), "{report:?}");
     assert_eq!(report.over_skull_defect, defect);
     assert_eq!(
         report.paired + open + defect + air,
@@ -439,20 +440,70 @@ fn tells_a_defect_of_the_skull_and_an_air_cavity_from_an_opening() {
     );
     assert!(report.paired >= 240, "{report:?}");
     let (sinus, report) = pair_over_hole(OPENING, |_| -1000.0);
-    let [_, defect, air] = kinds(&sinus);
+    let [_, defect, air, _] = kinds(&sinus);
     assert_eq!((defect, air), (0, 21), "{report:?}");
     assert_eq!(report.over_air_cavity, air);
     // A hole 9.6 mm across: 5 columns continued over it, fewer than a 10 mm patch holds.
     let (small, report) = pair_over_hole(0.12, |_| 35.0);
-    let [open, defect, air] = kinds(&small);
-    assert_eq!((open, defect, air), (5, 0, 0), "{report:?}");
+    let [open, defect, air, soft] = kinds(&small);
+    assert_eq!((open, defect, air, soft), (0, 0, 0, 5), "{report:?}");
+    assert_eq!(report.over_soft_tissue, soft);
     // The 20 mm hole over the brain at one side (x > 2 mm: 3 columns, fewer than a 10 mm patch
     // holds) and over a sinus elsewhere: the hole is both, 21 columns, and its soft part is over
     // the defect.
     let (opened_sinus, report) =
         pair_over_hole(OPENING, |p| if p[0] > 2.0 { 35.0 } else { -1000.0 });
-    let [_, defect, air] = kinds(&opened_sinus);
+    let [_, defect, air, _] = kinds(&opened_sinus);
     assert_eq!((defect, air), (3, 18), "{report:?}");
+}
+
+/// A CT of one column along +z from z = 0 (0.5 mm voxels, 40 mm): each layer (up to its depth
+/// in mm, its value in HU), soft tissue (+35 HU) below the last.
+fn column_ct(layers: &[(f64, f32)]) -> ImageVolume {
+    let (h, n) = (0.5, 80);
+    let data = (0..n)
+        .flat_map(|k| {
+            let z = k as f64 * h;
+            let v = layers.iter().find(|(to, _)| z < *to).map_or(35.0, |l| l.1);
+            std::iter::repeat_n(v, 9)
+        })
+        .collect();
+    ImageVolume::new(
+        [3, 3, n],
+        ImageVolume::axis_aligned_affine([h; 3], [-0.5, -0.5, 0.0]),
+        crate::mesh::VoxelData::F32(data),
+    )
+    .unwrap()
+}
+
+/// A wall of +150 to +300 HU (thin bone at partial volume) in front of a cavity is found at its
+/// front; not cartilage (+110 HU), not a wall with no cavity behind it within 6 mm, not one
+/// behind air, not one beyond the reach. A narrow cavity at partial volume (-250 HU) is air.
+#[test]
+fn finds_a_thin_wall_in_front_of_a_cavity() {
+    let rule = BeneathRule::default();
+    let down = [0.0, 0.0, 1.0];
+    let wall = |layers: &[(f64, f32)], reach: f64| {
+        thin_wall(&column_ct(layers), [0.0; 3], down, reach, &rule)
+    };
+    let sinus = [(8.0, -100.0), (9.0, 220.0), (12.0, 40.0), (40.0, -1000.0)];
+    let front = wall(&sinus, 20.0).expect("the sinus's front wall");
+    // Between the samples at 7.75 mm (fat) and 8 mm (the wall's first voxel, at 8 to 8.5 mm).
+    assert!((7.7..=8.3).contains(&front), "{front}");
+    let narrow = [(8.0, -100.0), (9.0, 220.0), (10.5, 40.0), (13.0, -250.0)];
+    assert!(wall(&narrow, 20.0).is_some());
+    assert!(wall(&[(8.0, -100.0), (9.0, 110.0), (40.0, -1000.0)], 20.0).is_none());
+    assert!(wall(
+        &[(8.0, -100.0), (9.0, 220.0), (16.0, 40.0), (40.0, -1000.0)],
+        20.0
+    )
+    .is_none());
+    assert!(wall(
+        &[(4.0, -800.0), (8.0, 40.0), (9.0, 220.0), (40.0, -1000.0)],
+        20.0
+    )
+    .is_none());
+    assert!(wall(&sinus, 6.0).is_none());
 }
 
 /// The CT's profile along one column: soft tissue for the window is a defect's, not with fat or
@@ -460,23 +511,7 @@ fn tells_a_defect_of_the_skull_and_an_air_cavity_from_an_opening() {
 #[test]
 fn reads_what_lies_beneath_a_column() {
     let rule = BeneathRule::default();
-    let column = |layers: &[(f64, f32)]| -> ImageVolume {
-        // Along +z from z = 0, 0.5 mm voxels: each layer (up to depth, value).
-        let (h, n) = (0.5, 80);
-        let data = (0..n)
-            .flat_map(|k| {
-                let z = k as f64 * h;
-                let v = layers.iter().find(|(to, _)| z < *to).map_or(35.0, |l| l.1);
-                std::iter::repeat_n(v, 9)
-            })
-            .collect();
-        ImageVolume::new(
-            [3, 3, n],
-            ImageVolume::axis_aligned_affine([h; 3], [-0.5, -0.5, 0.0]),
-            crate::mesh::VoxelData::F32(data),
-        )
-        .unwrap()
-    };
+    let column = column_ct;
     let down = [0.0, 0.0, 1.0];
     let soft = |layers: &[(f64, f32)]| soft_tissue_beneath(&column(layers), [0.0; 3], down, &rule);
     assert!(soft(&[]));
@@ -595,4 +630,27 @@ fn joined(mut a: crate::mesh::TriSurface, b: &crate::mesh::TriSurface) -> crate:
     a.triangles
         .extend(b.triangles.iter().map(|t| t.map(|v| v + offset)));
     a
+}
+
+/// The skin's own edge blurred over a few mm (thick slices: rising from the skin's -300 HU
+/// toward the tissue) is not air; air right under the skin is, and so is the cavity under the
+/// tissue.
+#[test]
+fn the_skins_blurred_edge_is_not_air() {
+    let rule = BeneathRule::default();
+    let air = |layers: &[(f64, f32)]| {
+        air_before(&column_ct(layers), [0.0; 3], [0.0, 0.0, 1.0], 10.0, &rule)
+    };
+    let blurred = [
+        (1.0, -300.0),
+        (1.5, -260.0),
+        (2.0, -220.0),
+        (2.5, -150.0),
+        (6.1, -100.0),
+        (40.0, -1000.0),
+    ];
+    let wall = air(&blurred).expect("the cavity under the fat");
+    assert!((5.9..=6.6).contains(&wall), "{wall}");
+    let under_the_skin = air(&[(1.0, -300.0), (40.0, -1000.0)]).unwrap();
+    assert!(under_the_skin <= 1.25, "{under_the_skin}");
 }

@@ -31,7 +31,7 @@ use super::tps::ThinPlateSpline;
 
 mod report;
 mod stages;
-use report::{bone_figures, fascia_check, patient_skin_to_model, BoneNodes};
+use report::{bone_figures, fascia_check, patient_skin_to_model, thin_wall_distances, BoneNodes};
 use stages::{place_by_image, place_by_surfaces, AfterStart, Placed};
 
 /// The generic model as the fit sees it.
@@ -281,6 +281,14 @@ pub fn fit_with_progress(
     progress("repair of bad elements");
     let threshold = params.min_scaled_jacobian;
     let before = jacobian_stats(&mesh, threshold);
+    let guessed = guessed_bone_nodes(mesh.node_count(), &bone_pairings);
+    let surface_normals = surface_normals(
+        &mesh,
+        &known,
+        &skin_flag,
+        &skin_index,
+        bone_fit.as_ref().map(|(index, _)| index),
+    );
     let repair_report = repair(
         &mut mesh,
         &RepairParams {
@@ -289,6 +297,8 @@ pub fn fit_with_progress(
             sweeps: 20,
             max_rings: 2,
             release_fixed: true,
+            guessed,
+            surface_normals,
         },
     )?;
     let after = jacobian_stats(&mesh, threshold);
@@ -326,7 +336,11 @@ pub fn fit_with_progress(
     let fascia = patient
         .ct
         .and_then(|ct| fascia_check(ct, &mesh, &bone_columns, &bone_pairings, &params.bone));
-    let bone = bone_figures(&mesh, bone_fit.as_ref(), fascia);
+    let thin_walls = patient
+        .ct
+        .map(|ct| thin_wall_distances(ct, &mesh, &bone_columns, &bone_pairings, &params.bone))
+        .unwrap_or_default();
+    let bone = bone_figures(&mesh, bone_fit.as_ref(), &thin_walls, fascia);
     let patient_to_model =
         patient_skin_to_model(&mesh, model, patient, &skin_index, &skin_triangles);
     let hausdorff = summarize(&d).max.max(patient_to_model.distance_mm.max);
@@ -342,9 +356,11 @@ pub fn fit_with_progress(
         bone_distance_paired_mm: bone.on_bone,
         bone_distance_along_column_mm: bone.along_column,
         bone_distance_near_predicted_depth_mm: bone.near_predicted_depth,
+        bone_distance_on_thin_wall_mm: bone.on_thin_wall,
         bone_distance_over_openings_mm: bone.over_opening,
         bone_distance_over_skull_defect_mm: bone.over_skull_defect,
         bone_distance_over_air_cavity_mm: bone.over_air_cavity,
+        bone_distance_over_soft_tissue_mm: bone.over_soft_tissue,
         bone_distance_held_not_bone_mm: bone.held,
         bone_within_2mm_percent: bone.covered_within_2mm,
         bone_within_2mm_percent_counting_no_bone_shown: bone.all_within_2mm,
@@ -371,6 +387,41 @@ pub fn fit_with_progress(
         node_distance,
         bone_pairings,
     })
+}
+
+/// The normal of the patient surface under each node put on one (skin nodes on the skin, bone
+/// nodes on the bone; from the closest triangle), for the repair to slide them along it when it
+/// must move them.
+fn surface_normals(
+    mesh: &VolumeMesh,
+    known: &[bool],
+    skin_flag: &[bool],
+    skin: &SurfaceIndex,
+    bone: Option<&SurfaceIndex>,
+) -> Vec<Option<Vec3>> {
+    (0..mesh.node_count())
+        .map(|v| {
+            let index = match (known[v], skin_flag[v]) {
+                (false, _) => return None,
+                (true, true) => skin,
+                (true, false) => bone?,
+            };
+            let hit = index.closest(mesh.positions[v]);
+            // Only where the node is on that surface (not a guessed depth, not the fascia).
+            (hit.distance <= 0.5).then(|| index.normal(hit.triangle))
+        })
+        .collect()
+}
+
+/// The bone nodes placed at a depth their neighbours predict (over an opening, where the CT
+/// shows no bone, held like bone): guesses, which the repair frees first when it must move
+/// fixed nodes.
+fn guessed_bone_nodes(node_count: usize, bone_pairings: &[(u32, Pairing)]) -> Vec<bool> {
+    let mut guessed = vec![false; node_count];
+    for (v, _) in bone_pairings.iter().filter(|(_, p)| p.at_predicted_depth()) {
+        guessed[*v as usize] = true;
+    }
+    guessed
 }
 
 fn inside(region: Option<(Vec3, Vec3)>, p: Vec3) -> bool {

@@ -2,10 +2,12 @@
 //! pairing placed them and their distances to the bone, the nodes on the deep fascia read back
 //! from the CT, and the patient's skin to the model's. Units: mm.
 
+use std::collections::HashMap;
+
 use crate::mesh::face_model::{FASCIA_HELD, HELD_NOT_BONE_SETS};
 use crate::mesh::{ImageVolume, Vec3, VolumeMesh};
 
-use super::super::bone::{BonePairingParams, Pairing};
+use super::super::bone::{thin_wall, BonePairingParams, Pairing};
 use super::super::closest::SurfaceIndex;
 use super::super::qa::{
     distances, summarize, within_percent, DistanceStats, FasciaCheck, HeldDistance,
@@ -23,11 +25,16 @@ pub(super) struct BoneFigures {
     pub on_bone: Option<DistanceStats>,
     pub along_column: Option<DistanceStats>,
     pub near_predicted_depth: Option<DistanceStats>,
+    /// To the thin wall read back from the CT, or the bone surface if nearer; `None` also
+    /// when there are none.
+    pub on_thin_wall: Option<DistanceStats>,
     pub over_opening: Option<DistanceStats>,
     /// `None` also when there are none.
     pub over_skull_defect: Option<DistanceStats>,
     /// `None` also when there are none.
     pub over_air_cavity: Option<DistanceStats>,
+    /// `None` also when there are none.
+    pub over_soft_tissue: Option<DistanceStats>,
     pub held: Vec<HeldDistance>,
     pub covered_within_2mm: Option<f64>,
     pub on_bone_within_2mm: Option<f64>,
@@ -36,10 +43,13 @@ pub(super) struct BoneFigures {
 }
 
 /// Measures the bone-attached nodes of `mesh` after the repair against the bone surface, by
-/// group (dropped matches too); `fascia` goes with the `fascia_held` set's entry.
+/// group (dropped matches too); a node on a thin wall against that wall (`thin_walls`, from
+/// [`thin_wall_distances`]) where it is nearer; `fascia` goes with the `fascia_held` set's
+/// entry.
 pub(super) fn bone_figures(
     mesh: &VolumeMesh,
     bone_fit: Option<&(SurfaceIndex, BoneNodes)>,
+    thin_walls: &HashMap<u32, f64>,
     fascia: Option<FasciaCheck>,
 ) -> BoneFigures {
     let Some((index, nodes)) = bone_fit else {
@@ -47,7 +57,13 @@ pub(super) fn bone_figures(
     };
     let to_bone = |set: &[u32]| {
         let points: Vec<Vec3> = set.iter().map(|&v| mesh.positions[v as usize]).collect();
-        distances(&points, index)
+        let mut d = distances(&points, index);
+        for (d, v) in d.iter_mut().zip(set) {
+            if let Some(&wall) = thin_walls.get(v) {
+                *d = d.min(wall);
+            }
+        }
+        d
     };
     let stats = |set: &[u32]| Some(summarize(&to_bone(set)));
     let within = |set: &[u32]| Some(within_percent(&to_bone(set), 2.0));
@@ -56,6 +72,7 @@ pub(super) fn bone_figures(
         nodes.covered.as_slice(),
         &nodes.over_skull_defect,
         &nodes.over_air_cavity,
+        &nodes.over_soft_tissue,
     ]
     .concat();
     let held = HELD_NOT_BONE_SETS
@@ -74,14 +91,80 @@ pub(super) fn bone_figures(
         on_bone: stats(&nodes.on_bone),
         along_column: stats(&nodes.along_column),
         near_predicted_depth: stats(&nodes.near_predicted_depth),
+        on_thin_wall: some(&nodes.on_thin_wall),
         over_opening: stats(&nodes.over_opening),
         over_skull_defect: some(&nodes.over_skull_defect),
         over_air_cavity: some(&nodes.over_air_cavity),
+        over_soft_tissue: some(&nodes.over_soft_tissue),
         held,
         covered_within_2mm: within(&nodes.covered),
         on_bone_within_2mm: within(&nodes.on_bone),
         all_within_2mm: within(&all),
     }
+}
+
+/// A column of one pairing kind as the repaired mesh has it: its deep node and that node's
+/// position, its skin node's, the unit direction from the skin to the deep node and the length
+/// (mm).
+struct FinalColumn {
+    bottom: u32,
+    deep: Vec3,
+    skin: Vec3,
+    direction: Vec3,
+    length: f64,
+}
+
+/// The columns (skin node first) whose deep node's pairing is of the `kind`, read back from the
+/// repaired `mesh`; a column of zero length is left out.
+fn final_columns(
+    mesh: &VolumeMesh,
+    columns: &[Vec<u32>],
+    pairings: &[(u32, Pairing)],
+    kind: impl Fn(&Pairing) -> bool,
+) -> Vec<FinalColumn> {
+    let top: HashMap<u32, u32> = columns
+        .iter()
+        .filter_map(|c| Some((*c.last()?, *c.first()?)))
+        .collect();
+    pairings
+        .iter()
+        .filter(|(_, p)| kind(p))
+        .filter_map(|&(bottom, _)| {
+            let skin = mesh.positions[*top.get(&bottom)? as usize];
+            let deep = mesh.positions[bottom as usize];
+            let axis = sub(deep, skin);
+            let length = norm(axis);
+            (length > 0.0).then(|| FinalColumn {
+                bottom,
+                deep,
+                skin,
+                direction: scale(axis, 1.0 / length),
+                length,
+            })
+        })
+        .collect()
+}
+
+/// The distance (mm) of each node put on a thin wall ([`Pairing::OnThinWall`]) after the repair
+/// to that wall, read back from the CT along its final column (skin node to deep node, up to
+/// `reach_beyond_model_mm` beyond the node): the wall has no bone surface at +300 HU to measure
+/// against. A node with no wall found there is left out (measured against the bone surface).
+pub(super) fn thin_wall_distances(
+    ct: &ImageVolume,
+    mesh: &VolumeMesh,
+    columns: &[Vec<u32>],
+    pairings: &[(u32, Pairing)],
+    params: &BonePairingParams,
+) -> HashMap<u32, f64> {
+    let on_wall = |p: &Pairing| matches!(p, Pairing::OnThinWall { .. });
+    final_columns(mesh, columns, pairings, on_wall)
+        .into_iter()
+        .filter_map(|c| {
+            let reach = c.length + params.reach_beyond_model_mm;
+            let wall = thin_wall(ct, c.skin, c.direction, reach, &params.beneath)?;
+            Some((c.bottom, (wall - c.length).abs()))
+        })
+        .collect()
 }
 
 /// The nodes placed on the deep fascia, read back from the CT along their final column (skin
@@ -93,21 +176,10 @@ pub(super) fn fascia_check(
     pairings: &[(u32, Pairing)],
     params: &BonePairingParams,
 ) -> Option<FasciaCheck> {
-    let top: std::collections::HashMap<u32, u32> = columns
-        .iter()
-        .filter_map(|c| Some((*c.last()?, *c.first()?)))
-        .collect();
-    let contrasts: Vec<[f64; 2]> = pairings
-        .iter()
-        .filter(|(_, p)| matches!(p, Pairing::OnFascia { .. }))
-        .filter_map(|(bottom, _)| {
-            let deep = mesh.positions[*bottom as usize];
-            let skin = mesh.positions[*top.get(bottom)? as usize];
-            let axis = sub(deep, skin);
-            let length = norm(axis);
-            (length > 0.0).then_some(())?;
-            super::super::fascia::contrast(ct, deep, scale(axis, 1.0 / length))
-        })
+    let on_fascia = |p: &Pairing| matches!(p, Pairing::OnFascia { .. });
+    let contrasts: Vec<[f64; 2]> = final_columns(mesh, columns, pairings, on_fascia)
+        .into_iter()
+        .filter_map(|c| super::super::fascia::contrast(ct, c.deep, c.direction))
         .collect();
     (!contrasts.is_empty()).then(|| FasciaCheck::of(&contrasts, params.fascia.threshold_hu))
 }
@@ -122,12 +194,16 @@ pub(super) struct BoneNodes {
     over_skull_defect: Vec<u32>,
     /// Over an air cavity with no bone in front of it (not in `covered`).
     over_air_cavity: Vec<u32>,
+    /// Over soft tissue, too small a patch for a defect (not in `covered`).
+    over_soft_tissue: Vec<u32>,
     /// Put on the bone (the next two together).
     on_bone: Vec<u32>,
     /// First crossing along the column within the model's depth + reach.
     along_column: Vec<u32>,
     /// Bone near the neighbours' predicted depth (along the column or the closest point).
     near_predicted_depth: Vec<u32>,
+    /// On a wall too thin for the bone surface, in front of a cavity.
+    on_thin_wall: Vec<u32>,
     /// Over an opening: at the depth the neighbours predict.
     over_opening: Vec<u32>,
     /// The nodes held like bone but not on bone, placed at the neighbours' depth, per
@@ -143,9 +219,11 @@ impl BoneNodes {
             on_bone: Vec::new(),
             along_column: Vec::new(),
             near_predicted_depth: Vec::new(),
+            on_thin_wall: Vec::new(),
             over_opening: Vec::new(),
             over_skull_defect: Vec::new(),
             over_air_cavity: Vec::new(),
+            over_soft_tissue: Vec::new(),
             held: vec![Vec::new(); HELD_NOT_BONE_SETS.len()],
         }
     }
@@ -167,15 +245,19 @@ impl BoneNodes {
                         | Pairing::OnFascia { .. }
                         | Pairing::OverSkullDefect { .. }
                         | Pairing::OverAirCavity { .. }
+                        | Pairing::OverSoftTissue { .. }
                 )
             }),
             over_skull_defect: select(&|p| matches!(p, Pairing::OverSkullDefect { .. })),
             over_air_cavity: select(&|p| matches!(p, Pairing::OverAirCavity { .. })),
+            over_soft_tissue: select(&|p| matches!(p, Pairing::OverSoftTissue { .. })),
             on_bone: select(&|p| p.on_bone()),
             along_column: select(&|p| matches!(p, Pairing::AlongColumn { .. })),
             near_predicted_depth: select(&|p| {
-                p.on_bone() && !matches!(p, Pairing::AlongColumn { .. })
+                p.on_bone()
+                    && !matches!(p, Pairing::AlongColumn { .. } | Pairing::OnThinWall { .. })
             }),
+            on_thin_wall: select(&|p| matches!(p, Pairing::OnThinWall { .. })),
             over_opening: select(&|p| matches!(p, Pairing::OverOpening { .. })),
             held: (0..HELD_NOT_BONE_SETS.len())
                 .map(|k| {

@@ -235,25 +235,49 @@ fn bone_pairing_warnings(
     report: &super::super::bone::BonePairingReport,
     params: &BonePairingParams,
 ) -> Vec<String> {
-    let mut warnings = Vec::new();
-    if report.over_opening > 0 {
-        warnings.push(format!(
-        "{} of {} bone-attached nodes inside the scanned region found no bone (+300 HU) within {} mm of the depth their paired neighbours predict (bone thinner than the threshold shows, an opening outside the model's held-but-not-bone sets): they lie at that depth along their column, not on the bone (see bone_distance_over_openings_mm)",
-        report.over_opening, report.columns, params.neighbour_reach_mm
-    ));
-    }
-    if report.over_skull_defect > 0 {
-        warnings.push(format!(
-        "{} bone-attached nodes lie over a defect of the skull: no bone near the depth their neighbours predict and the CT shows soft tissue, not bone, fat or air, for {} mm beneath them (the dura and the brain; a craniectomy, a burr hole): they lie at that depth along their column and are not counted as covered (see bone_distance_over_skull_defect_mm and bone_within_2mm_percent_counting_no_bone_shown); check the scenario's boundary there",
-        report.over_skull_defect, params.beneath.window_mm
-    ));
-    }
-    if report.over_air_cavity > 0 {
-        warnings.push(format!(
-        "{} bone-attached nodes lie over an air cavity with no bone in front of it: no bone near the depth their neighbours predict and, from the skin, only soft tissue and cartilage (below {} HU) over air (the nasal aperture beyond the model's nasal_cartilage_held, a sinus wall too thin to show): they lie at that depth along their column and are not counted as covered (see bone_distance_over_air_cavity_mm and bone_within_2mm_percent_counting_no_bone_shown)",
-        report.over_air_cavity, params.beneath.thin_bone_hu
-    ));
-    }
+    // Each kind of column the report counts apart, with what it means, where there are any.
+    let counted = [
+        (
+            report.over_opening,
+            format!(
+                "{} of {} bone-attached nodes inside the scanned region found no bone (+300 HU) within {} mm of the depth their paired neighbours predict (bone thinner than the threshold shows, an opening outside the model's held-but-not-bone sets): they lie at that depth along their column, not on the bone (see bone_distance_over_openings_mm)",
+                report.over_opening, report.columns, params.neighbour_reach_mm
+            ),
+        ),
+        (
+            report.over_skull_defect,
+            format!(
+                "{} bone-attached nodes lie over a defect of the skull: no bone near the depth their neighbours predict and the CT shows soft tissue, not bone, fat or air, for {} mm beneath them (the dura and the brain; a craniectomy, a burr hole): they lie at that depth along their column and are not counted as covered (see bone_distance_over_skull_defect_mm and bone_within_2mm_percent_counting_no_bone_shown); check the scenario's boundary there",
+                report.over_skull_defect, params.beneath.window_mm
+            ),
+        ),
+        (
+            report.over_air_cavity,
+            format!(
+                "{} bone-attached nodes lie over an air cavity with no bone in front of it: no bone near the depth their neighbours predict and, from the skin, only soft tissue and cartilage (below {} HU) over air (the nasal aperture beyond the model's nasal_cartilage_held, a sinus wall too thin to show): they lie at that depth along their column and are not counted as covered (see bone_distance_over_air_cavity_mm and bone_within_2mm_percent_counting_no_bone_shown)",
+                report.over_air_cavity, params.beneath.thin_bone_hu
+            ),
+        ),
+        (
+            report.over_soft_tissue,
+            format!(
+                "{} bone-attached nodes lie over soft tissue with no bone for {} mm beneath them, in patches too small to be a defect of the skull (a muscle or gland the model's bone attachment missed, e.g. the masseter in front of the mandible's ramus): they lie at the depth their neighbours predict and are not counted as covered (see bone_distance_over_soft_tissue_mm and bone_within_2mm_percent_counting_no_bone_shown); check whether they should be held there",
+                report.over_soft_tissue, params.beneath.window_mm
+            ),
+        ),
+        (
+            report.on_thin_wall,
+            format!(
+                "{} bone-attached nodes lie on a bony wall in front of a cavity too thin for the bone surface (+{} to +300 HU on the CT, a sinus's or the nasal cavity's): measured against that wall along their column (see bone_distance_on_thin_wall_mm)",
+                report.on_thin_wall, params.beneath.thin_bone_hu
+            ),
+        ),
+    ];
+    let mut warnings: Vec<String> = counted
+        .into_iter()
+        .filter(|(count, _)| *count > 0)
+        .map(|(_, warning)| warning)
+        .collect();
     for held in &report.held_not_bone {
         let fascia = if held.on_fascia > 0 {
             format!(
