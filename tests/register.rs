@@ -332,7 +332,7 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
     assert_eq!(defect_distance.count, defect.len());
     // No bone within 2 mm of the defect's middle (it is a hole, not a miss).
     assert!(defect_distance.p95 > 5.0, "{defect_distance:?}");
-    // Over air (22 on 2026-12-22; 17 before air was read from -200 HU): around the nose, below
+    // Over air (21 on 2026-12-22; 17 before air was read from -200 HU): around the nose, below
     // the nasion, or over the right frontal sinus, whose front wall the defect took; and few.
     let air = placed(|p| matches!(p, Pairing::OverAirCavity { .. }));
     assert_eq!(air.len(), pairing.over_air_cavity);
@@ -357,9 +357,9 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
     // The honest figure over every covered bone-attached node, the openings included.
     let all = r.bone_distance_mm.as_ref().unwrap();
     assert_eq!(all.count, pairing.paired + pairing.over_opening, "{all:?}");
-    // 99.73 % on 2026-12-22 with the default for a CT, the image fit then the surface fit
+    // 99.67 % on 2026-12-22 with the default for a CT, the image fit then the surface fit
     // (99.0 % before the thin walls, air read from -200 HU and the repair's sliding);
-    // 95.9 % counting the nodes where the CT shows no bone (97.4 and 90.7 % with the surface
+    // 95.9 % counting the nodes where the CT shows no bone (97.8 and 90.5 % with the surface
     // fit from the global start, see the next test; 82.8 % before the columns over the
     // temporalis and the masseter became `fascia_held`).
     assert_eq!(
@@ -485,8 +485,8 @@ fn ct_fit_places_held_nodes_at_their_neighbours_depth_on_a_synthetic_skull() {
 
 /// The surface fit from the global start alone (`--method surface`) on the real CT: the skin
 /// on the CT's both ways, every element valid, 95 % of the covered bone-attached nodes within
-/// 2 mm of the bone (97.4 % on 2026-12-22, 90.7 % counting those where the CT shows no bone; the
-/// default for a CT, the image fit first, gives 99.0 %).
+/// 2 mm of the bone (97.8 % on 2026-12-22, 90.5 % counting those where the CT shows no bone; the
+/// default for a CT, the image fit first, gives 99.67 %).
 #[test]
 fn surface_fit_from_the_start_on_the_ct() {
     use facetwin::register::fit::{FitMethod, FitParams};

@@ -84,6 +84,10 @@ impl Default for BeneathRule {
     }
 }
 
+/// Where the profiles read from a skin point begin (mm under it): past the skin's iso-surface
+/// (-300 HU), whose first samples would read as air.
+const UNDER_SKIN_MM: f64 = 1.0;
+
 /// The CT's values along a column from `at` (unit `direction`), `from` to `to` mm, every
 /// [`STEP_MM`]; `None` when they leave the volume.
 fn profile(ct: &ImageVolume, at: Vec3, direction: Vec3, from: f64, to: f64) -> Option<Vec<f64>> {
@@ -108,6 +112,16 @@ fn first_air(values: &[f64], air_hu: f64) -> Option<usize> {
         .map(|i| edge + i)
 }
 
+/// The depth of a profile read from `from` (mm) where it crosses `level` between its samples
+/// `i - 1` and `i`, interpolated linearly; the depth of sample `i` when it is the first.
+fn crossing_depth(values: &[f64], i: usize, level: f64, from: f64) -> f64 {
+    if i == 0 {
+        return from;
+    }
+    let (before, at) = (values[i - 1], values[i]);
+    from + STEP_MM * ((i - 1) as f64 + (level - before) / (at - before))
+}
+
 /// The depth (mm from the skin point `skin` along the unit `direction`) of the front of a bony
 /// wall too thin for the bone's iso-surface, between 1 mm under the skin and `reach`: the first
 /// value at or above `thin_bone_hu` (interpolated), with no air before it and air within
@@ -122,7 +136,7 @@ pub fn thin_wall(
     reach: f64,
     rule: &BeneathRule,
 ) -> Option<f64> {
-    let from = 1.0;
+    let from = UNDER_SKIN_MM;
     let values = profile(ct, skin, direction, from, reach + rule.wall_to_air_mm)?;
     let within = ((reach - from) / STEP_MM).floor().max(0.0) as usize + 1;
     let wall = values
@@ -137,11 +151,7 @@ pub fn thin_wall(
     if !values[wall..end].iter().any(|&v| v < rule.air_hu) {
         return None;
     }
-    if wall == 0 {
-        return Some(from);
-    }
-    let (before, at) = (values[wall - 1], values[wall]);
-    Some(from + STEP_MM * ((wall - 1) as f64 + (rule.thin_bone_hu - before) / (at - before)))
+    Some(crossing_depth(&values, wall, rule.thin_bone_hu, from))
 }
 
 /// Whether the column from the skin point `skin` (unit `direction`) reaches air within
@@ -154,7 +164,7 @@ pub fn air_without_bone_beneath(
     depth: f64,
     rule: &BeneathRule,
 ) -> bool {
-    let Some(values) = profile(ct, skin, direction, 1.0, depth + rule.window_mm) else {
+    let Some(values) = profile(ct, skin, direction, UNDER_SKIN_MM, depth + rule.window_mm) else {
         return false;
     };
     match first_air(&values, rule.air_hu) {
@@ -174,16 +184,14 @@ pub fn air_before(
     depth: f64,
     rule: &BeneathRule,
 ) -> Option<f64> {
-    let from = 1.0;
+    let from = UNDER_SKIN_MM;
     let values = profile(ct, skin, direction, from, depth)?;
     let air = first_air(&values, rule.air_hu)?;
-    if air == 0 || values[air - 1] < rule.air_hu {
-        // At the first sample, or at the top of the skin's edge (no crossing to interpolate).
+    if air > 0 && values[air - 1] < rule.air_hu {
+        // At the top of the skin's edge: no crossing to interpolate.
         return Some(from + STEP_MM * air as f64);
     }
-    let (before, at) = (values[air - 1], values[air]);
-    let t = from + STEP_MM * ((air - 1) as f64 + (before - rule.air_hu) / (before - at));
-    Some(t)
+    Some(crossing_depth(&values, air, rule.air_hu, from))
 }
 
 /// Ends the columns placed at a predicted depth (over an opening, where the CT shows no bone,

@@ -51,9 +51,7 @@ use super::vec::{add, norm, scale, sub};
 
 mod beneath;
 mod neighbours;
-pub use beneath::{
-    air_before, air_without_bone_beneath, soft_tissue_beneath, thin_wall, BeneathRule,
-};
+pub use beneath::{thin_wall, BeneathRule};
 use neighbours::{pair_by_neighbours, settle_fascia};
 
 /// Settings of the pairing.

@@ -1,5 +1,6 @@
 //! Tests of the bone pairing: synthetic shells and CTs with known answers.
 
+use super::beneath::{air_before, air_without_bone_beneath, soft_tissue_beneath};
 use super::*;
 use crate::register::test_support::sphere;
 use crate::register::vec::dot;

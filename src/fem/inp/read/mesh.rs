@@ -1,0 +1,281 @@
+//! The mesh keywords of an `.inp` deck: `*NODE`, `*ELEMENT` (solid hexahedra and wedges, and
+//! two-node trusses), `*NSET` and `*ELSET`, and the node and set references the other keywords
+//! make.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use super::super::lex::{Block, Field};
+use super::{ElementRef, PendingTruss, Reader, SOLID_HEX_TYPES};
+use crate::mesh::{Element, ElementKind};
+use crate::Result;
+
+impl Reader {
+    pub(super) fn node_ref(&self, block: &Block, field: &Field) -> Result<u32> {
+        let id = block.integer(field, "a node number")?;
+        self.node_index.get(&id).copied().ok_or_else(|| {
+            block.error(
+                field.line,
+                format!(
+                    "*{}: node {id} is not defined (by a *NODE above this line)",
+                    block.name
+                ),
+            )
+        })
+    }
+
+    /// The nodes a field names: one node number or all nodes of a node set.
+    pub(super) fn nodes_of(&self, block: &Block, field: &Field) -> Result<Vec<u32>> {
+        if field.text.parse::<u64>().is_ok() {
+            return Ok(vec![self.node_ref(block, field)?]);
+        }
+        let name = field.text.to_uppercase();
+        self.problem
+            .mesh
+            .node_sets
+            .get(&name)
+            .cloned()
+            .ok_or_else(|| block.field_error(field, "a node number or the name of a node set"))
+    }
+
+    pub(super) fn nodes(&mut self, block: &Block) -> Result<()> {
+        block.check_params(&["NSET", "SYSTEM"])?;
+        if block
+            .param("SYSTEM")
+            .is_some_and(|s| !s.eq_ignore_ascii_case("R"))
+        {
+            return Err(block.keyword_error("only SYSTEM=R (rectangular) is supported"));
+        }
+        let mut added = Vec::new();
+        for record in &block.records {
+            let fields = block.at_least(record, 2, "node number, x, y, z")?;
+            let id = block.integer(&fields[0], "a node number")?;
+            let mut position = [0.0; 3];
+            for (axis, field) in fields[1..].iter().take(3).enumerate() {
+                if !field.text.is_empty() {
+                    position[axis] = block.float(field, "a coordinate (mm)")?;
+                }
+            }
+            if fields.len() > 4 {
+                return Err(block.field_error(&fields[4], "at most 3 coordinates"));
+            }
+            let index = self.problem.mesh.positions.len() as u32;
+            if self.node_index.insert(id, index).is_some() {
+                return Err(block.error(record.line, format!("*NODE: node {id} is defined twice")));
+            }
+            self.problem.mesh.positions.push(position);
+            self.problem.mesh.node_ids.push(id);
+            added.push(index);
+        }
+        if let Some(set) = block.param("NSET") {
+            add_to_set(&mut self.problem.mesh.node_sets, set, added, true);
+        }
+        Ok(())
+    }
+
+    pub(super) fn elements(&mut self, block: &Block) -> Result<()> {
+        block.check_params(&["TYPE", "ELSET"])?;
+        let kind_name = block.required_param("TYPE")?.to_uppercase();
+        let node_count = match kind_name.as_str() {
+            t if SOLID_HEX_TYPES.contains(&t) => 8,
+            "C3D6" => 6,
+            "T3D2" => 2,
+            other => {
+                return Err(block.keyword_error(format!(
+                    "element type {other} is not supported; use C3D8, C3D8R, C3D8H, C3D8I (read \
+                     as 8-node hexahedra), C3D6 or T3D2"
+                )))
+            }
+        };
+        let mut solids = Vec::new();
+        let mut trusses = Vec::new();
+        for record in &block.records {
+            let fields = block.at_least(
+                record,
+                node_count + 1,
+                &format!("element number and {node_count} nodes"),
+            )?;
+            if fields.len() > node_count + 1 {
+                return Err(block.field_error(
+                    &fields[node_count + 1],
+                    &format!("{node_count} nodes for {kind_name}, no more"),
+                ));
+            }
+            let id = block.integer(&fields[0], "an element number")?;
+            let mut nodes = [u32::MAX; 8];
+            for (slot, field) in nodes.iter_mut().zip(&fields[1..]) {
+                *slot = self.node_ref(block, field)?;
+            }
+            let reference = if node_count == 2 {
+                self.trusses.push(PendingTruss {
+                    id,
+                    nodes: [nodes[0], nodes[1]],
+                    section: None,
+                });
+                let index = (self.trusses.len() - 1) as u32;
+                trusses.push(index);
+                ElementRef::Truss(index)
+            } else {
+                let kind = if node_count == 8 {
+                    ElementKind::Hex8
+                } else {
+                    ElementKind::Wedge6
+                };
+                let mesh = &mut self.problem.mesh;
+                mesh.elements.push(Element { kind, nodes });
+                mesh.element_ids.push(id);
+                let index = (mesh.elements.len() - 1) as u32;
+                solids.push(index);
+                ElementRef::Solid(index)
+            };
+            if self.element_index.insert(id, reference).is_some() {
+                return Err(block.error(
+                    record.line,
+                    format!("*ELEMENT: element {id} is defined twice"),
+                ));
+            }
+        }
+        if let Some(set) = block.param("ELSET") {
+            let only_trusses = solids.is_empty() && !trusses.is_empty();
+            add_to_set(
+                &mut self.problem.mesh.element_sets,
+                set,
+                solids,
+                !only_trusses,
+            );
+            add_to_set(&mut self.truss_sets, set, trusses, false);
+        }
+        Ok(())
+    }
+
+    /// The entries of a set block: numbers, set names or GENERATE ranges, as resolved ids.
+    fn set_members<T: Copy>(
+        &self,
+        block: &Block,
+        resolve_id: impl Fn(&Field) -> Result<Vec<T>>,
+        resolve_name: impl Fn(&str) -> Option<Vec<T>>,
+        what: &str,
+    ) -> Result<Vec<T>> {
+        let generate = block.has_flag("GENERATE");
+        let mut members = Vec::new();
+        for record in &block.records {
+            if generate {
+                let fields = block.at_least(record, 2, "first, last[, increment]")?;
+                let first = block.integer(&fields[0], "the first number")?;
+                let last = block.integer(&fields[1], "the last number")?;
+                let step = match fields.get(2) {
+                    Some(f) if !f.text.is_empty() => block.integer(f, "an increment")?,
+                    _ => 1,
+                };
+                if step == 0 || last < first {
+                    return Err(block.error(
+                        record.line,
+                        format!(
+                            "*{}, GENERATE: expected first <= last and increment >= 1",
+                            block.name
+                        ),
+                    ));
+                }
+                for id in (first..=last).step_by(step as usize) {
+                    let field = Field {
+                        text: id.to_string(),
+                        line: record.line,
+                    };
+                    members.extend(resolve_id(&field)?);
+                }
+                continue;
+            }
+            for field in record.fields.iter().filter(|f| !f.text.is_empty()) {
+                if field.text.parse::<u64>().is_ok() {
+                    members.extend(resolve_id(field)?);
+                } else {
+                    let found = resolve_name(&field.text.to_uppercase())
+                        .ok_or_else(|| block.field_error(field, what))?;
+                    members.extend(found);
+                }
+            }
+        }
+        Ok(members)
+    }
+
+    pub(super) fn node_set(&mut self, block: &Block) -> Result<()> {
+        block.check_params(&["NSET", "GENERATE"])?;
+        let name = block.required_param("NSET")?;
+        let sets = &self.problem.mesh.node_sets;
+        let members = self.set_members(
+            block,
+            |f| Ok(vec![self.node_ref(block, f)?]),
+            |set| sets.get(set).cloned(),
+            "a node number or the name of a node set defined above",
+        )?;
+        add_to_set(&mut self.problem.mesh.node_sets, &name, members, true);
+        Ok(())
+    }
+
+    pub(super) fn element_set(&mut self, block: &Block) -> Result<()> {
+        block.check_params(&["ELSET", "GENERATE"])?;
+        let name = block.required_param("ELSET")?;
+        let solid_sets = &self.problem.mesh.element_sets;
+        let truss_sets = &self.truss_sets;
+        let members = self.set_members(
+            block,
+            |f| {
+                let id = block.integer(f, "an element number")?;
+                let reference = self.element_index.get(&id).copied().ok_or_else(|| {
+                    block.error(
+                        f.line,
+                        format!("*ELSET: element {id} is not defined (by an *ELEMENT above)"),
+                    )
+                })?;
+                Ok(vec![reference])
+            },
+            |set| {
+                let solids = solid_sets.get(set);
+                let trusses = truss_sets.get(set);
+                if solids.is_none() && trusses.is_none() {
+                    return None;
+                }
+                let mut refs: Vec<ElementRef> = solids
+                    .into_iter()
+                    .flatten()
+                    .map(|&i| ElementRef::Solid(i))
+                    .collect();
+                refs.extend(trusses.into_iter().flatten().map(|&i| ElementRef::Truss(i)));
+                Some(refs)
+            },
+            "an element number or the name of an element set defined above",
+        )?;
+        let (mut solids, mut trusses) = (Vec::new(), Vec::new());
+        for member in members {
+            match member {
+                ElementRef::Solid(i) => solids.push(i),
+                ElementRef::Truss(i) => trusses.push(i),
+            }
+        }
+        let only_trusses = solids.is_empty() && !trusses.is_empty();
+        add_to_set(
+            &mut self.problem.mesh.element_sets,
+            &name,
+            solids,
+            !only_trusses,
+        );
+        add_to_set(&mut self.truss_sets, &name, trusses, false);
+        Ok(())
+    }
+}
+
+/// Adds members to a named set; an empty addition creates the set only if `create_empty`.
+fn add_to_set(
+    sets: &mut BTreeMap<String, Vec<u32>>,
+    name: &str,
+    members: Vec<u32>,
+    create_empty: bool,
+) {
+    let name = name.to_uppercase();
+    if members.is_empty() && !create_empty {
+        return;
+    }
+    let entry = sets.entry(name).or_default();
+    let mut merged: BTreeSet<u32> = entry.iter().copied().collect();
+    merged.extend(members);
+    *entry = merged.into_iter().collect();
+}
