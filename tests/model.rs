@@ -19,19 +19,7 @@ use facetwin::model::muscles::muscle_names;
 const MIN_SCALED_JACOBIAN: f64 = 0.25;
 
 fn canonical_face_path() -> PathBuf {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    for candidate in [
-        root.join("../shared/data/mediapipe_canonical_face_468.obj"),
-        root.join("data/mediapipe_canonical_face_468.obj"),
-    ] {
-        if candidate.exists() {
-            return candidate;
-        }
-    }
-    panic!(
-        "the sample data is missing: neither ../shared/data nor ./data holds \
-         mediapipe_canonical_face_468.obj; run `cargo run -- data fetch --dir data` first"
-    );
+    facetwin::imaging::samples::require(facetwin::imaging::samples::MEDIAPIPE_OBJ).unwrap()
 }
 
 fn default_build() -> &'static (FaceModel, BuildReport) {
@@ -664,4 +652,46 @@ fn bad_input_gives_clear_errors() {
     )
     .unwrap_err();
     assert!(err.to_string().contains("resolution"), "{err}");
+}
+
+/// `facetwin model generic` finds the sample canonical face itself wherever it is run from (the
+/// samples' folders, not a path relative to the working folder), and names a missing
+/// `--canonical-face` file.
+#[test]
+fn the_command_finds_the_sample_face_from_any_folder() {
+    let dir = std::env::temp_dir().join(format!("facetwin-generic-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let run = |extra: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_facetwin"))
+            .current_dir(&dir)
+            .args([
+                "model",
+                "generic",
+                "--resolution",
+                "0.35",
+                "--out",
+                "g.json",
+                "--json",
+            ])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let found = run(&[]);
+    assert!(
+        found.status.success(),
+        "{}",
+        String::from_utf8_lossy(&found.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&found.stdout).unwrap();
+    assert!(report["nodes"].as_u64().unwrap() > 0, "{report}");
+    assert!(dir.join("g.json").is_file());
+    let missing = run(&["--canonical-face", "nowhere/face.obj"]);
+    assert!(!missing.status.success());
+    let err = String::from_utf8_lossy(&missing.stderr);
+    assert!(
+        err.contains("nowhere/face.obj") && err.contains("no such file"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -286,6 +286,15 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
     let pairing = r.bone_pairing.as_ref().unwrap();
     assert!(pairing.paired * 100 >= pairing.columns * 90, "{pairing:?}");
     assert_eq!(
+        pairing.paired_along_column
+            + pairing.on_thin_wall
+            + pairing.paired_along_column_at_neighbour_depth
+            + pairing.paired_closest_point
+            + pairing.below_step,
+        pairing.paired,
+        "{pairing:?}"
+    );
+    assert_eq!(
         pairing.paired
             + pairing.over_opening
             + pairing.over_skull_defect
@@ -332,6 +341,16 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
     assert_eq!(defect_distance.count, defect.len());
     // No bone within 2 mm of the defect's middle (it is a hole, not a miss).
     assert!(defect_distance.p95 > 5.0, "{defect_distance:?}");
+    // At its lower rim the skull steps down under 15 mm of soft tissue (4 columns on
+    // 2026-12-22): those are put on the bone there, beside the defect, and end on it.
+    let step = placed(|p| matches!(p, Pairing::BelowStep { .. }));
+    assert!((1..=20).contains(&step.len()), "{pairing:?}");
+    assert_eq!(step.len(), pairing.below_step);
+    for p in &step {
+        assert!(p[0] < nasion[0] - 10.0 && p[2] > nasion[2], "{p:?}");
+    }
+    let step_distance = r.bone_distance_below_step_mm.as_ref().unwrap();
+    assert!(step_distance.max <= 1.0, "{step_distance:?}");
     // Over air (21 on 2026-12-22; 17 before air was read from -200 HU): around the nose, below
     // the nasion, or over the right frontal sinus, whose front wall the defect took; and few.
     let air = placed(|p| matches!(p, Pairing::OverAirCavity { .. }));
@@ -357,16 +376,17 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
     // The honest figure over every covered bone-attached node, the openings included.
     let all = r.bone_distance_mm.as_ref().unwrap();
     assert_eq!(all.count, pairing.paired + pairing.over_opening, "{all:?}");
-    // 99.67 % on 2026-12-22 with the default for a CT, the image fit then the surface fit
-    // (99.0 % before the thin walls, air read from -200 HU and the repair's sliding);
-    // 95.9 % counting the nodes where the CT shows no bone (97.8 and 90.5 % with the surface
+    // 99.87 % on 2026-12-22 with the default for a CT, the image fit then the surface fit
+    // (99.67 % before the columns below a step of the skull were put on it; 99.0 % before the
+    // thin walls, air read from -200 HU and the repair's sliding);
+    // 96.1 % counting the nodes where the CT shows no bone (97.8 and 90.5 % with the surface
     // fit from the global start, see the next test; 82.8 % before the columns over the
     // temporalis and the masseter became `fascia_held`).
     assert_eq!(
         r.method,
         facetwin::register::fit::FitMethod::ImageThenSurface
     );
-    assert!(r.bone_within_2mm_percent.unwrap() >= 99.5, "{r:?}");
+    assert!(r.bone_within_2mm_percent.unwrap() >= 99.8, "{r:?}");
     assert!(
         r.bone_within_2mm_percent_counting_no_bone_shown.unwrap() >= 92.0,
         "{r:?}"

@@ -748,14 +748,20 @@ function fillOutlines() {
 }
 
 /// The bone figure of a fit's QA: over the covered bone-attached nodes, and, when the CT shows
-/// no bone under some (a defect of the skull, air with no bone in front of it), over all of them.
+/// no bone under some (a defect of the skull, air with no bone in front of it, soft tissue in a
+/// patch too small for a defect), over all of them.
 function boneWithin(r) {
   const covered = `${r.bone_within_2mm_percent.toFixed(1)} % of the covered bone-attached nodes`;
   const p = r.bone_pairing;
-  const apart = (p?.over_skull_defect ?? 0) + (p?.over_air_cavity ?? 0);
-  if (!apart || r.bone_within_2mm_percent_counting_no_bone_shown == null) return covered;
+  const kinds = [
+    [p?.over_skull_defect ?? 0, 'over a defect of the skull'],
+    [p?.over_air_cavity ?? 0, 'over air'],
+    [p?.over_soft_tissue ?? 0, 'over soft tissue'],
+  ].filter(([count]) => count > 0);
+  if (!kinds.length || r.bone_within_2mm_percent_counting_no_bone_shown == null) return covered;
   const all = r.bone_within_2mm_percent_counting_no_bone_shown.toFixed(1);
-  return `${covered}; ${all} % counting the ${p.over_skull_defect} over a defect of the skull and the ${p.over_air_cavity} over air, where the CT shows no bone`;
+  const apart = kinds.map(([count, where]) => `${count} ${where}`).join(', ');
+  return `${covered}; ${all} % counting the ${apart}, where the CT shows no bone`;
 }
 
 /// The QA figures of the fit whose model is outlined.

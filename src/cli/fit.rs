@@ -239,6 +239,7 @@ pub fn run(args: &FitArgs) -> crate::Result<()> {
             &path.with_extension("vtu"),
             &fitted.mesh,
             &result.node_distance,
+            &result.node_bone_distance,
             &result.bone_pairings,
         )?;
     }

@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use clap::{Args, Subcommand};
 
-use crate::model::canonical::DEFAULT_CANONICAL_FACE;
+use crate::imaging::samples;
 use crate::model::export::write_vtu;
 use crate::model::generic::{build, GenericOptions, BASE_SPACING, QUALITY_THRESHOLD};
 use crate::{Error, Result};
@@ -46,9 +46,11 @@ pub struct GenericArgs {
     /// resolution 1. The default 2 is within 1 % of 4 at the lip commissure under a thread.
     #[arg(long, default_value_t = crate::model::layers::DEFAULT_HYPODERMIS_LAYERS)]
     pub hypodermis_layers: usize,
-    /// The MediaPipe canonical face OBJ (cm; fetched by `facetwin data fetch`).
-    #[arg(long, default_value = DEFAULT_CANONICAL_FACE)]
-    pub canonical_face: PathBuf,
+    /// The MediaPipe canonical face OBJ (cm). Default: mediapipe_canonical_face_468.obj in
+    /// $FACETWIN_DATA, else ../shared/data, else data/ beside the project (`facetwin data where`
+    /// shows which; `facetwin data fetch` fills data/).
+    #[arg(long)]
+    pub canonical_face: Option<PathBuf>,
     /// Also write the model for ParaView (.vtu: layer, muscle, fibre, scaled Jacobian per cell).
     #[arg(long)]
     pub vtu: Option<PathBuf>,
@@ -66,18 +68,22 @@ pub fn run(args: ModelArgs) -> Result<()> {
 }
 
 fn generic(args: GenericArgs) -> Result<()> {
-    if !args.canonical_face.exists() {
-        return Err(Error::Invalid(format!(
-            "{}: the MediaPipe canonical face is missing; get the sample data with `facetwin data fetch` or pass --canonical-face FILE",
-            args.canonical_face.display()
-        )));
-    }
+    let canonical_face = match &args.canonical_face {
+        Some(path) if !path.exists() => {
+            return Err(Error::Invalid(format!(
+                "{}: no such file; pass the MediaPipe canonical face OBJ, or leave --canonical-face out to use the sample data (`facetwin data fetch`)",
+                path.display()
+            )))
+        }
+        Some(path) => path.clone(),
+        None => samples::require(samples::MEDIAPIPE_OBJ)?,
+    };
     let start = Instant::now();
     let options = GenericOptions {
         resolution: args.resolution,
         hypodermis_layers: args.hypodermis_layers,
     };
-    let (model, report) = build(&args.canonical_face, &options)?;
+    let (model, report) = build(&canonical_face, &options)?;
     let build_seconds = start.elapsed().as_secs_f64();
     model.save(&args.out)?;
     if let Some(vtu) = &args.vtu {

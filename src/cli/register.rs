@@ -71,12 +71,10 @@ pub enum MetricChoice {
 /// `facetwin bench register`.
 #[derive(Args, Debug)]
 pub struct BenchRegisterArgs {
-    /// The CT to warp (int16 HU NIfTI).
-    #[arg(
-        long,
-        default_value = "../shared/data/invesalius_cranium_ct_0051.nii.gz"
-    )]
-    pub ct: PathBuf,
+    /// The CT to warp (int16 HU NIfTI). Default: the sample head CT,
+    /// invesalius_cranium_ct_0051.nii.gz, found as `facetwin data where` shows.
+    #[arg(long)]
+    pub ct: Option<PathBuf>,
     /// Downsampling of the CT by 2^N before the test (time).
     #[arg(long, default_value_t = 1)]
     pub halvings: usize,
@@ -489,7 +487,11 @@ fn run_tool(command: &mut Command) -> Result<(), String> {
 }
 
 pub fn run_bench(args: &BenchRegisterArgs) -> crate::Result<()> {
-    let pair = bench_pair(&args.ct, args.halvings, args.amplitude)?;
+    let ct = match &args.ct {
+        Some(path) => path.clone(),
+        None => crate::imaging::samples::require(crate::imaging::samples::CRANIUM_CT)?,
+    };
+    let pair = bench_pair(&ct, args.halvings, args.amplitude)?;
     let (before, _, voxels) =
         field_error(&vec![[0.0; 3]; pair.truth.len()], &pair.truth, &pair.mask);
     let params = Params {

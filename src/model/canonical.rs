@@ -16,9 +16,6 @@ pub const MEDIAPIPE_VERTICES: usize = 468;
 /// Millimetres per centimetre: the canonical face is in cm, the model in mm.
 pub const CM_TO_MM: f64 = 10.0;
 
-/// The default location of the canonical face relative to the repository root.
-pub const DEFAULT_CANONICAL_FACE: &str = "../shared/data/mediapipe_canonical_face_468.obj";
-
 /// Reads the canonical face and scales it to mm. Each vertex must carry exactly one UV (the
 /// MediaPipe file pairs vertex `i` with texture coordinate `i`).
 pub fn read_canonical_face(path: &Path) -> Result<TriSurface> {

@@ -74,7 +74,7 @@ pub struct QaReport {
     /// bone or over an opening (the held-but-not-bone nodes are apart, in
     /// `bone_distance_held_not_bone_mm`).
     pub bone_distance_mm: Option<DistanceStats>,
-    /// The same over the nodes put on the bone (the next three groups together; see
+    /// The same over the nodes put on the bone (the next four groups together; see
     /// `bone_pairing`).
     pub bone_distance_paired_mm: Option<DistanceStats>,
     /// The same over the nodes whose column met the bone within the model's depth + reach
@@ -89,6 +89,11 @@ pub struct QaReport {
     /// when there are none.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub bone_distance_on_thin_wall_mm: Option<DistanceStats>,
+    /// The same over the nodes put on the bone along their column below a step of the skull,
+    /// deeper than their neighbours predict (see `bone_pairing.below_step`); absent when there
+    /// are none.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bone_distance_below_step_mm: Option<DistanceStats>,
     /// The same over the nodes over an opening of the bone (no bone near their neighbours'
     /// depth): they are not on the bone, and this says how far they are from it.
     pub bone_distance_over_openings_mm: Option<DistanceStats>,
@@ -399,7 +404,8 @@ pub fn within_percent(distances: &[f64], limit: f64) -> f64 {
 /// iso-surface, 9 over soft tissue with no bone beneath (too small a patch for a defect),
 /// 10 + k held like bone but not on bone at the neighbours' depth (`HELD_NOT_BONE_SETS[k]`:
 /// 10 over the orbit, 11 over the nasal cartilage, 12 `fascia_held` where the CT shows no
-/// fascia).
+/// fascia), 20 on the bone along the column below a step of the skull (deeper than the
+/// neighbours predict, past soft tissue).
 pub fn pairing_code(pairing: &super::bone::Pairing) -> i64 {
     use super::bone::Pairing;
     match pairing {
@@ -414,15 +420,18 @@ pub fn pairing_code(pairing: &super::bone::Pairing) -> i64 {
         Pairing::OnThinWall { .. } => 8,
         Pairing::OverSoftTissue { .. } => 9,
         Pairing::Held { set, .. } => 10 + i64::from(*set),
+        Pairing::BelowStep { .. } => 20,
     }
 }
 
-/// Writes the mesh as a VTK XML unstructured grid with the point fields `skin_distance_mm`
-/// (NaN where not measured) and `bone_pairing` (see [`pairing_code`]), atomically.
+/// Writes the mesh as a VTK XML unstructured grid with the point fields `skin_distance_mm` and
+/// `bone_distance_mm` (NaN where not measured) and `bone_pairing` (see [`pairing_code`]),
+/// atomically.
 pub fn write_vtu(
     path: &Path,
     mesh: &VolumeMesh,
     node_distance: &[f64],
+    bone_distance: &[f64],
     pairings: &[(u32, super::bone::Pairing)],
 ) -> crate::Result<()> {
     let mut text = String::new();
@@ -432,17 +441,24 @@ pub fn write_vtu(
     text.push_str(&format!(
         "<Piece NumberOfPoints=\"{n}\" NumberOfCells=\"{e}\">\n"
     ));
-    text.push_str("<PointData Scalars=\"skin_distance_mm\">\n<DataArray type=\"Float64\" Name=\"skin_distance_mm\" format=\"ascii\">\n");
-    for d in node_distance {
-        text.push_str(&if d.is_finite() {
-            format!("{d:.6} ")
-        } else {
-            "NaN ".into()
-        });
+    text.push_str("<PointData Scalars=\"skin_distance_mm\">\n");
+    for (name, values) in [
+        ("skin_distance_mm", node_distance),
+        ("bone_distance_mm", bone_distance),
+    ] {
+        text.push_str(&format!(
+            "<DataArray type=\"Float64\" Name=\"{name}\" format=\"ascii\">\n"
+        ));
+        for d in values {
+            text.push_str(&if d.is_finite() {
+                format!("{d:.6} ")
+            } else {
+                "NaN ".into()
+            });
+        }
+        text.push_str("\n</DataArray>\n");
     }
-    text.push_str(
-        "\n</DataArray>\n<DataArray type=\"Int32\" Name=\"bone_pairing\" format=\"ascii\">\n",
-    );
+    text.push_str("<DataArray type=\"Int32\" Name=\"bone_pairing\" format=\"ascii\">\n");
     let mut codes = vec![-1i64; n];
     for (v, p) in pairings {
         codes[*v as usize] = pairing_code(p);
@@ -600,5 +616,57 @@ mod tests {
             "{half:?}"
         );
         assert!(half.distance_mm.count < measured, "{half:?}");
+    }
+
+    /// The QA VTU holds, per node, the skin and bone distances (NaN where not measured) and the
+    /// pairing code (-1 where there is none), in node order, read back from the file.
+    #[test]
+    fn the_vtu_carries_the_skin_and_bone_distances_and_the_pairing() {
+        use crate::mesh::Element;
+        use crate::register::bone::Pairing;
+        let mut mesh = VolumeMesh::default();
+        for k in 0..8u32 {
+            let bit = |b: u32| f64::from((k >> b) & 1);
+            mesh.push_node([bit(0), bit(1), bit(2)]);
+        }
+        mesh.push_element(Element::hex8([0, 1, 3, 2, 4, 5, 7, 6]));
+        let nan = f64::NAN;
+        let skin = [nan, nan, nan, nan, 0.25, 0.5, 0.75, 1.0];
+        let bone = [0.125, 3.5, nan, nan, nan, nan, nan, nan];
+        let pairings = [
+            (
+                0,
+                Pairing::AlongColumn {
+                    ratio: 1.0,
+                    clamped: false,
+                },
+            ),
+            (1, Pairing::BelowStep { ratio: 2.0 }),
+        ];
+        let path = std::env::temp_dir().join(format!("facetwin-qa-{}.vtu", std::process::id()));
+        write_vtu(&path, &mesh, &skin, &bone, &pairings).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        std::fs::remove_file(&path).unwrap();
+        let field = |name: &str| -> Vec<String> {
+            let start = text.find(&format!("Name=\"{name}\"")).expect(name);
+            let body = &text[start..];
+            let body = &body[body.find('>').unwrap() + 1..body.find("</DataArray>").unwrap()];
+            body.split_whitespace().map(str::to_string).collect()
+        };
+        let read =
+            |name: &str| -> Vec<f64> { field(name).iter().map(|v| v.parse().unwrap()).collect() };
+        let same = |got: Vec<f64>, want: &[f64]| {
+            got.len() == want.len()
+                && got
+                    .iter()
+                    .zip(want)
+                    .all(|(a, b)| a == b || (a.is_nan() && b.is_nan()))
+        };
+        assert!(same(read("skin_distance_mm"), &skin), "{text}");
+        assert!(same(read("bone_distance_mm"), &bone), "{text}");
+        assert_eq!(
+            field("bone_pairing"),
+            ["0", "20", "-1", "-1", "-1", "-1", "-1", "-1"]
+        );
     }
 }

@@ -35,7 +35,6 @@ use crate::Result;
 
 /// The `model` of a scenario that asks for the default generic model.
 pub const GENERIC_MODEL: &str = "generic";
-const CANONICAL_FACE: &str = "mediapipe_canonical_face_468.obj";
 
 /// A scenario with its face model loaded.
 pub struct Case {
@@ -86,7 +85,7 @@ impl Case {
     pub fn open(scenario_path: &Path) -> Result<Case> {
         let scenario = Scenario::read(scenario_path)?;
         let (model, model_path) = if scenario.model == GENERIC_MODEL {
-            let face = crate::imaging::samples::require(CANONICAL_FACE)?;
+            let face = crate::imaging::samples::require(crate::imaging::samples::MEDIAPIPE_OBJ)?;
             let (model, _) = crate::model::generic::build(&face, &Default::default())?;
             (model, face)
         } else {

@@ -30,14 +30,23 @@
 //!   fewer columns than `min_defect_diameter_mm` holds: a muscle or gland the model's attachment
 //!   missed (the masseter's front). Not covered either, and counted apart.
 //!
+//! And the opposite case, bone deeper than predicted: a column over an opening whose ray meets
+//! the bone's iso-surface within `window_mm` beyond its placed depth, through soft tissue only
+//! (no air, no more fat than the scalp's), is over a step of the skull, not a hole: the rim of
+//! a defect where the bone slopes away under thick scar, a sunken bone flap. The skull is
+//! there, under this piece of skin, only deeper than the neighbours predict; [`step_down`] puts
+//! the column's bone node on it. (On the sample CT, 4 columns at the lower rim of the right
+//! frontal defect: 15 mm of soft tissue over 10 mm of bone with the brain behind it.)
+//!
 //! Units: mm and HU.
 
 use crate::mesh::{ImageVolume, Vec3};
 
+use super::super::closest::SurfaceIndex;
 use super::super::fascia::STEP_MM;
 use super::super::vec::{add, dist, scale};
-use super::neighbours::ring;
-use super::{Column, Pairing};
+use super::neighbours::{convergence_limit, ring};
+use super::{BonePairingParams, Column, Pairing};
 
 /// What marks the columns over an opening where the CT shows no bone.
 #[derive(Clone, Copy, Debug)]
@@ -224,6 +233,74 @@ pub(super) fn stop_at_air(
         }
     }
     stopped
+}
+
+/// Puts on the bone the columns over an opening (still [`Pairing::OverOpening`] once
+/// [`mark_no_bone_shown`] has run) whose ray meets the bone's iso-surface beyond their placed
+/// depth, within the rule's window, through soft tissue only ([`soft_tissue_down_to`]): the
+/// skull steps down under them ([`Pairing::BelowStep`]). Not deeper than keeps the columns
+/// from crossing (`min_bottom_edge_fraction`, as for the openings): a convex skin's columns
+/// converge. Why only then, and not every ray that meets bone deeper than its neighbours': a
+/// ray through fat (the orbit's) or air (a sinus) to bone far behind is over an opening, the
+/// bone behind it another wall (the orbit's floor, the sinus's back).
+pub(super) fn step_down(
+    candidates: &[Column],
+    found: &mut [(Option<Vec3>, Pairing)],
+    ct: &ImageVolume,
+    bone: &SurfaceIndex,
+    params: &BonePairingParams,
+) {
+    let rule = &params.beneath;
+    for (c, f) in candidates.iter().zip(found.iter_mut()) {
+        let Pairing::OverOpening { ratio, .. } = f.1 else {
+            continue;
+        };
+        let placed = ratio * c.depth;
+        let Some((t, _)) = bone.first_hit(c.origin, c.direction, placed, placed + rule.window_mm)
+        else {
+            continue;
+        };
+        let limit = convergence_limit(c, candidates, params.min_bottom_edge_fraction);
+        if t / c.depth > limit || !soft_tissue_down_to(ct, c, placed, t, rule) {
+            continue;
+        }
+        let ratio = t / c.depth;
+        *f = (
+            Some(add(c.origin, scale(c.direction, t))),
+            Pairing::BelowStep { ratio },
+        );
+    }
+}
+
+/// Whether the CT along column `c` from `from` to `to` mm under its skin point is soft tissue:
+/// no air (below `air_hu`) and no run of fat (below `soft_tissue_min_hu`) longer than
+/// `scalp_fat_mm`; `false` when it leaves the volume.
+fn soft_tissue_down_to(
+    ct: &ImageVolume,
+    c: &Column,
+    from: f64,
+    to: f64,
+    rule: &BeneathRule,
+) -> bool {
+    let Some(values) = profile(ct, c.origin, c.direction, from, to) else {
+        return false;
+    };
+    let most_fat = (rule.scalp_fat_mm / STEP_MM).round() as usize;
+    let mut fat = 0;
+    for &v in &values {
+        if v < rule.air_hu {
+            return false;
+        }
+        fat = if v < rule.soft_tissue_min_hu {
+            fat + 1
+        } else {
+            0
+        };
+        if fat > most_fat {
+            return false;
+        }
+    }
+    true
 }
 
 /// Whether the CT beneath `at` (along the unit `direction`) is soft tissue with no bone for the

@@ -26,7 +26,10 @@
 //! over an opening. Of those, the ones where the CT shows no bone at all (over a defect of the
 //! skull, over an air cavity with no bone in front of it, over soft tissue in a patch too small
 //! for a defect: a muscle the model's attachment missed) are told apart ([`beneath`]): the
-//! report does not count them as covered by the bone.
+//! report does not count them as covered by the bone. And a column over an opening whose ray,
+//! past its predicted depth, meets the bone through soft tissue only (the rim of a defect, a
+//! sunken bone flap: the skull steps down under thick scar) is put on that bone
+//! ([`Pairing::BelowStep`], [`beneath::step_down`]).
 //!
 //! Columns ending on a node held like bone but not on bone (the model's `orbit_held` and
 //! `nasal_cartilage_held`: over the eye and the orbital fat, over the nasal cartilage) are not
@@ -163,7 +166,7 @@ pub struct BonePairingReport {
     /// Columns ending on a bone-attached node inside the scanned region (the held-but-not-bone
     /// columns are counted apart, in `held_not_bone`).
     pub columns: usize,
-    /// Columns whose bone node was put on the bone (the four kinds below).
+    /// Columns whose bone node was put on the bone (the five kinds below).
     pub paired: usize,
     /// First crossing of the bone along the column within the model's depth + reach.
     pub paired_along_column: usize,
@@ -177,6 +180,11 @@ pub struct BonePairingReport {
     /// behind a wall, slanted at most `max_slant_degrees` and at most `max_lateral_mm` off the
     /// column (the ray slipped past an edge or through a thin wall below the threshold).
     pub paired_closest_point: usize,
+    /// No bone near the neighbours' predicted depth, but the bone along the column deeper,
+    /// within the beneath rule's window, past soft tissue only (no air, no more fat than the
+    /// scalp's): the skull steps down there, at the rim of a defect or under a sunken bone
+    /// flap. On it.
+    pub below_step: usize,
     /// Columns whose ray left the scanned region before meeting bone: the CT does not show the
     /// bone under them (e.g. just above its last slice). Not covered.
     pub ray_left_scan: usize,
@@ -234,6 +242,10 @@ pub enum Pairing {
     AlongColumnAtNeighbourDepth { ratio: f64 },
     /// The closest bone point to the neighbours' depth.
     ClosestPoint { ratio: f64 },
+    /// No bone near the neighbours' depth, but the bone along the column deeper, past soft
+    /// tissue only: the skull steps down under this piece of skin (the rim of a defect, a
+    /// sunken bone flap; see [`beneath::step_down`]). On it, at this depth over the model's.
+    BelowStep { ratio: f64 },
     /// No bone near the neighbours' depth: placed at that depth along the column (`capped`:
     /// shallower, where the columns converge).
     OverOpening { ratio: f64, capped: bool },
@@ -269,6 +281,7 @@ impl Pairing {
                 | Pairing::OnThinWall { .. }
                 | Pairing::AlongColumnAtNeighbourDepth { .. }
                 | Pairing::ClosestPoint { .. }
+                | Pairing::BelowStep { .. }
         )
     }
 
@@ -306,6 +319,7 @@ impl Pairing {
             | Pairing::OnThinWall { ratio }
             | Pairing::AlongColumnAtNeighbourDepth { ratio }
             | Pairing::ClosestPoint { ratio }
+            | Pairing::BelowStep { ratio }
             | Pairing::OverOpening { ratio, .. }
             | Pairing::OverSkullDefect { ratio, .. }
             | Pairing::OverAirCavity { ratio, .. }
@@ -404,6 +418,7 @@ pub fn pair_columns_with_bone(
     let mut stopped_at_air = 0;
     if let Some(ct) = patient.ct {
         beneath::mark_no_bone_shown(&candidates, &mut found, ct, &params.beneath);
+        beneath::step_down(&candidates, &mut found, ct, patient.surface, params);
         stopped_at_air = beneath::stop_at_air(
             &candidates,
             &mut found,
@@ -461,6 +476,7 @@ pub fn pair_columns_with_bone(
                 report.paired_along_column_at_neighbour_depth += 1
             }
             Pairing::ClosestPoint { .. } => report.paired_closest_point += 1,
+            Pairing::BelowStep { .. } => report.below_step += 1,
             Pairing::OverOpening { capped, .. } => {
                 report.over_opening += 1;
                 report.over_opening_capped += usize::from(capped);

@@ -214,7 +214,7 @@ pub(super) fn pair_by_neighbours(
 /// its nearest columns at the same ratio, keeping each bottom edge to them at least `keep` of
 /// its length at the skin (projected on the skin edge), in the start frame; at least 1 (the
 /// model's own depth). The nearest columns: its [`ring`].
-fn convergence_limit(c: &Column, all: &[Column], keep: f64) -> f64 {
+pub(super) fn convergence_limit(c: &Column, all: &[Column], keep: f64) -> f64 {
     let near = ring(c, all);
     if near.is_empty() {
         return f64::INFINITY;

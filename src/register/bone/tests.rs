@@ -202,13 +202,19 @@ fn shell_with_opening() -> crate::mesh::TriSurface {
 
 /// A bone shell (r = 40) with a round opening of angular radius `hole` (rad) about +z.
 fn shell_with_hole(hole: f64) -> crate::mesh::TriSurface {
-    let mut shell = sphere(40.0, 96);
+    sphere_where(40.0, |angle| angle > hole)
+}
+
+/// The triangles of a sphere of radius `r` whose centroid's polar angle (rad, from +z) is
+/// kept by `keep`.
+fn sphere_where(r: f64, keep: impl Fn(f64) -> bool) -> crate::mesh::TriSurface {
+    let mut shell = sphere(r, 96);
     let positions = shell.positions.clone();
     shell.triangles.retain(|t| {
         let centroid = t
             .iter()
             .fold([0.0; 3], |acc, &v| add(acc, positions[v as usize]));
-        polar_angle(centroid) > hole
+        keep(polar_angle(centroid))
     });
     shell
 }
@@ -654,4 +660,77 @@ fn the_skins_blurred_edge_is_not_air() {
     assert!((5.9..=6.6).contains(&wall), "{wall}");
     let under_the_skin = air(&[(1.0, -300.0), (40.0, -1000.0)]).unwrap();
     assert!(under_the_skin <= 1.25, "{under_the_skin}");
+}
+
+/// A skull (outer table r = 40) whose bone under the round opening has sunk to r = 24 (a
+/// sunken bone flap, a defect's sloping rim), with `under(p)` (HU) between r = 40 and 24 there,
+/// under the cap of radial columns: the columns over it meet no bone near their neighbours'
+/// depth (r = 40) nor within the first crossing's reach (r = 26).
+fn pair_over_sunken_bone(
+    under: fn(Vec3) -> f32,
+) -> (Vec<BoneTarget>, Vec<(u32, Pairing)>, BonePairingReport) {
+    let flap = sphere_where(24.0, |angle| angle < OPENING + 0.1);
+    let bone = joined(shell_with_opening(), &flap);
+    fn beneath(p: Vec3) -> f32 {
+        if norm(p) < 24.0 {
+            1000.0
+        } else {
+            35.0
+        }
+    }
+    let ct = cap_ct(14.0, 78, |p| match norm(p) {
+        r if r > 50.0 => -1000.0,
+        r if r > 48.5 => 30.0,
+        r if r > 40.0 => -100.0,
+        r if r > 34.0 && polar_angle(p) > OPENING => 1000.0,
+        r if r > 24.0 && polar_angle(p) < OPENING => under(p),
+        _ => beneath(p),
+    });
+    pair_cap(&bone, Some(&ct))
+}
+
+/// Under soft tissue (scar, +40 HU) the sunken bone is the bone under those columns: every one
+/// continued over the plain opening (21) is put on it, along its own column, 14 mm deeper than
+/// its neighbours, and counted as paired below a step, none over an opening or a defect. Under
+/// fat (-100 HU, as the orbit's) the bone 14 mm deeper is another wall seen through an
+/// opening: they stay over the opening at their neighbours' depth.
+#[test]
+fn columns_below_a_step_of_the_skull_are_put_on_the_bone_there() {
+    let (_, _, directions) = radial_cap();
+    let inside =
+        OPENING - std::f64::consts::PI / 96.0 - BonePairingParams::default().max_lateral_mm / 40.0;
+    let (targets, pairings, report) = pair_over_sunken_bone(|_| 40.0);
+    let mut stepped = 0;
+    for ((target, (_, pairing)), d) in targets.iter().zip(&pairings).zip(&directions) {
+        let r = norm(target.position);
+        let off_column = norm(sub(target.position, scale(*d, dot(target.position, *d))));
+        if polar_angle(*d) < inside {
+            assert!(matches!(pairing, Pairing::BelowStep { .. }), "{pairing:?}");
+            assert!((r - 24.0).abs() < 0.05 && off_column < 1e-9, "r = {r:.3}");
+            stepped += 1;
+        }
+    }
+    assert_eq!(stepped, 21, "{report:?}");
+    assert_eq!(report.below_step, stepped, "{report:?}");
+    assert_eq!(
+        (report.over_opening, report.over_skull_defect),
+        (0, 0),
+        "{report:?}"
+    );
+    assert_eq!(report.paired, report.columns, "{report:?}");
+
+    let (targets, pairings, report) = pair_over_sunken_bone(|_| -100.0);
+    assert_eq!(report.below_step, 0, "{report:?}");
+    let mut continued = 0;
+    for ((target, (_, pairing)), d) in targets.iter().zip(&pairings).zip(&directions) {
+        if polar_angle(*d) < inside {
+            assert!(
+                matches!(pairing, Pairing::OverOpening { .. }),
+                "{pairing:?}"
+            );
+            assert!((norm(target.position) - 40.0).abs() < 0.05);
+            continued += 1;
+        }
+    }
+    assert_eq!(continued, 21, "{report:?}");
 }

@@ -129,6 +129,9 @@ pub struct Fit {
     pub report: QaReport,
     /// Distance of each node to the patient's skin (mm; NaN for non-skin or unmeasured nodes).
     pub node_distance: Vec<f64>,
+    /// Distance of each column's deepest node to the patient's bone surface (mm; NaN for the
+    /// other nodes, those outside the scan and every node of a fit without a bone surface).
+    pub node_bone_distance: Vec<f64>,
     /// How each column's deepest node was placed by the bone pairing (by node; empty without a
     /// bone surface).
     pub bone_pairings: Vec<(u32, Pairing)>,
@@ -357,6 +360,7 @@ pub fn fit_with_progress(
         bone_distance_along_column_mm: bone.along_column,
         bone_distance_near_predicted_depth_mm: bone.near_predicted_depth,
         bone_distance_on_thin_wall_mm: bone.on_thin_wall,
+        bone_distance_below_step_mm: bone.below_step,
         bone_distance_over_openings_mm: bone.over_opening,
         bone_distance_over_skull_defect_mm: bone.over_skull_defect,
         bone_distance_over_air_cavity_mm: bone.over_air_cavity,
@@ -385,6 +389,7 @@ pub fn fit_with_progress(
         mesh,
         report,
         node_distance,
+        node_bone_distance: bone.node_distance,
         bone_pairings,
     })
 }

@@ -28,6 +28,8 @@ pub(super) struct BoneFigures {
     /// To the thin wall read back from the CT, or the bone surface if nearer; `None` also
     /// when there are none.
     pub on_thin_wall: Option<DistanceStats>,
+    /// `None` also when there are none.
+    pub below_step: Option<DistanceStats>,
     pub over_opening: Option<DistanceStats>,
     /// `None` also when there are none.
     pub over_skull_defect: Option<DistanceStats>,
@@ -40,6 +42,10 @@ pub(super) struct BoneFigures {
     pub on_bone_within_2mm: Option<f64>,
     /// Over the covered nodes and those where the CT shows no bone.
     pub all_within_2mm: Option<f64>,
+    /// Each node's distance to the bone (mm, as above), by node: NaN for the nodes not at the
+    /// bottom of a bone-attached or held column, those whose ray left the scan, and every node
+    /// without a bone surface. For the QA VTU, where ParaView shows which nodes are off the bone.
+    pub node_distance: Vec<f64>,
 }
 
 /// Measures the bone-attached nodes of `mesh` after the repair against the bone surface, by
@@ -52,8 +58,12 @@ pub(super) fn bone_figures(
     thin_walls: &HashMap<u32, f64>,
     fascia: Option<FasciaCheck>,
 ) -> BoneFigures {
+    let mut node_distance = vec![f64::NAN; mesh.node_count()];
     let Some((index, nodes)) = bone_fit else {
-        return BoneFigures::default();
+        return BoneFigures {
+            node_distance,
+            ..BoneFigures::default()
+        };
     };
     let to_bone = |set: &[u32]| {
         let points: Vec<Vec3> = set.iter().map(|&v| mesh.positions[v as usize]).collect();
@@ -86,12 +96,18 @@ pub(super) fn bone_figures(
             fascia: fascia.clone().filter(|_| *set == FASCIA_HELD),
         })
         .collect();
+    for set in std::iter::once(&all).chain(&nodes.held) {
+        for (v, d) in set.iter().zip(to_bone(set)) {
+            node_distance[*v as usize] = d;
+        }
+    }
     BoneFigures {
         covered: stats(&nodes.covered),
         on_bone: stats(&nodes.on_bone),
         along_column: stats(&nodes.along_column),
         near_predicted_depth: stats(&nodes.near_predicted_depth),
         on_thin_wall: some(&nodes.on_thin_wall),
+        below_step: some(&nodes.below_step),
         over_opening: stats(&nodes.over_opening),
         over_skull_defect: some(&nodes.over_skull_defect),
         over_air_cavity: some(&nodes.over_air_cavity),
@@ -100,6 +116,7 @@ pub(super) fn bone_figures(
         covered_within_2mm: within(&nodes.covered),
         on_bone_within_2mm: within(&nodes.on_bone),
         all_within_2mm: within(&all),
+        node_distance,
     }
 }
 
@@ -196,7 +213,7 @@ pub(super) struct BoneNodes {
     over_air_cavity: Vec<u32>,
     /// Over soft tissue, too small a patch for a defect (not in `covered`).
     over_soft_tissue: Vec<u32>,
-    /// Put on the bone (the next two together).
+    /// Put on the bone (the next four together).
     on_bone: Vec<u32>,
     /// First crossing along the column within the model's depth + reach.
     along_column: Vec<u32>,
@@ -204,6 +221,8 @@ pub(super) struct BoneNodes {
     near_predicted_depth: Vec<u32>,
     /// On a wall too thin for the bone surface, in front of a cavity.
     on_thin_wall: Vec<u32>,
+    /// On the bone along the column below a step of the skull, deeper than predicted.
+    below_step: Vec<u32>,
     /// Over an opening: at the depth the neighbours predict.
     over_opening: Vec<u32>,
     /// The nodes held like bone but not on bone, placed at the neighbours' depth, per
@@ -220,6 +239,7 @@ impl BoneNodes {
             along_column: Vec::new(),
             near_predicted_depth: Vec::new(),
             on_thin_wall: Vec::new(),
+            below_step: Vec::new(),
             over_opening: Vec::new(),
             over_skull_defect: Vec::new(),
             over_air_cavity: Vec::new(),
@@ -254,10 +274,13 @@ impl BoneNodes {
             on_bone: select(&|p| p.on_bone()),
             along_column: select(&|p| matches!(p, Pairing::AlongColumn { .. })),
             near_predicted_depth: select(&|p| {
-                p.on_bone()
-                    && !matches!(p, Pairing::AlongColumn { .. } | Pairing::OnThinWall { .. })
+                matches!(
+                    p,
+                    Pairing::AlongColumnAtNeighbourDepth { .. } | Pairing::ClosestPoint { .. }
+                )
             }),
             on_thin_wall: select(&|p| matches!(p, Pairing::OnThinWall { .. })),
+            below_step: select(&|p| matches!(p, Pairing::BelowStep { .. })),
             over_opening: select(&|p| matches!(p, Pairing::OverOpening { .. })),
             held: (0..HELD_NOT_BONE_SETS.len())
                 .map(|k| {

@@ -272,6 +272,13 @@ fn bone_pairing_warnings(
                 report.on_thin_wall, params.beneath.thin_bone_hu
             ),
         ),
+        (
+            report.below_step,
+            format!(
+                "{} bone-attached nodes lie on bone deeper than their neighbours predict, found along their column within {} mm past that depth through soft tissue only: the skull steps down under them (the rim of a defect, a sunken bone flap), and their columns are longer than their neighbours' (see bone_distance_below_step_mm and the fit's VTU, bone_pairing 20); check the model there",
+                report.below_step, params.beneath.window_mm
+            ),
+        ),
     ];
     let mut warnings: Vec<String> = counted
         .into_iter()
