@@ -97,10 +97,12 @@ run_e2e() {
 }
 
 run_lints() {
-  log "cargo fmt --check and cargo clippy"
+  log "cargo fmt --check, cargo clippy and cargo doc (broken doc links are errors)"
   cargo fmt --check
   cargo clippy --all-targets --quiet -- -D warnings
   cargo clippy --target wasm32-unknown-unknown --lib --quiet -- -D warnings
+  RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --quiet
+  RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --quiet --target wasm32-unknown-unknown
 }
 
 cmd="${1:-help}"

@@ -52,8 +52,10 @@ pub struct FitArgs {
     /// The fitted model (facetwin JSON).
     #[arg(long)]
     pub out: PathBuf,
-    /// The quality report (JSON); a VTU with the per-node skin distance and bone pairing is
-    /// written beside it.
+    /// The quality report (JSON); a VTU for ParaView is written beside it (same name, .vtu) with
+    /// per node the distance to the patient's skin (`skin_distance_mm`), and for each column's
+    /// deepest node its distance to the bone (`bone_distance_mm`) and how it was paired
+    /// (`bone_pairing`); NaN or -1 where not measured.
     #[arg(long)]
     pub report: Option<PathBuf>,
     #[arg(long)]

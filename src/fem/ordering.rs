@@ -1,6 +1,6 @@
 //! Geometric nested dissection of the reduced unknowns, for meshes where a plane split gives
 //! small separators (thin layered soft tissue, slabs). Each part is cut by a plane across its
-//! principal direction or a coordinate axis, near the median (see [`CUT_QUANTILES`]), whichever
+//! principal direction or a coordinate axis, near the median (see `CUT_QUANTILES`), whichever
 //! gives the best ratio of separator to part sizes; the nodes of one side that touch the other
 //! form the separator, the smaller of the two sides' such sets, ordered last; both parts are
 //! dissected recursively. The permutation goes to faer as a custom ordering. On the default

@@ -6,7 +6,7 @@
 //! constraints gives `K(u) du/dp = T^T df_ext/dp` with `K` the exact reduced tangent at the
 //! converged state (not the projected one the scenarios iterate with: only the exact tangent is
 //! the derivative of the residual). Near a stable equilibrium it is positive definite; if it is
-//! not, the LDLT fallback of [`Cholesky::factorize`] solves it and the result says so.
+//! not, the LDLT fallback of [`Cholesky::factorize`](crate::fem::linear::Cholesky::factorize) solves it and the result says so.
 //! Prescribed motions do not depend on `p`, so `du_full/dp = T du_red/dp`. Units: mm per unit of
 //! `p` (mm/N for a force).
 

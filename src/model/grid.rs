@@ -44,7 +44,7 @@ pub const MOUTH_OPENING: [u32; 20] = [
 /// Fineness of the arc-length lattice used to place the grid lines.
 const LATTICE: usize = 240;
 
-/// Smallest scaled Jacobian of a kept skin quad (see [`quad_is_shapely`]).
+/// Smallest scaled Jacobian of a kept skin quad (see `quad_is_shapely`).
 pub const MIN_QUAD_SCALED_JACOBIAN: f64 = 0.3;
 
 /// Sub-samples per cell side used to test a cell against the openings and the silhouette.

@@ -9,7 +9,7 @@
 //! * [`bspline`]: cubic B-spline free-form image registration (mean squares or Mattes MI).
 //! * [`repair`]: Jacobians at corners and Gauss points, untangling of bad elements.
 //! * [`qa`]: the fit's quality report and its VTU.
-//! * [`reference`]: the model voxelised into HU-like values (model-to-CT image registration).
+//! * [`reference`](mod@reference): the model voxelised into HU-like values (model-to-CT image registration).
 //! * [`image_fit`]: the image-based alternative: the reference volume registered to the CT.
 //! * [`fit`]: the entry, `fit::fit`.
 //! * [`closest`]: closest points and first ray crossings on triangulated surfaces (a bounding volume

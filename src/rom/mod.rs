@@ -1,7 +1,7 @@
 //! The reduced order model: its file format (`.ftr`) and evaluator, compiled into both the native
 //! binary and the WebAssembly app, and (native only) its training.
 //!
-//! * [`format`]: the `.ftr` layout, [`encode`] and [`decode`].
+//! * [`format`](mod@format): the `.ftr` layout, [`encode`] and [`decode`].
 //! * [`eval`]: the [`Evaluator`] the page calls on every slider move.
 //! * [`interp`]: interpolation of the reduced coordinates over the inputs.
 //! * [`render_mesh`]: the skin as a renderer draws it, vertices split at texture seams.

@@ -56,13 +56,13 @@ fn radical_inverse(mut index: usize, base: usize) -> f64 {
 const PRIMES: [usize; 16] = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53];
 
 /// Points on each face of the box and near each lower face, for two or three inputs (see
-/// [`face_points`]).
+/// `face_points`).
 pub const FACE_POINTS_PER_FACE: usize = 3;
 
 /// The scale `c` (in the unit range) of the log warp `w(u) = ln(1 + u / c) / ln(1 + 1 / c)`: a
 /// thread force's Halton coordinates (two or more inputs) are drawn from the even mixture of
 /// the uniform densities in `u` and in `w`, whose distribution is `(u + w(u)) / 2`
-/// ([`mixture_quantile`]). Why: on three threads a jowl thread moves a node by 11 mm/N at 0 N
+/// (`mixture_quantile`). Why: on three threads a jowl thread moves a node by 11 mm/N at 0 N
 /// and 5 mm/N at 0.6 N (the slope falls like `1 / (1 + F / 0.5 N)`, c = 0.1 of its 5 N range).
 /// With points uniform in `u` the worst of 50 random samples stayed at 0.17 mm at 0.21 N for
 /// every interpolation and up to 94 solves; with points uniform in `w` alone that sample came

@@ -1,7 +1,7 @@
 //! Stage 5: clinical scenarios over a model (threads, gravity and paralysis, bone moves, muscle
 //! activations) and parameter sweeps by continuation.
 //!
-//! * [`file`]: the scenario JSON and its overrides by dotted name (`thread1.force`).
+//! * [`file`](mod@file): the scenario JSON and its overrides by dotted name (`thread1.force`).
 //! * [`build`](mod@build): scenario + face model -> [`Problem`](crate::fem::Problem).
 //! * `threads`, `skin`, `locate`: laying threads in the hypodermis and tying their cones.
 //! * `predictor`: the start of each sweep solve, extrapolated from the last states.

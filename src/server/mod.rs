@@ -5,7 +5,7 @@
 //! * [`security`]: the token, the Host/Origin checks, paths that stay in their root.
 //! * [`api`]: the routes (table there); [`site`]: the static page, package and ROM files.
 //! * [`jobs`]: the background jobs (queue, progress, cancel, state kept in the workspace);
-//!   [`kinds`](mod@kinds): what each kind of job runs; [`uploads`]: type checks of uploads;
+//!   `kinds`: what each kind of job runs; [`uploads`]: type checks of uploads;
 //!   [`slices`]: CT planes through a window/level for the planning page; [`placement`]: the
 //!   threads of a scenario checked against the case's model before anything runs; [`outline`]:
 //!   a model's skin cut by a CT slice's plane.

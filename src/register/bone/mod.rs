@@ -25,11 +25,11 @@
 //! along its column (a smooth continuation of the bone around the opening) and is reported as
 //! over an opening. Of those, the ones where the CT shows no bone at all (over a defect of the
 //! skull, over an air cavity with no bone in front of it, over soft tissue in a patch too small
-//! for a defect: a muscle the model's attachment missed) are told apart ([`beneath`]): the
+//! for a defect: a muscle the model's attachment missed) are told apart (`beneath.rs`): the
 //! report does not count them as covered by the bone. And a column over an opening whose ray,
 //! past its predicted depth, meets the bone through soft tissue only (the rim of a defect, a
 //! sunken bone flap: the skull steps down under thick scar) is put on that bone
-//! ([`Pairing::BelowStep`], [`beneath::step_down`]).
+//! ([`Pairing::BelowStep`], `beneath::step_down`).
 //!
 //! Columns ending on a node held like bone but not on bone (the model's `orbit_held` and
 //! `nasal_cartilage_held`: over the eye and the orbital fat, over the nasal cartilage) are not
@@ -244,7 +244,7 @@ pub enum Pairing {
     ClosestPoint { ratio: f64 },
     /// No bone near the neighbours' depth, but the bone along the column deeper, past soft
     /// tissue only: the skull steps down under this piece of skin (the rim of a defect, a
-    /// sunken bone flap; see [`beneath::step_down`]). On it, at this depth over the model's.
+    /// sunken bone flap; see `beneath::step_down`). On it, at this depth over the model's.
     BelowStep { ratio: f64 },
     /// No bone near the neighbours' depth: placed at that depth along the column (`capped`:
     /// shallower, where the columns converge).

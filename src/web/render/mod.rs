@@ -452,7 +452,7 @@ impl Renderer {
         readback::read_rgba8(&self.device, &self.queue, &texture).await
     }
 
-    /// Whether the device still works: maps a small buffer (see [`readback::check_device`]).
+    /// Whether the device still works: maps a small buffer (see `readback::check_device`).
     pub async fn check_device(&self) -> Result<(), String> {
         readback::check_device(&self.device, &self.queue).await
     }
