@@ -253,9 +253,58 @@ pub fn run(args: &FitArgs) -> crate::Result<()> {
             "fitted ({}) in {:.1} s: skin distance mean {:.2} mm, p95 {:.2} mm, max {:.2} mm; {:.1}% of skin nodes within 2 mm; {} elements repaired, min scaled Jacobian {:.3}",
             report.start, report.seconds, s.mean, s.p95, s.max, report.within_2mm_percent, report.repaired_elements, report.min_scaled_jacobian
         );
+        if let Some(line) = bone_line(&report) {
+            println!("{line}");
+        }
         for w in &report.warnings {
             println!("warning: {w}");
         }
     }
     Ok(())
+}
+
+/// The bone figures of a fit with a bone surface, for the text output: the covered
+/// bone-attached nodes within 2 mm of the bone, and the share counting those where the CT
+/// shows no bone (over a defect of the skull, an air cavity, soft tissue).
+fn bone_line(report: &crate::register::qa::QaReport) -> Option<String> {
+    let covered = report.bone_within_2mm_percent?;
+    let stats = report.bone_distance_mm.as_ref()?;
+    let mut line = format!(
+        "bone: {covered:.2}% of the {} covered bone-attached nodes within 2 mm of the bone (p95 {:.2} mm, max {:.2} mm)",
+        stats.count, stats.p95, stats.max
+    );
+    if let Some(all) = report.bone_within_2mm_percent_counting_no_bone_shown {
+        line.push_str(&format!(
+            "; {all:.2}% counting those where the CT shows no bone"
+        ));
+    }
+    Some(line)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::register::qa::{DistanceStats, QaReport};
+
+    /// The text output's bone line: only with a bone surface, with both shares when the CT
+    /// shows no bone under some nodes.
+    #[test]
+    fn the_bone_line_gives_both_shares() {
+        assert_eq!(bone_line(&QaReport::default()), None);
+        let report = QaReport {
+            bone_distance_mm: Some(DistanceStats {
+                count: 1503,
+                mean: 0.01,
+                p95: 0.0,
+                max: 5.26,
+            }),
+            bone_within_2mm_percent: Some(99.867),
+            bone_within_2mm_percent_counting_no_bone_shown: Some(96.1),
+            ..QaReport::default()
+        };
+        assert_eq!(
+            bone_line(&report).unwrap(),
+            "bone: 99.87% of the 1503 covered bone-attached nodes within 2 mm of the bone (p95 0.00 mm, max 5.26 mm); 96.10% counting those where the CT shows no bone"
+        );
+    }
 }
