@@ -65,19 +65,6 @@ pub(super) fn bone_figures(
             ..BoneFigures::default()
         };
     };
-    let to_bone = |set: &[u32]| {
-        let points: Vec<Vec3> = set.iter().map(|&v| mesh.positions[v as usize]).collect();
-        let mut d = distances(&points, index);
-        for (d, v) in d.iter_mut().zip(set) {
-            if let Some(&wall) = thin_walls.get(v) {
-                *d = d.min(wall);
-            }
-        }
-        d
-    };
-    let stats = |set: &[u32]| Some(summarize(&to_bone(set)));
-    let within = |set: &[u32]| Some(within_percent(&to_bone(set), 2.0));
-    let some = |set: &[u32]| (!set.is_empty()).then(|| summarize(&to_bone(set)));
     let all = [
         nodes.covered.as_slice(),
         &nodes.over_skull_defect,
@@ -85,6 +72,21 @@ pub(super) fn bone_figures(
         &nodes.over_soft_tissue,
     ]
     .concat();
+    // Every group below is a part of `all` or of a held set: measured once, per node.
+    for set in std::iter::once(&all).chain(&nodes.held) {
+        let points: Vec<Vec3> = set.iter().map(|&v| mesh.positions[v as usize]).collect();
+        for (&v, d) in set.iter().zip(distances(&points, index)) {
+            node_distance[v as usize] = match thin_walls.get(&v) {
+                Some(&wall) => d.min(wall),
+                None => d,
+            };
+        }
+    }
+    let to_bone =
+        |set: &[u32]| -> Vec<f64> { set.iter().map(|&v| node_distance[v as usize]).collect() };
+    let stats = |set: &[u32]| Some(summarize(&to_bone(set)));
+    let within = |set: &[u32]| Some(within_percent(&to_bone(set), 2.0));
+    let some = |set: &[u32]| (!set.is_empty()).then(|| summarize(&to_bone(set)));
     let held = HELD_NOT_BONE_SETS
         .iter()
         .zip(&nodes.held)
@@ -96,11 +98,6 @@ pub(super) fn bone_figures(
             fascia: fascia.clone().filter(|_| *set == FASCIA_HELD),
         })
         .collect();
-    for set in std::iter::once(&all).chain(&nodes.held) {
-        for (v, d) in set.iter().zip(to_bone(set)) {
-            node_distance[*v as usize] = d;
-        }
-    }
     BoneFigures {
         covered: stats(&nodes.covered),
         on_bone: stats(&nodes.on_bone),
