@@ -296,6 +296,7 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
     );
     assert_eq!(
         pairing.paired
+            + pairing.below_step_capped
             + pairing.over_opening
             + pairing.over_skull_defect
             + pairing.over_air_cavity
@@ -341,16 +342,21 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
     assert_eq!(defect_distance.count, defect.len());
     // No bone within 2 mm of the defect's middle (it is a hole, not a miss).
     assert!(defect_distance.p95 > 5.0, "{defect_distance:?}");
-    // At its lower rim the skull steps down under 15 mm of soft tissue (4 columns on
-    // 2026-12-22): those are put on the bone there, beside the defect, and end on it.
+    // At its lower rim the skull steps down under 15 mm of soft tissue (6 columns on
+    // 2026-12-22): those are put on the bone there, beside the defect (one on bone too thin for
+    // the bone surface, and short of it where the columns would cross), within 2 mm of it.
+    // Elsewhere a step is onto thin bone only (one, left of the nasal base, on 2026-12-22).
     let step = placed(|p| matches!(p, Pairing::BelowStep { .. }));
     assert!((1..=20).contains(&step.len()), "{pairing:?}");
-    assert_eq!(step.len(), pairing.below_step);
-    for p in &step {
+    assert_eq!(step.len(), pairing.below_step + pairing.below_step_capped);
+    let beside_the_defect =
+        placed(|p| matches!(p, Pairing::BelowStep { thin, capped, .. } if !thin || *capped));
+    for p in &beside_the_defect {
         assert!(p[0] < nasion[0] - 10.0 && p[2] > nasion[2], "{p:?}");
     }
+    assert!(pairing.below_step_on_thin_bone <= 5, "{pairing:?}");
     let step_distance = r.bone_distance_below_step_mm.as_ref().unwrap();
-    assert!(step_distance.max <= 1.0, "{step_distance:?}");
+    assert!(step_distance.max <= 2.0, "{step_distance:?}");
     // Over air (21 on 2026-12-22; 17 before air was read from -200 HU): around the nose, below
     // the nasion, or over the right frontal sinus, whose front wall the defect took; and few.
     let air = placed(|p| matches!(p, Pairing::OverAirCavity { .. }));
@@ -375,18 +381,23 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
     }
     // The honest figure over every covered bone-attached node, the openings included.
     let all = r.bone_distance_mm.as_ref().unwrap();
-    assert_eq!(all.count, pairing.paired + pairing.over_opening, "{all:?}");
-    // 99.87 % on 2026-12-22 with the default for a CT, the image fit then the surface fit
-    // (99.67 % before the columns below a step of the skull were put on it; 99.0 % before the
-    // thin walls, air read from -200 HU and the repair's sliding);
-    // 96.1 % counting the nodes where the CT shows no bone (97.8 and 90.5 % with the surface
+    assert_eq!(
+        all.count,
+        pairing.paired + pairing.below_step_capped + pairing.over_opening,
+        "{all:?}"
+    );
+    // Every one within 2 mm on 2026-12-22 with the default for a CT, the image fit then the
+    // surface fit (99.87 % before the steps onto thin bone and short of the bone where the
+    // columns would cross; 99.67 % before the columns below a step of the skull were put on
+    // it; 99.0 % before the thin walls, air read from -200 HU and the repair's sliding);
+    // 96.2 % counting the nodes where the CT shows no bone (98.1 and 90.8 % with the surface
     // fit from the global start, see the next test; 82.8 % before the columns over the
     // temporalis and the masseter became `fascia_held`).
     assert_eq!(
         r.method,
         facetwin::register::fit::FitMethod::ImageThenSurface
     );
-    assert!(r.bone_within_2mm_percent.unwrap() >= 99.8, "{r:?}");
+    assert!(r.bone_within_2mm_percent.unwrap() >= 100.0, "{r:?}");
     assert!(
         r.bone_within_2mm_percent_counting_no_bone_shown.unwrap() >= 92.0,
         "{r:?}"
@@ -505,8 +516,8 @@ fn ct_fit_places_held_nodes_at_their_neighbours_depth_on_a_synthetic_skull() {
 
 /// The surface fit from the global start alone (`--method surface`) on the real CT: the skin
 /// on the CT's both ways, every element valid, 95 % of the covered bone-attached nodes within
-/// 2 mm of the bone (97.8 % on 2026-12-22, 90.5 % counting those where the CT shows no bone; the
-/// default for a CT, the image fit first, gives 99.67 %).
+/// 2 mm of the bone (98.1 % on 2026-12-22, 90.8 % counting those where the CT shows no bone; the
+/// default for a CT, the image fit first, gives 100 %).
 #[test]
 fn surface_fit_from_the_start_on_the_ct() {
     use facetwin::register::fit::{FitMethod, FitParams};

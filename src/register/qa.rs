@@ -90,8 +90,10 @@ pub struct QaReport {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub bone_distance_on_thin_wall_mm: Option<DistanceStats>,
     /// The same over the nodes put on the bone along their column below a step of the skull,
-    /// deeper than their neighbours predict (see `bone_pairing.below_step`); absent when there
-    /// are none.
+    /// deeper than their neighbours predict, and those stopped short of it where the columns
+    /// would cross (see `bone_pairing.below_step` and `below_step_capped`); a node on the front
+    /// of bone too thin for the bone surface (`below_step_on_thin_bone`) against that front as
+    /// the CT shows it along its final column, where it is nearer; absent when there are none.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub bone_distance_below_step_mm: Option<DistanceStats>,
     /// The same over the nodes over an opening of the bone (no bone near their neighbours'
@@ -405,7 +407,8 @@ pub fn within_percent(distances: &[f64], limit: f64) -> f64 {
 /// 10 + k held like bone but not on bone at the neighbours' depth (`HELD_NOT_BONE_SETS[k]`:
 /// 10 over the orbit, 11 over the nasal cartilage, 12 `fascia_held` where the CT shows no
 /// fascia), 20 on the bone along the column below a step of the skull (deeper than the
-/// neighbours predict, past soft tissue).
+/// neighbours predict, past soft tissue), 21 short of such a step's bone, as deep as keeps the
+/// columns from crossing.
 pub fn pairing_code(pairing: &super::bone::Pairing) -> i64 {
     use super::bone::Pairing;
     match pairing {
@@ -420,7 +423,8 @@ pub fn pairing_code(pairing: &super::bone::Pairing) -> i64 {
         Pairing::OnThinWall { .. } => 8,
         Pairing::OverSoftTissue { .. } => 9,
         Pairing::Held { set, .. } => 10 + i64::from(*set),
-        Pairing::BelowStep { .. } => 20,
+        Pairing::BelowStep { capped: false, .. } => 20,
+        Pairing::BelowStep { capped: true, .. } => 21,
     }
 }
 
@@ -641,7 +645,14 @@ mod tests {
                     clamped: false,
                 },
             ),
-            (1, Pairing::BelowStep { ratio: 2.0 }),
+            (
+                1,
+                Pairing::BelowStep {
+                    ratio: 2.0,
+                    thin: false,
+                    capped: false,
+                },
+            ),
         ];
         let path = std::env::temp_dir().join(format!("facetwin-qa-{}.vtu", std::process::id()));
         write_vtu(&path, &mesh, &skin, &bone, &pairings).unwrap();

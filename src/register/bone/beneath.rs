@@ -35,8 +35,16 @@
 //! (no air, no more fat than the scalp's), is over a step of the skull, not a hole: the rim of
 //! a defect where the bone slopes away under thick scar, a sunken bone flap. The skull is
 //! there, under this piece of skin, only deeper than the neighbours predict; [`step_down`] puts
-//! the column's bone node on it. (On the sample CT, 4 columns at the lower rim of the right
-//! frontal defect: 15 mm of soft tissue over 10 mm of bone with the brain behind it.)
+//! the column's bone node on it. Where the ray meets no iso-surface there, the first value at or
+//! above `thin_bone_hu` is that bone's front: the bone thins toward a defect's edge and shows
+//! only at partial volume, as a sinus's wall does. Where the bone lies deeper than the columns
+//! can reach without crossing, the node goes as deep as they can, short of it. (On the sample
+//! CT, 6 columns at the lower rim of the right frontal defect: 15 mm of soft tissue over 10 mm
+//! of bone with the brain behind it; one of them meets only a plate of +150 to +234 HU, past
+//! the columns' reach by 1.3 mm. And one left of the nasal base, over a plate of +185 HU.) Only
+//! a column not read as a defect is looked at so: faint values under a defect's soft tissue
+//! (broad humps of +150 to +260 HU under 4 of the sample CT's defect columns: the dura, scar
+//! over the cranioplasty) do not make it covered.
 //!
 //! Units: mm and HU.
 
@@ -236,13 +244,15 @@ pub(super) fn stop_at_air(
 }
 
 /// Puts on the bone the columns over an opening (still [`Pairing::OverOpening`] once
-/// [`mark_no_bone_shown`] has run) whose ray meets the bone's iso-surface beyond their placed
-/// depth, within the rule's window, through soft tissue only ([`soft_tissue_down_to`]): the
-/// skull steps down under them ([`Pairing::BelowStep`]). Not deeper than keeps the columns
-/// from crossing (`min_bottom_edge_fraction`, as for the openings): a convex skin's columns
-/// converge. Why only then, and not every ray that meets bone deeper than its neighbours': a
-/// ray through fat (the orbit's) or air (a sinus) to bone far behind is over an opening, the
-/// bone behind it another wall (the orbit's floor, the sinus's back).
+/// [`mark_no_bone_shown`] has run) whose ray meets bone beyond their placed depth, within the
+/// rule's window, through soft tissue only ([`soft_tissue_down_to`]): the skull steps down under
+/// them ([`Pairing::BelowStep`]). The bone is the iso-surface's first crossing, else the front
+/// of bone too thin for it ([`thin_bone_front`]). Not deeper than keeps the columns from
+/// crossing (`min_bottom_edge_fraction`, as for the openings: a convex skin's columns
+/// converge): a column whose bone lies deeper stops there, short of it (`capped`). Why only
+/// then, and not every ray that meets bone deeper than its neighbours': a ray through fat (the
+/// orbit's) or air (a sinus) to bone far behind is over an opening, the bone behind it another
+/// wall (the orbit's floor, the sinus's back).
 pub(super) fn step_down(
     candidates: &[Column],
     found: &mut [(Option<Vec3>, Pairing)],
@@ -256,20 +266,59 @@ pub(super) fn step_down(
             continue;
         };
         let placed = ratio * c.depth;
-        let Some((t, _)) = bone.first_hit(c.origin, c.direction, placed, placed + rule.window_mm)
+        let surface = bone.first_hit(c.origin, c.direction, placed, placed + rule.window_mm);
+        let Some(t) = surface
+            .map(|(t, _)| t)
+            .or_else(|| thin_bone_front(ct, c, placed, rule))
         else {
             continue;
         };
-        let limit = convergence_limit(c, candidates, params.min_bottom_edge_fraction);
-        if t / c.depth > limit || !soft_tissue_down_to(ct, c, placed, t, rule) {
+        if !soft_tissue_down_to(ct, c, placed, t, rule) {
             continue;
         }
-        let ratio = t / c.depth;
+        let deepest = convergence_limit(c, candidates, params.min_bottom_edge_fraction) * c.depth;
+        let capped = t > deepest;
+        let t = t.min(deepest);
         *f = (
             Some(add(c.origin, scale(c.direction, t))),
-            Pairing::BelowStep { ratio },
+            Pairing::BelowStep {
+                ratio: t / c.depth,
+                thin: surface.is_none(),
+                capped,
+            },
         );
     }
+}
+
+/// The depth (mm under the skin point, along column `c`) of the first value at or above
+/// `thin_bone_hu` between `placed` and the rule's window past it, interpolated: the front of
+/// bone too thin for the iso-surface (under 1 mm, at partial volume; cartilage stays below
+/// it). `None` when there is none or the window leaves the volume.
+fn thin_bone_front(ct: &ImageVolume, c: &Column, placed: f64, rule: &BeneathRule) -> Option<f64> {
+    let values = profile(ct, c.origin, c.direction, placed, placed + rule.window_mm)?;
+    let front = values.iter().position(|&v| v >= rule.thin_bone_hu)?;
+    Some(crossing_depth(&values, front, rule.thin_bone_hu, placed))
+}
+
+/// The depth (mm from the skin point `skin` along the unit `direction`) of the front of thin
+/// bone nearest `depth`, within `span` mm of it: of the rises through `thin_bone_hu` along the
+/// column (interpolated), the one nearest; how the QA finds again, after the repair, the bone a
+/// node below a step was put on when it was too thin for the iso-surface. `None` when there is
+/// none or the column leaves the volume.
+pub fn thin_bone_front_near(
+    ct: &ImageVolume,
+    skin: Vec3,
+    direction: Vec3,
+    depth: f64,
+    span: f64,
+    rule: &BeneathRule,
+) -> Option<f64> {
+    let from = (depth - span).max(UNDER_SKIN_MM);
+    let values = profile(ct, skin, direction, from, depth + span)?;
+    (1..values.len())
+        .filter(|&i| values[i] >= rule.thin_bone_hu && values[i - 1] < rule.thin_bone_hu)
+        .map(|i| crossing_depth(&values, i, rule.thin_bone_hu, from))
+        .min_by(|a, b| (a - depth).abs().total_cmp(&(b - depth).abs()))
 }
 
 /// Whether the CT along column `c` from `from` to `to` mm under its skin point is soft tissue:

@@ -28,8 +28,9 @@
 //! for a defect: a muscle the model's attachment missed) are told apart (`beneath.rs`): the
 //! report does not count them as covered by the bone. And a column over an opening whose ray,
 //! past its predicted depth, meets the bone through soft tissue only (the rim of a defect, a
-//! sunken bone flap: the skull steps down under thick scar) is put on that bone
-//! ([`Pairing::BelowStep`], `beneath::step_down`).
+//! sunken bone flap: the skull steps down under thick scar) is put on that bone, or on the
+//! front of bone too thin for the iso-surface there, or as near it as keeps the columns from
+//! crossing ([`Pairing::BelowStep`], `beneath::step_down`).
 //!
 //! Columns ending on a node held like bone but not on bone (the model's `orbit_held` and
 //! `nasal_cartilage_held`: over the eye and the orbital fat, over the nasal cartilage) are not
@@ -54,7 +55,7 @@ use super::vec::{add, norm, scale, sub};
 
 mod beneath;
 mod neighbours;
-pub use beneath::{thin_wall, BeneathRule};
+pub use beneath::{thin_bone_front_near, thin_wall, BeneathRule};
 use neighbours::{pair_by_neighbours, settle_fascia};
 
 /// Settings of the pairing.
@@ -183,8 +184,15 @@ pub struct BonePairingReport {
     /// No bone near the neighbours' predicted depth, but the bone along the column deeper,
     /// within the beneath rule's window, past soft tissue only (no air, no more fat than the
     /// scalp's): the skull steps down there, at the rim of a defect or under a sunken bone
-    /// flap. On it.
+    /// flap. On it, or on the front of bone too thin for the iso-surface (at or above the
+    /// rule's `thin_bone_hu`) where the ray meets no iso-surface.
     pub below_step: usize,
+    /// Of those, the ones on the front of bone too thin for the iso-surface.
+    pub below_step_on_thin_bone: usize,
+    /// Columns below a step whose bone lies deeper than keeps the columns from crossing
+    /// (`min_bottom_edge_fraction`): placed at that depth, short of the bone (not counted in
+    /// `paired`, but covered: the CT shows bone under them).
+    pub below_step_capped: usize,
     /// Columns whose ray left the scanned region before meeting bone: the CT does not show the
     /// bone under them (e.g. just above its last slice). Not covered.
     pub ray_left_scan: usize,
@@ -244,8 +252,14 @@ pub enum Pairing {
     ClosestPoint { ratio: f64 },
     /// No bone near the neighbours' depth, but the bone along the column deeper, past soft
     /// tissue only: the skull steps down under this piece of skin (the rim of a defect, a
-    /// sunken bone flap; see `beneath::step_down`). On it, at this depth over the model's.
-    BelowStep { ratio: f64 },
+    /// sunken bone flap; see `beneath::step_down`). On it, at this depth over the model's;
+    /// `thin`: on the front of bone too thin for the iso-surface; `capped`: short of it, as
+    /// deep as keeps the columns from crossing, so not on the bone.
+    BelowStep {
+        ratio: f64,
+        thin: bool,
+        capped: bool,
+    },
     /// No bone near the neighbours' depth: placed at that depth along the column (`capped`:
     /// shallower, where the columns converge).
     OverOpening { ratio: f64, capped: bool },
@@ -281,17 +295,18 @@ impl Pairing {
                 | Pairing::OnThinWall { .. }
                 | Pairing::AlongColumnAtNeighbourDepth { .. }
                 | Pairing::ClosestPoint { .. }
-                | Pairing::BelowStep { .. }
+                | Pairing::BelowStep { capped: false, .. }
         )
     }
 
     /// Whether the bone node was placed at the depth its neighbours predict (over an opening,
-    /// where the CT shows no bone, held like bone but not on bone): a guess, not a feature of
-    /// the CT.
+    /// where the CT shows no bone, held like bone but not on bone) or at the depth that keeps
+    /// the columns from crossing (short of a step's bone): a guess, not a feature of the CT.
     pub fn at_predicted_depth(&self) -> bool {
         matches!(
             self,
-            Pairing::OverOpening { .. }
+            Pairing::BelowStep { capped: true, .. }
+                | Pairing::OverOpening { .. }
                 | Pairing::OverSkullDefect { .. }
                 | Pairing::OverAirCavity { .. }
                 | Pairing::OverSoftTissue { .. }
@@ -303,7 +318,12 @@ impl Pairing {
     /// CT shows no bone, held); the others keep theirs.
     fn set_ratio(&mut self, depth_ratio: f64) {
         match self {
-            Pairing::OverOpening { ratio, .. }
+            Pairing::BelowStep {
+                ratio,
+                capped: true,
+                ..
+            }
+            | Pairing::OverOpening { ratio, .. }
             | Pairing::OverSkullDefect { ratio, .. }
             | Pairing::OverAirCavity { ratio, .. }
             | Pairing::OverSoftTissue { ratio, .. }
@@ -319,7 +339,7 @@ impl Pairing {
             | Pairing::OnThinWall { ratio }
             | Pairing::AlongColumnAtNeighbourDepth { ratio }
             | Pairing::ClosestPoint { ratio }
-            | Pairing::BelowStep { ratio }
+            | Pairing::BelowStep { ratio, .. }
             | Pairing::OverOpening { ratio, .. }
             | Pairing::OverSkullDefect { ratio, .. }
             | Pairing::OverAirCavity { ratio, .. }
@@ -476,7 +496,15 @@ pub fn pair_columns_with_bone(
                 report.paired_along_column_at_neighbour_depth += 1
             }
             Pairing::ClosestPoint { .. } => report.paired_closest_point += 1,
-            Pairing::BelowStep { .. } => report.below_step += 1,
+            Pairing::BelowStep {
+                capped: false,
+                thin,
+                ..
+            } => {
+                report.below_step += 1;
+                report.below_step_on_thin_bone += usize::from(thin);
+            }
+            Pairing::BelowStep { capped: true, .. } => report.below_step_capped += 1,
             Pairing::OverOpening { capped, .. } => {
                 report.over_opening += 1;
                 report.over_opening_capped += usize::from(capped);

@@ -31,7 +31,7 @@ use super::tps::ThinPlateSpline;
 
 mod report;
 mod stages;
-use report::{bone_figures, fascia_check, patient_skin_to_model, thin_wall_distances, BoneNodes};
+use report::{bone_figures, fascia_check, patient_skin_to_model, thin_bone_distances, BoneNodes};
 use stages::{place_by_image, place_by_surfaces, AfterStart, Placed};
 
 /// The generic model as the fit sees it.
@@ -339,11 +339,11 @@ pub fn fit_with_progress(
     let fascia = patient
         .ct
         .and_then(|ct| fascia_check(ct, &mesh, &bone_columns, &bone_pairings, &params.bone));
-    let thin_walls = patient
+    let thin_bone = patient
         .ct
-        .map(|ct| thin_wall_distances(ct, &mesh, &bone_columns, &bone_pairings, &params.bone))
+        .map(|ct| thin_bone_distances(ct, &mesh, &bone_columns, &bone_pairings, &params.bone))
         .unwrap_or_default();
-    let bone = bone_figures(&mesh, bone_fit.as_ref(), &thin_walls, fascia);
+    let bone = bone_figures(&mesh, bone_fit.as_ref(), &thin_bone, fascia);
     let patient_to_model =
         patient_skin_to_model(&mesh, model, patient, &skin_index, &skin_triangles);
     let hausdorff = summarize(&d).max.max(patient_to_model.distance_mm.max);

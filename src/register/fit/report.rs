@@ -7,7 +7,7 @@ use std::collections::HashMap;
 use crate::mesh::face_model::{FASCIA_HELD, HELD_NOT_BONE_SETS};
 use crate::mesh::{ImageVolume, Vec3, VolumeMesh};
 
-use super::super::bone::{thin_wall, BonePairingParams, Pairing};
+use super::super::bone::{thin_bone_front_near, thin_wall, BonePairingParams, Pairing};
 use super::super::closest::SurfaceIndex;
 use super::super::qa::{
     distances, summarize, within_percent, DistanceStats, FasciaCheck, HeldDistance,
@@ -49,13 +49,13 @@ pub(super) struct BoneFigures {
 }
 
 /// Measures the bone-attached nodes of `mesh` after the repair against the bone surface, by
-/// group (dropped matches too); a node on a thin wall against that wall (`thin_walls`, from
-/// [`thin_wall_distances`]) where it is nearer; `fascia` goes with the `fascia_held` set's
+/// group (dropped matches too); a node on thin bone against that bone (`thin_bone`, from
+/// [`thin_bone_distances`]) where it is nearer; `fascia` goes with the `fascia_held` set's
 /// entry.
 pub(super) fn bone_figures(
     mesh: &VolumeMesh,
     bone_fit: Option<&(SurfaceIndex, BoneNodes)>,
-    thin_walls: &HashMap<u32, f64>,
+    thin_bone: &HashMap<u32, f64>,
     fascia: Option<FasciaCheck>,
 ) -> BoneFigures {
     let mut node_distance = vec![f64::NAN; mesh.node_count()];
@@ -76,7 +76,7 @@ pub(super) fn bone_figures(
     for set in std::iter::once(&all).chain(&nodes.held) {
         let points: Vec<Vec3> = set.iter().map(|&v| mesh.positions[v as usize]).collect();
         for (&v, d) in set.iter().zip(distances(&points, index)) {
-            node_distance[v as usize] = match thin_walls.get(&v) {
+            node_distance[v as usize] = match thin_bone.get(&v) {
                 Some(&wall) => d.min(wall),
                 None => d,
             };
@@ -159,26 +159,47 @@ fn final_columns(
         .collect()
 }
 
-/// The distance (mm) of each node put on a thin wall ([`Pairing::OnThinWall`]) after the repair
-/// to that wall, read back from the CT along its final column (skin node to deep node, up to
-/// `reach_beyond_model_mm` beyond the node): the wall has no bone surface at +300 HU to measure
-/// against. A node with no wall found there is left out (measured against the bone surface).
-pub(super) fn thin_wall_distances(
+/// The distance (mm) of each node put on thin bone after the repair to that bone, read back
+/// from the CT along its final column (skin node to deep node): the bone has no surface at
+/// +300 HU to measure against. A node on a thin wall ([`Pairing::OnThinWall`]) to the wall
+/// found up to `reach_beyond_model_mm` beyond it; a node below a step on thin bone
+/// ([`Pairing::BelowStep`], `thin`) to the front of thin bone nearest it within
+/// `reach_beyond_model_mm` either side. A node with no such bone found there is left out
+/// (measured against the bone surface).
+pub(super) fn thin_bone_distances(
     ct: &ImageVolume,
     mesh: &VolumeMesh,
     columns: &[Vec<u32>],
     pairings: &[(u32, Pairing)],
     params: &BonePairingParams,
 ) -> HashMap<u32, f64> {
+    let rule = &params.beneath;
     let on_wall = |p: &Pairing| matches!(p, Pairing::OnThinWall { .. });
-    final_columns(mesh, columns, pairings, on_wall)
+    let walls = final_columns(mesh, columns, pairings, on_wall)
         .into_iter()
         .filter_map(|c| {
             let reach = c.length + params.reach_beyond_model_mm;
-            let wall = thin_wall(ct, c.skin, c.direction, reach, &params.beneath)?;
+            let wall = thin_wall(ct, c.skin, c.direction, reach, rule)?;
             Some((c.bottom, (wall - c.length).abs()))
-        })
-        .collect()
+        });
+    let on_step = |p: &Pairing| {
+        matches!(
+            p,
+            Pairing::BelowStep {
+                thin: true,
+                capped: false,
+                ..
+            }
+        )
+    };
+    let steps = final_columns(mesh, columns, pairings, on_step)
+        .into_iter()
+        .filter_map(|c| {
+            let span = params.reach_beyond_model_mm;
+            let front = thin_bone_front_near(ct, c.skin, c.direction, c.length, span, rule)?;
+            Some((c.bottom, (front - c.length).abs()))
+        });
+    walls.chain(steps).collect()
 }
 
 /// The nodes placed on the deep fascia, read back from the CT along their final column (skin
@@ -218,7 +239,8 @@ pub(super) struct BoneNodes {
     near_predicted_depth: Vec<u32>,
     /// On a wall too thin for the bone surface, in front of a cavity.
     on_thin_wall: Vec<u32>,
-    /// On the bone along the column below a step of the skull, deeper than predicted.
+    /// On the bone along the column below a step of the skull, deeper than predicted, or short
+    /// of it where the columns would cross.
     below_step: Vec<u32>,
     /// Over an opening: at the depth the neighbours predict.
     over_opening: Vec<u32>,

@@ -275,8 +275,15 @@ fn bone_pairing_warnings(
         (
             report.below_step,
             format!(
-                "{} bone-attached nodes lie on bone deeper than their neighbours predict, found along their column within {} mm past that depth through soft tissue only: the skull steps down under them (the rim of a defect, a sunken bone flap), and their columns are longer than their neighbours' (see bone_distance_below_step_mm and the fit's VTU, bone_pairing 20); check the model there",
-                report.below_step, params.beneath.window_mm
+                "{} bone-attached nodes lie on bone deeper than their neighbours predict, found along their column within {} mm past that depth through soft tissue only (the +{} HU surface, else the front of bone too thin for it, +{} HU or more): the skull steps down under them (the rim of a defect, a sunken bone flap), and their columns are longer than their neighbours' (see bone_distance_below_step_mm and the fit's VTU, bone_pairing 20); check the model there",
+                report.below_step, params.beneath.window_mm, params.beneath.bone_hu, params.beneath.thin_bone_hu
+            ),
+        ),
+        (
+            report.below_step_capped,
+            format!(
+                "{} bone-attached nodes lie above bone below a step of the skull but short of it: as deep as keeps their columns from crossing their neighbours' (see bone_distance_below_step_mm and the fit's VTU, bone_pairing 21)",
+                report.below_step_capped
             ),
         ),
     ];

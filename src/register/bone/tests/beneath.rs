@@ -1,9 +1,11 @@
 //! What the CT shows beneath the columns: a defect of the skull, air, thin walls, the skin's
 //! blurred edge, a step of the skull.
 
-use super::super::beneath::{air_before, air_without_bone_beneath, soft_tissue_beneath};
+use super::super::beneath::{
+    air_before, air_without_bone_beneath, soft_tissue_beneath, thin_bone_front_near,
+};
 use super::*;
-use crate::register::vec::dot;
+use crate::register::vec::{dist, dot};
 
 /// A CT of the cap over a skull with a round hole of angular radius `hole` about +z (0.5 mm
 /// voxels): skin from r = 50 to 48.5 (+30 HU), fat (-100) to the bone's outer table at r = 40,
@@ -236,9 +238,10 @@ fn the_skins_blurred_edge_is_not_air() {
 /// A skull (outer table r = 40) whose bone under the round opening has sunk to r = 24 (a
 /// sunken bone flap, a defect's sloping rim), with `under(p)` (HU) between r = 40 and 24 there,
 /// under the cap of radial columns: the columns over it meet no bone near their neighbours'
-/// depth (r = 40) nor within the first crossing's reach (r = 26).
+/// depth (r = 40) nor within the first crossing's reach (r = 26). Paired with `params`.
 fn pair_over_sunken_bone(
     under: fn(Vec3) -> f32,
+    params: &BonePairingParams,
 ) -> (Vec<BoneTarget>, Vec<(u32, Pairing)>, BonePairingReport) {
     let flap = sphere_where(24.0, |angle| angle < OPENING + 0.1);
     let bone = joined(shell_with_opening(), &flap);
@@ -257,7 +260,13 @@ fn pair_over_sunken_bone(
         r if r > 24.0 && polar_angle(p) < OPENING => under(p),
         _ => beneath(p),
     });
-    pair_cap(&bone, Some(&ct))
+    pair_cap_with(&bone, Some(&ct), params)
+}
+
+/// The columns of the radial cap well inside the round opening (not at its rim).
+fn inside_the_opening(direction: Vec3) -> bool {
+    let rim = std::f64::consts::PI / 96.0 + BonePairingParams::default().max_lateral_mm / 40.0;
+    polar_angle(direction) < OPENING - rim
 }
 
 /// Under soft tissue (scar, +40 HU) the sunken bone is the bone under those columns: every one
@@ -268,14 +277,13 @@ fn pair_over_sunken_bone(
 #[test]
 fn columns_below_a_step_of_the_skull_are_put_on_the_bone_there() {
     let (_, _, directions) = radial_cap();
-    let inside =
-        OPENING - std::f64::consts::PI / 96.0 - BonePairingParams::default().max_lateral_mm / 40.0;
-    let (targets, pairings, report) = pair_over_sunken_bone(|_| 40.0);
+    let defaults = BonePairingParams::default();
+    let (targets, pairings, report) = pair_over_sunken_bone(|_| 40.0, &defaults);
     let mut stepped = 0;
     for ((target, (_, pairing)), d) in targets.iter().zip(&pairings).zip(&directions) {
         let r = norm(target.position);
         let off_column = norm(sub(target.position, scale(*d, dot(target.position, *d))));
-        if polar_angle(*d) < inside {
+        if inside_the_opening(*d) {
             assert!(matches!(pairing, Pairing::BelowStep { .. }), "{pairing:?}");
             assert!((r - 24.0).abs() < 0.05 && off_column < 1e-9, "r = {r:.3}");
             stepped += 1;
@@ -290,11 +298,11 @@ fn columns_below_a_step_of_the_skull_are_put_on_the_bone_there() {
     );
     assert_eq!(report.paired, report.columns, "{report:?}");
 
-    let (targets, pairings, report) = pair_over_sunken_bone(|_| -100.0);
+    let (targets, pairings, report) = pair_over_sunken_bone(|_| -100.0, &defaults);
     assert_eq!(report.below_step, 0, "{report:?}");
     let mut continued = 0;
     for ((target, (_, pairing)), d) in targets.iter().zip(&pairings).zip(&directions) {
-        if polar_angle(*d) < inside {
+        if inside_the_opening(*d) {
             assert!(
                 matches!(pairing, Pairing::OverOpening { .. }),
                 "{pairing:?}"
@@ -304,4 +312,119 @@ fn columns_below_a_step_of_the_skull_are_put_on_the_bone_there() {
         }
     }
     assert_eq!(continued, 21, "{report:?}");
+}
+
+/// Where the columns could reach the sunken bone (r = 24, 26 mm under the skin) only by
+/// crossing (their bottom edges kept to 60 % of the skin's: no deeper than 20 mm, r = 30), they
+/// stop there, short of it: below a step but capped, covered and not counted as on the bone.
+#[test]
+fn columns_below_a_step_deeper_than_they_can_reach_stop_short_of_it() {
+    let (_, _, directions) = radial_cap();
+    let params = BonePairingParams {
+        min_bottom_edge_fraction: 0.6,
+        ..BonePairingParams::default()
+    };
+    let (targets, pairings, report) = pair_over_sunken_bone(|_| 40.0, &params);
+    let mut capped = 0;
+    for ((target, (_, pairing)), d) in targets.iter().zip(&pairings).zip(&directions) {
+        if inside_the_opening(*d) {
+            let r = norm(target.position);
+            assert!(
+                matches!(
+                    pairing,
+                    Pairing::BelowStep {
+                        capped: true,
+                        thin: false,
+                        ..
+                    }
+                ),
+                "{pairing:?}"
+            );
+            assert!((r - 30.0).abs() < 0.05, "r = {r:.3}");
+            assert!(pairing.at_predicted_depth() && !pairing.on_bone());
+            capped += 1;
+        }
+    }
+    assert_eq!(capped, 21, "{report:?}");
+    assert_eq!(report.below_step_capped, capped, "{report:?}");
+    assert_eq!(report.below_step, 0, "{report:?}");
+    assert_eq!(report.paired + capped, report.columns, "{report:?}");
+}
+
+/// The cap's skull with, under its round opening, soft tissue (scar, +40 HU) down to a plate of
+/// bone too thin for the bone surface (+200 HU from r = 25 to 24: bone under a mm thick shows
+/// +150 to +300 HU at partial volume) over the brain (+35); with `fat`, 2 mm of fat (-100 HU,
+/// r = 28 to 26) over the plate, as over the sample CT's sloping rim. The bone surface has the
+/// opening only: no +300 HU surface under it.
+fn thin_plate_under_the_opening(fat: bool) -> ImageVolume {
+    cap_ct(14.0, 78, move |p| match norm(p) {
+        r if r > 50.0 => -1000.0,
+        r if r > 48.5 => 30.0,
+        r if r > 40.0 => -100.0,
+        r if r > 34.0 && polar_angle(p) > OPENING => 1000.0,
+        _ if polar_angle(p) > OPENING => 35.0,
+        r if r > 28.0 => 40.0,
+        r if r > 26.0 && fat => -100.0,
+        r if r > 25.0 => 40.0,
+        r if r > 24.0 => 200.0,
+        _ => 35.0,
+    })
+}
+
+/// Below a step onto bone too thin for the bone surface, the columns go on its front (r = 25),
+/// along their columns, and are counted as on thin bone; the front is found again from the skin
+/// at the node's depth (as the QA reads it after the repair). Under soft tissue alone, with no
+/// fat over the plate, the patch reads as a defect of the skull: faint values there are the
+/// defect's dura and scar (+150 to +260 HU on the sample CT), not bone.
+#[test]
+fn columns_below_a_step_onto_thin_bone_go_on_its_front() {
+    let (start, columns, directions) = radial_cap();
+    let rule = BeneathRule::default();
+    let ct = thin_plate_under_the_opening(true);
+    let (targets, pairings, report) = pair_cap(&shell_with_opening(), Some(&ct));
+    let mut stepped = 0;
+    for (((target, (_, pairing)), d), column) in
+        targets.iter().zip(&pairings).zip(&directions).zip(&columns)
+    {
+        if !inside_the_opening(*d) {
+            continue;
+        }
+        assert!(
+            matches!(
+                pairing,
+                Pairing::BelowStep {
+                    thin: true,
+                    capped: false,
+                    ..
+                }
+            ),
+            "{pairing:?}"
+        );
+        let r = norm(target.position);
+        let off_column = norm(sub(target.position, scale(*d, dot(target.position, *d))));
+        assert!((r - 25.0).abs() < 0.5 && off_column < 1e-9, "r = {r:.3}");
+        let skin = start[column[0] as usize];
+        let depth = dist(skin, target.position);
+        let inward = scale(*d, -1.0);
+        // 5 mm either side: the cap's CT ends 11 mm under the plate.
+        let front = thin_bone_front_near(&ct, skin, inward, depth, 5.0, &rule).unwrap();
+        // Read from another start, the profile's 0.25 mm samples interpolate a little apart.
+        assert!((front - depth).abs() < 0.05, "{front} vs {depth}");
+        stepped += 1;
+    }
+    assert_eq!(stepped, 21, "{report:?}");
+    assert_eq!(report.below_step_on_thin_bone, stepped, "{report:?}");
+    assert_eq!(report.below_step, stepped, "{report:?}");
+
+    let ct = thin_plate_under_the_opening(false);
+    let (_, pairings, report) = pair_cap(&shell_with_opening(), Some(&ct));
+    assert_eq!(report.below_step, 0, "{report:?}");
+    for ((_, pairing), d) in pairings.iter().zip(&directions) {
+        if inside_the_opening(*d) {
+            assert!(
+                matches!(pairing, Pairing::OverSkullDefect { .. }),
+                "{pairing:?}"
+            );
+        }
+    }
 }

@@ -100,6 +100,15 @@ fn pair_cap(
     bone: &crate::mesh::TriSurface,
     ct: Option<&ImageVolume>,
 ) -> (Vec<BoneTarget>, Vec<(u32, Pairing)>, BonePairingReport) {
+    pair_cap_with(bone, ct, &BonePairingParams::default())
+}
+
+/// [`pair_cap`] with the pairing's parameters `params`.
+fn pair_cap_with(
+    bone: &crate::mesh::TriSurface,
+    ct: Option<&ImageVolume>,
+    params: &BonePairingParams,
+) -> (Vec<BoneTarget>, Vec<(u32, Pairing)>, BonePairingReport) {
     let index = SurfaceIndex::new(bone).unwrap();
     let (start, columns, _) = radial_cap();
     let covered = vec![ColumnBottom::Bone; start.len()];
@@ -108,8 +117,7 @@ fn pair_cap(
         ct,
         region: None,
     };
-    let params = BonePairingParams::default();
-    pair_columns_with_bone(&columns, &start, &start, &covered, &patient, &params)
+    pair_columns_with_bone(&columns, &start, &start, &covered, &patient, params)
 }
 
 /// `shell` and a far wall of bone behind it, a sphere of r = 30.
