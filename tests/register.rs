@@ -342,10 +342,11 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
     assert_eq!(defect_distance.count, defect.len());
     // No bone within 2 mm of the defect's middle (it is a hole, not a miss).
     assert!(defect_distance.p95 > 5.0, "{defect_distance:?}");
-    // At its lower rim the skull steps down under 15 mm of soft tissue (6 columns on
+    // At its lower rim the skull steps down under 15 mm of soft tissue (5 columns on
     // 2026-12-22): those are put on the bone there, beside the defect (one on bone too thin for
     // the bone surface, and short of it where the columns would cross), within 2 mm of it.
-    // Elsewhere a step is onto thin bone only (one, left of the nasal base, on 2026-12-22).
+    // Elsewhere a step is onto thin bone only, and rare (one, left of the nasal base, on
+    // 2026-12-22).
     let step = placed(|p| matches!(p, Pairing::BelowStep { .. }));
     assert!((1..=20).contains(&step.len()), "{pairing:?}");
     assert_eq!(step.len(), pairing.below_step + pairing.below_step_capped);
@@ -354,7 +355,10 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
     for p in &beside_the_defect {
         assert!(p[0] < nasion[0] - 10.0 && p[2] > nasion[2], "{p:?}");
     }
-    assert!(pairing.below_step_on_thin_bone <= 5, "{pairing:?}");
+    assert!(
+        pairing.below_step_on_thin_bone <= 3 && pairing.below_step_capped <= 3,
+        "{pairing:?}"
+    );
     let step_distance = r.bone_distance_below_step_mm.as_ref().unwrap();
     assert!(step_distance.max <= 2.0, "{step_distance:?}");
     // Over air (21 on 2026-12-22; 17 before air was read from -200 HU): around the nose, below

@@ -71,11 +71,11 @@ pub struct QaReport {
     /// Share of the measured skin nodes within 2 mm of the patient's skin (%).
     pub within_2mm_percent: f64,
     /// Bone-attached nodes to the bone surface, when a CT gave one: every covered one, on the
-    /// bone or over an opening (the held-but-not-bone nodes are apart, in
+    /// bone, short of it below a step or over an opening (the held-but-not-bone nodes are apart, in
     /// `bone_distance_held_not_bone_mm`).
     pub bone_distance_mm: Option<DistanceStats>,
-    /// The same over the nodes put on the bone (the next four groups together; see
-    /// `bone_pairing`).
+    /// The same over the nodes put on the bone (the next four groups together, the steps short
+    /// of the bone left out; see `bone_pairing`).
     pub bone_distance_paired_mm: Option<DistanceStats>,
     /// The same over the nodes whose column met the bone within the model's depth + reach
     /// (first crossing along the column).
@@ -111,7 +111,8 @@ pub struct QaReport {
     /// be a defect (see `bone_pairing.over_soft_tissue`); absent when there are none.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub bone_distance_over_soft_tissue_mm: Option<DistanceStats>,
-    /// Share of the covered bone-attached nodes (on the bone or over an opening; not those where
+    /// Share of the covered bone-attached nodes (on the bone, short of it below a step or over an
+    /// opening; not those where
     /// the CT shows no bone: over a defect of the skull, an air cavity or soft tissue) within
     /// 2 mm of the bone surface (%), the target; when a CT gave a bone surface. The image fit pairs
     /// no columns, so there it counts every bone-attached node inside the scanned region.
@@ -636,7 +637,7 @@ mod tests {
         mesh.push_element(Element::hex8([0, 1, 3, 2, 4, 5, 7, 6]));
         let nan = f64::NAN;
         let skin = [nan, nan, nan, nan, 0.25, 0.5, 0.75, 1.0];
-        let bone = [0.125, 3.5, nan, nan, nan, nan, nan, nan];
+        let bone = [0.125, 3.5, 1.25, nan, nan, nan, nan, nan];
         let pairings = [
             (
                 0,
@@ -651,6 +652,14 @@ mod tests {
                     ratio: 2.0,
                     thin: false,
                     capped: false,
+                },
+            ),
+            (
+                2,
+                Pairing::BelowStep {
+                    ratio: 1.5,
+                    thin: true,
+                    capped: true,
                 },
             ),
         ];
@@ -677,7 +686,7 @@ mod tests {
         assert!(same(read("bone_distance_mm"), &bone), "{text}");
         assert_eq!(
             field("bone_pairing"),
-            ["0", "20", "-1", "-1", "-1", "-1", "-1", "-1"]
+            ["0", "20", "21", "-1", "-1", "-1", "-1", "-1"]
         );
     }
 }

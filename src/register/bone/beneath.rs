@@ -39,7 +39,7 @@
 //! above `thin_bone_hu` is that bone's front: the bone thins toward a defect's edge and shows
 //! only at partial volume, as a sinus's wall does. Where the bone lies deeper than the columns
 //! can reach without crossing, the node goes as deep as they can, short of it. (On the sample
-//! CT, 6 columns at the lower rim of the right frontal defect: 15 mm of soft tissue over 10 mm
+//! CT, 5 columns at the lower rim of the right frontal defect: 15 mm of soft tissue over 10 mm
 //! of bone with the brain behind it; one of them meets only a plate of +150 to +234 HU, past
 //! the columns' reach by 1.3 mm. And one left of the nasal base, over a plate of +185 HU.) Only
 //! a column not read as a defect is looked at so: faint values under a defect's soft tissue
@@ -246,8 +246,9 @@ pub(super) fn stop_at_air(
 /// Puts on the bone the columns over an opening (still [`Pairing::OverOpening`] once
 /// [`mark_no_bone_shown`] has run) whose ray meets bone beyond their placed depth, within the
 /// rule's window, through soft tissue only ([`soft_tissue_down_to`]): the skull steps down under
-/// them ([`Pairing::BelowStep`]). The bone is the iso-surface's first crossing, else the front
-/// of bone too thin for it ([`thin_bone_front`]). Not deeper than keeps the columns from
+/// them ([`Pairing::BelowStep`]). The bone is the iso-surface's first crossing, else (none, or
+/// not reached through soft tissue) the front of bone too thin for it ([`thin_bone_front`]),
+/// reached so. Not deeper than keeps the columns from
 /// crossing (`min_bottom_edge_fraction`, as for the openings: a convex skin's columns
 /// converge): a column whose bone lies deeper stops there, short of it (`capped`). Why only
 /// then, and not every ray that meets bone deeper than its neighbours': a ray through fat (the
@@ -266,24 +267,29 @@ pub(super) fn step_down(
             continue;
         };
         let placed = ratio * c.depth;
-        let surface = bone.first_hit(c.origin, c.direction, placed, placed + rule.window_mm);
-        let Some(t) = surface
+        let reached = |t: &f64| soft_tissue_down_to(ct, c, placed, *t, rule);
+        let surface = bone
+            .first_hit(c.origin, c.direction, placed, placed + rule.window_mm)
             .map(|(t, _)| t)
-            .or_else(|| thin_bone_front(ct, c, placed, rule))
+            .filter(reached);
+        let thin_front = || thin_bone_front(ct, c, placed, rule).filter(reached);
+        let Some((t, thin)) = surface
+            .map(|t| (t, false))
+            .or_else(|| thin_front().map(|t| (t, true)))
         else {
             continue;
         };
-        if !soft_tissue_down_to(ct, c, placed, t, rule) {
-            continue;
-        }
-        let deepest = convergence_limit(c, candidates, params.min_bottom_edge_fraction) * c.depth;
+        // Never shallower than placed: a column already placed past the limit (at the least
+        // tissue depth) or at it (capped over the opening) stays where it is, short of the bone.
+        let deepest = (convergence_limit(c, candidates, params.min_bottom_edge_fraction) * c.depth)
+            .max(placed);
         let capped = t > deepest;
         let t = t.min(deepest);
         *f = (
             Some(add(c.origin, scale(c.direction, t))),
             Pairing::BelowStep {
                 ratio: t / c.depth,
-                thin: surface.is_none(),
+                thin,
                 capped,
             },
         );
@@ -293,11 +299,17 @@ pub(super) fn step_down(
 /// The depth (mm under the skin point, along column `c`) of the first value at or above
 /// `thin_bone_hu` between `placed` and the rule's window past it, interpolated: the front of
 /// bone too thin for the iso-surface (under 1 mm, at partial volume; cartilage stays below
-/// it). `None` when there is none or the window leaves the volume.
+/// it). `None` when there is none, when the node at `placed` already lies in such a value (not
+/// a step: bright tissue at the predicted depth), or when the window leaves the volume.
+///
+/// Nothing here tells thin bone from other tissue as bright (a calcified dura, a vessel with
+/// contrast): what keeps the defect's dura and scar out is that a column over a defect has
+/// been read as one before ([`mark_no_bone_shown`]), and a thin wall in front of a cavity is
+/// found first where the model reaches it ([`thin_wall`]).
 fn thin_bone_front(ct: &ImageVolume, c: &Column, placed: f64, rule: &BeneathRule) -> Option<f64> {
     let values = profile(ct, c.origin, c.direction, placed, placed + rule.window_mm)?;
     let front = values.iter().position(|&v| v >= rule.thin_bone_hu)?;
-    Some(crossing_depth(&values, front, rule.thin_bone_hu, placed))
+    (front > 0).then(|| crossing_depth(&values, front, rule.thin_bone_hu, placed))
 }
 
 /// The depth (mm from the skin point `skin` along the unit `direction`) of the front of thin

@@ -419,8 +419,8 @@ fn surface_normals(
 }
 
 /// The bone nodes placed at a depth their neighbours predict (over an opening, where the CT
-/// shows no bone, held like bone): guesses, which the repair frees first when it must move
-/// fixed nodes.
+/// shows no bone, held like bone) or short of a step's bone where the columns would cross:
+/// guesses, which the repair frees first when it must move fixed nodes.
 fn guessed_bone_nodes(node_count: usize, bone_pairings: &[(u32, Pairing)]) -> Vec<bool> {
     let mut guessed = vec![false; node_count];
     for (v, _) in bone_pairings.iter().filter(|(_, p)| p.at_predicted_depth()) {

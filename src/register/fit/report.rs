@@ -163,9 +163,9 @@ fn final_columns(
 /// from the CT along its final column (skin node to deep node): the bone has no surface at
 /// +300 HU to measure against. A node on a thin wall ([`Pairing::OnThinWall`]) to the wall
 /// found up to `reach_beyond_model_mm` beyond it; a node below a step on thin bone
-/// ([`Pairing::BelowStep`], `thin`) to the front of thin bone nearest it within
-/// `reach_beyond_model_mm` either side. A node with no such bone found there is left out
-/// (measured against the bone surface).
+/// ([`Pairing::BelowStep`], `thin`; also those stopped short of it, `capped`) to the rise
+/// through `thin_bone_hu` nearest it along the column within `reach_beyond_model_mm` either
+/// side. A node with no such bone found there is left out (measured against the bone surface).
 pub(super) fn thin_bone_distances(
     ct: &ImageVolume,
     mesh: &VolumeMesh,
@@ -182,16 +182,7 @@ pub(super) fn thin_bone_distances(
             let wall = thin_wall(ct, c.skin, c.direction, reach, rule)?;
             Some((c.bottom, (wall - c.length).abs()))
         });
-    let on_step = |p: &Pairing| {
-        matches!(
-            p,
-            Pairing::BelowStep {
-                thin: true,
-                capped: false,
-                ..
-            }
-        )
-    };
+    let on_step = |p: &Pairing| matches!(p, Pairing::BelowStep { thin: true, .. });
     let steps = final_columns(mesh, columns, pairings, on_step)
         .into_iter()
         .filter_map(|c| {
@@ -222,8 +213,8 @@ pub(super) fn fascia_check(
 /// The covered bone-attached nodes by how they were placed, for the bone distances.
 pub(super) struct BoneNodes {
     /// Every bone-attached column's bone node whose ray did not leave the scan first and where
-    /// the CT shows bone: on the bone or over an opening, not over a defect of the skull or an
-    /// air cavity with no bone in front of it.
+    /// the CT shows bone: on the bone, short of it below a step, or over an opening; not over a
+    /// defect of the skull, an air cavity with no bone in front of it or soft tissue.
     covered: Vec<u32>,
     /// Over a defect of the skull: the CT shows no bone under it (not in `covered`).
     over_skull_defect: Vec<u32>,
@@ -231,7 +222,7 @@ pub(super) struct BoneNodes {
     over_air_cavity: Vec<u32>,
     /// Over soft tissue, too small a patch for a defect (not in `covered`).
     over_soft_tissue: Vec<u32>,
-    /// Put on the bone (the next four together).
+    /// Put on the bone (the next four together, the steps short of the bone left out).
     on_bone: Vec<u32>,
     /// First crossing along the column within the model's depth + reach.
     along_column: Vec<u32>,

@@ -121,6 +121,25 @@ fn finds_a_thin_wall_in_front_of_a_cavity() {
     assert!(wall(&sinus, 6.0).is_none());
 }
 
+/// After the repair the QA finds a node's thin bone again as the rise through +150 HU nearest
+/// the node along its column: of two plates (fronts at 8 and 14 mm), the one nearer; none when
+/// no rise lies within the span, nor where the span begins inside a plate.
+#[test]
+fn finds_the_front_of_thin_bone_nearest_a_node() {
+    let rule = BeneathRule::default();
+    let ct = column_ct(&[(8.0, 40.0), (9.0, 220.0), (14.0, 40.0), (15.0, 250.0)]);
+    let near = |depth: f64, span: f64| {
+        thin_bone_front_near(&ct, [0.0; 3], [0.0, 0.0, 1.0], depth, span, &rule)
+    };
+    // Each front between the last soft-tissue sample and the plate's first voxel.
+    let deeper = near(12.5, 5.0).unwrap();
+    assert!((13.7..=14.3).contains(&deeper), "{deeper}");
+    let shallower = near(10.0, 5.0).unwrap();
+    assert!((7.7..=8.3).contains(&shallower), "{shallower}");
+    assert_eq!(near(11.5, 1.5), None);
+    assert_eq!(near(9.0, 0.5), None);
+}
+
 /// The CT's profile along one column: soft tissue for the window is a defect's, not with fat or
 /// bone in it; air behind cartilage is an air cavity's, not behind thin bone (+200 HU).
 #[test]
@@ -373,7 +392,7 @@ fn thin_plate_under_the_opening(fat: bool) -> ImageVolume {
 
 /// Below a step onto bone too thin for the bone surface, the columns go on its front (r = 25),
 /// along their columns, and are counted as on thin bone; the front is found again from the skin
-/// at the node's depth (as the QA reads it after the repair). Under soft tissue alone, with no
+/// at the node's depth (as the QA reads it along the final column). Under soft tissue alone, with no
 /// fat over the plate, the patch reads as a defect of the skull: faint values there are the
 /// defect's dura and scar (+150 to +260 HU on the sample CT), not bone.
 #[test]
