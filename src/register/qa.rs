@@ -71,8 +71,8 @@ pub struct QaReport {
     /// Share of the measured skin nodes within 2 mm of the patient's skin (%).
     pub within_2mm_percent: f64,
     /// Bone-attached nodes to the bone surface, when a CT gave one: every covered one, on the
-    /// bone, short of it below a step or over an opening (the held-but-not-bone nodes are apart, in
-    /// `bone_distance_held_not_bone_mm`).
+    /// bone, short of it below a step or over an opening (the held-but-not-bone nodes are
+    /// apart, in `bone_distance_held_not_bone_mm`).
     pub bone_distance_mm: Option<DistanceStats>,
     /// The same over the nodes put on the bone (the next four groups together, the steps short
     /// of the bone left out; see `bone_pairing`).
@@ -112,10 +112,10 @@ pub struct QaReport {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub bone_distance_over_soft_tissue_mm: Option<DistanceStats>,
     /// Share of the covered bone-attached nodes (on the bone, short of it below a step or over an
-    /// opening; not those where
-    /// the CT shows no bone: over a defect of the skull, an air cavity or soft tissue) within
-    /// 2 mm of the bone surface (%), the target; when a CT gave a bone surface. The image fit pairs
-    /// no columns, so there it counts every bone-attached node inside the scanned region.
+    /// opening; not those where the CT shows no bone: over a defect of the skull, an air cavity
+    /// or soft tissue) within 2 mm of the bone surface (%), the target; when a CT gave a
+    /// bone surface. The image fit pairs no columns, so there it counts every bone-attached node
+    /// inside the scanned region.
     pub bone_within_2mm_percent: Option<f64>,
     /// The same counting every bone-attached node inside the scanned region, those where the CT
     /// shows no bone too (%).

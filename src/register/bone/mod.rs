@@ -225,8 +225,9 @@ pub struct BonePairingReport {
     /// do not cross (see `min_bottom_edge_fraction`).
     pub over_opening_capped: usize,
     /// Columns placed at a predicted depth (over an opening, where the CT shows no bone, held
-    /// but not on bone, short of a step's bone) that met air before it and end on the air's wall instead (the nasal
-    /// cavity behind the cartilage), so that no node lies in the patient's airway.
+    /// but not on bone, short of a step's bone) that met air before it and end on the air's
+    /// wall instead (the nasal cavity behind the cartilage), so that no node lies in the
+    /// patient's airway.
     pub stopped_at_air: usize,
     /// Columns whose bone lay shallower than `min_tissue_mm` (placed at that depth).
     pub clamped_to_min_tissue: usize,

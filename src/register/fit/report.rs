@@ -173,20 +173,18 @@ pub(super) fn thin_bone_distances(
     pairings: &[(u32, Pairing)],
     params: &BonePairingParams,
 ) -> HashMap<u32, f64> {
-    let rule = &params.beneath;
+    let (rule, span) = (&params.beneath, params.reach_beyond_model_mm);
     let on_wall = |p: &Pairing| matches!(p, Pairing::OnThinWall { .. });
     let walls = final_columns(mesh, columns, pairings, on_wall)
         .into_iter()
         .filter_map(|c| {
-            let reach = c.length + params.reach_beyond_model_mm;
-            let wall = thin_wall(ct, c.skin, c.direction, reach, rule)?;
+            let wall = thin_wall(ct, c.skin, c.direction, c.length + span, rule)?;
             Some((c.bottom, (wall - c.length).abs()))
         });
     let on_step = |p: &Pairing| matches!(p, Pairing::BelowStep { thin: true, .. });
     let steps = final_columns(mesh, columns, pairings, on_step)
         .into_iter()
         .filter_map(|c| {
-            let span = params.reach_beyond_model_mm;
             let front = thin_bone_front_near(ct, c.skin, c.direction, c.length, span, rule)?;
             Some((c.bottom, (front - c.length).abs()))
         });

@@ -10,7 +10,7 @@ use crate::register::vec::{dist, dot};
 /// A CT of the cap over a skull with a round hole of angular radius `hole` about +z (0.5 mm
 /// voxels): skin from r = 50 to 48.5 (+30 HU), fat (-100) to the bone's outer table at r = 40,
 /// bone (+1000) to r = 34, and `beneath(p)` (HU) inside it and in the hole.
-fn skull_ct(hole: f64, beneath: fn(Vec3) -> f32) -> ImageVolume {
+fn skull_ct(hole: f64, beneath: impl Fn(Vec3) -> f32) -> ImageVolume {
     cap_ct(14.0, 78, |p| match norm(p) {
         r if r > 50.0 => -1000.0,
         r if r > 48.5 => 30.0,
@@ -31,8 +31,9 @@ fn pair_over_hole(hole: f64, beneath: fn(Vec3) -> f32) -> (Vec<(u32, Pairing)>, 
 /// continued over it are over a defect of the skull, every one (21 columns, as over the plain
 /// opening); over the same hole with air beneath (a sinus, the nasal cavity) they are over an
 /// air cavity instead; over a hole 9.6 mm across the soft tissue is not taken for a defect,
-/// which must be 10 mm across (it is soft tissue with no bone beneath, a muscle's), but over a 20 mm hole with the brain under a small part of it
-/// and a sinus under the rest it is. The columns over the bone are paired either way.
+/// which must be 10 mm across (it is soft tissue with no bone beneath, a muscle's), but over a
+/// 20 mm hole with the brain under a small part of it and a sinus under the rest it is. The
+/// columns over the bone are paired either way.
 #[test]
 fn tells_a_defect_of_the_skull_and_an_air_cavity_from_an_opening() {
     let kinds = |pairings: &[(u32, Pairing)]| {
@@ -264,20 +265,10 @@ fn pair_over_sunken_bone(
 ) -> (Vec<BoneTarget>, Vec<(u32, Pairing)>, BonePairingReport) {
     let flap = sphere_where(24.0, |angle| angle < OPENING + 0.1);
     let bone = joined(shell_with_opening(), &flap);
-    fn beneath(p: Vec3) -> f32 {
-        if norm(p) < 24.0 {
-            1000.0
-        } else {
-            35.0
-        }
-    }
-    let ct = cap_ct(14.0, 78, |p| match norm(p) {
-        r if r > 50.0 => -1000.0,
-        r if r > 48.5 => 30.0,
-        r if r > 40.0 => -100.0,
-        r if r > 34.0 && polar_angle(p) > OPENING => 1000.0,
+    let ct = skull_ct(OPENING, |p| match norm(p) {
         r if r > 24.0 && polar_angle(p) < OPENING => under(p),
-        _ => beneath(p),
+        r if r < 24.0 => 1000.0,
+        _ => 35.0,
     });
     pair_cap_with(&bone, Some(&ct), params)
 }
@@ -376,11 +367,7 @@ fn columns_below_a_step_deeper_than_they_can_reach_stop_short_of_it() {
 /// r = 28 to 26) over the plate, as over the sample CT's sloping rim. The bone surface has the
 /// opening only: no +300 HU surface under it.
 fn thin_plate_under_the_opening(fat: bool) -> ImageVolume {
-    cap_ct(14.0, 78, move |p| match norm(p) {
-        r if r > 50.0 => -1000.0,
-        r if r > 48.5 => 30.0,
-        r if r > 40.0 => -100.0,
-        r if r > 34.0 && polar_angle(p) > OPENING => 1000.0,
+    skull_ct(OPENING, move |p| match norm(p) {
         _ if polar_angle(p) > OPENING => 35.0,
         r if r > 28.0 => 40.0,
         r if r > 26.0 && fat => -100.0,
@@ -392,9 +379,9 @@ fn thin_plate_under_the_opening(fat: bool) -> ImageVolume {
 
 /// Below a step onto bone too thin for the bone surface, the columns go on its front (r = 25),
 /// along their columns, and are counted as on thin bone; the front is found again from the skin
-/// at the node's depth (as the QA reads it along the final column). Under soft tissue alone, with no
-/// fat over the plate, the patch reads as a defect of the skull: faint values there are the
-/// defect's dura and scar (+150 to +260 HU on the sample CT), not bone.
+/// at the node's depth (as the QA reads it along the final column). Under soft tissue alone,
+/// with no fat over the plate, the patch reads as a defect of the skull: faint values there are
+/// the defect's dura and scar (+150 to +260 HU on the sample CT), not bone.
 #[test]
 fn columns_below_a_step_onto_thin_bone_go_on_its_front() {
     let (start, columns, directions) = radial_cap();
