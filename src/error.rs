@@ -23,6 +23,11 @@ pub enum Error {
     /// Input that is well formed but cannot be used (says what and how to fix it).
     #[error("{0}")]
     Invalid(String),
+    /// A patient fit ran to the end but its checks say the face is not on the patient (the
+    /// reasons); its outputs are written for inspection. `facetwin` exits with
+    /// [`Error::FIT_FAILED_EXIT_CODE`].
+    #[error("the fit failed its checks: {0}")]
+    FitFailed(String),
     /// The finite element solver failed.
     #[cfg(not(target_arch = "wasm32"))]
     #[error(transparent)]
@@ -36,6 +41,9 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 impl Error {
     /// An I/O error that names the file.
+    /// The exit code of `facetwin model fit` when the fit's status is `failed`.
+    pub const FIT_FAILED_EXIT_CODE: i32 = 3;
+
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         Error::Io {
             path: path.into(),

@@ -24,11 +24,13 @@ fn work_dir(name: &str) -> PathBuf {
     dir
 }
 
+/// CalculiX is a required peer of the test suite: a test that needs it fails, never passes,
+/// when it is absent.
 fn have_ccx() -> bool {
-    if find_ccx().is_none() {
-        eprintln!("SKIPPED: ccx (CalculiX) is not on the PATH; `./build.sh deps` installs it");
-        return false;
-    }
+    assert!(
+        find_ccx().is_some(),
+        "ccx (CalculiX) is not on the PATH: this test compares with it; `./build.sh deps` installs it (Debian calculix-ccx)"
+    );
     true
 }
 

@@ -42,14 +42,9 @@ fn recovers_a_known_warp_of_the_ct_within_1_mm() {
 fn at_least_as_accurate_as_elastix_on_the_same_pair() {
     let pair = bench_pair(&ct(), 2, 4.0).unwrap();
     let dir = scratch("elastix-compare");
-    let theirs = match bench_elastix(&pair, 16.0, &dir) {
-        Ok(r) => r,
-        Err(reason) if reason.contains("not installed") => {
-            println!("skipped: {reason}");
-            return;
-        }
-        Err(reason) => panic!("elastix failed: {reason}"),
-    };
+    let theirs = bench_elastix(&pair, 16.0, &dir).unwrap_or_else(|reason| {
+        panic!("elastix failed: {reason}; `./build.sh deps` installs it (Debian elastix)")
+    });
     let ours = bench_facetwin(&pair, &Params::default()).unwrap();
     println!("facetwin {ours:?}\nelastix {theirs:?}");
     assert!(

@@ -2056,14 +2056,7 @@ fn no_skin_triangle_of_the_sample_spans_the_atlas_seam() {
         samples::JAMES_OBJ,
         samples::JAMES_LJSON,
     ];
-    let Some(paths) = files
-        .iter()
-        .map(|f| samples::find(f))
-        .collect::<Option<Vec<_>>>()
-    else {
-        println!("SKIPPED: the sample data is absent (../shared/data, ./data or $FACETWIN_DATA)");
-        return;
-    };
+    let paths: Vec<_> = files.iter().map(|f| samples::require(f).unwrap()).collect();
     let options = GenericOptions {
         resolution: 0.35,
         ..Default::default()

@@ -6,17 +6,22 @@ use std::time::Instant;
 use clap::Args;
 
 use crate::imaging::components::{largest_component, subset, triangle_components};
-use crate::imaging::{extract_isosurface, read_landmarks, read_nifti_volume, read_surface};
+use crate::imaging::surface_io::check_head_extent;
+use crate::imaging::{extract_isosurface, read_landmarks, read_nifti_volume, read_scan, Units};
 use crate::mesh::vec3::bounds;
 use crate::mesh::{FaceModel, ImageVolume, Landmarks, TriSurface, Vec3};
+use crate::register::fit::checks::FitStatus;
 use crate::register::fit::{fit_with_progress, FitMethod, FitModel, FitParams, Patient};
 use crate::register::image_fit::ImageFitParams;
 use crate::register::qa::{write_atomic, write_vtu};
 
 /// Fit the generic model to a patient: landmark TPS (or principal axes + ICP), elastic skin (and
 /// CT bone) registration, inner nodes along their columns, element repair, quality report (mm).
-/// `--json` prints the report: `skin_distance_mm` {mean, p95, max}, `within_2mm_percent`,
-/// `repaired_elements`, `min_scaled_jacobian`, `stage_seconds`, `seconds`.
+/// `--json` prints the report: `status` (`ok`, `doubtful`, `failed`) and `status_reasons`,
+/// `patient_skin_to_model.distance_mm` {mean, p95, max} (the patient's skin to the model over
+/// the face, which the fit did not project onto), `anatomy_checks`, `skin_distance_mm`,
+/// `within_2mm_percent`, `repaired_elements`, `min_scaled_jacobian`, `stage_seconds`, `seconds`.
+/// A `failed` fit still writes its outputs, then exits with code 3.
 #[derive(Args, Debug)]
 pub struct FitArgs {
     /// The generic face model (facetwin JSON, from `facetwin model build`).
@@ -31,6 +36,12 @@ pub struct FitArgs {
     /// The patient's landmarks (Slicer .mrk.json or menpo .ljson, named ibug_01..ibug_68).
     #[arg(long)]
     pub landmarks: Option<PathBuf>,
+    /// The length unit of the patient's data (m, cm, mm or um): a surface's numbers (default mm);
+    /// a volume's voxel sizes and origin as its header gives them (for a header that states no
+    /// unit, or a wrong one). A patient whose size is implausible for a head in mm (30 to 1500 mm)
+    /// is an error that names the unit to give.
+    #[arg(long)]
+    pub units: Option<Units>,
     /// Landmarks of the model, replacing those stored in the model file.
     #[arg(long)]
     pub model_landmarks: Option<PathBuf>,
@@ -82,7 +93,7 @@ struct PatientData {
 fn patient_data(args: &FitArgs) -> crate::Result<PatientData> {
     if let Some(path) = &args.skin {
         return Ok(PatientData {
-            skin: read_surface(path)?,
+            skin: read_scan(path, args.units)?.0,
             bone: None,
             ct: None,
             region: None,
@@ -91,7 +102,7 @@ fn patient_data(args: &FitArgs) -> crate::Result<PatientData> {
     let path = args.ct.as_ref().ok_or_else(|| {
         crate::Error::Invalid("give the patient as --skin SURFACE or --ct VOLUME".into())
     })?;
-    let ct = ct_patient(path)?;
+    let ct = ct_patient_in(path, args.units)?;
     Ok(PatientData {
         skin: ct.skin,
         bone: Some(ct.bone),
@@ -111,8 +122,24 @@ pub struct CtPatient {
 
 /// Reads a CT (NIfTI, HU): see [`ct_patient_of`].
 pub fn ct_patient(path: &std::path::Path) -> crate::Result<CtPatient> {
-    ct_patient_of(&read_nifti_volume(path)?)
-        .map_err(|e| crate::Error::Invalid(format!("{}: {e}", path.display())))
+    ct_patient_in(path, None)
+}
+
+/// [`ct_patient`] with the voxel sizes' unit given (`None`: the header's), checked to be a
+/// head's size.
+pub fn ct_patient_in(path: &std::path::Path, units: Option<Units>) -> crate::Result<CtPatient> {
+    let mut volume = read_nifti_volume(path)?;
+    if let Some(units) = units {
+        volume = volume.with_length_unit(units.to_mm());
+    }
+    let (lo, hi) = scanned_region(&volume);
+    check_head_extent(
+        path,
+        "volume",
+        [0, 1, 2].map(|a| hi[a] - lo[a] + 4.0),
+        units,
+    )?;
+    ct_patient_of(&volume).map_err(|e| crate::Error::Invalid(format!("{}: {e}", path.display())))
 }
 
 /// Skin at -300 HU, the largest connected piece (drops the head-rest), and bone at +300 HU, every
@@ -248,19 +275,48 @@ pub fn run(args: &FitArgs) -> crate::Result<()> {
     if args.json {
         println!("{json}");
     } else {
-        let s = &report.skin_distance_mm;
-        println!(
-            "fitted ({}) in {:.1} s: skin distance mean {:.2} mm, p95 {:.2} mm, max {:.2} mm; {:.1}% of skin nodes within 2 mm; {} elements repaired, min scaled Jacobian {:.3}",
-            report.start, report.seconds, s.mean, s.p95, s.max, report.within_2mm_percent, report.repaired_elements, report.min_scaled_jacobian
-        );
-        if let Some(line) = bone_line(&report) {
-            println!("{line}");
-        }
-        for w in &report.warnings {
-            println!("warning: {w}");
-        }
+        print_summary(&report);
     }
-    Ok(())
+    match report.status {
+        FitStatus::Failed => Err(crate::Error::FitFailed(format!(
+            "{}; the fitted model and report are written for inspection: fit with landmarks (--landmarks)",
+            report.status_reasons.join("; ")
+        ))),
+        FitStatus::Ok | FitStatus::Doubtful => Ok(()),
+    }
+}
+
+/// The text output: the status and its reasons first, then what the fit did not optimise (the
+/// patient's skin to the model), then the rest.
+fn print_summary(report: &crate::register::qa::QaReport) {
+    let status = serde_json::to_value(report.status).unwrap_or_default();
+    println!(
+        "status: {} ({} start, {:.1} s)",
+        status.as_str().unwrap_or("?"),
+        report.start,
+        report.seconds
+    );
+    for reason in &report.status_reasons {
+        println!("  because {reason}");
+    }
+    if let Some(reverse) = &report.patient_skin_to_model {
+        let d = &reverse.distance_mm;
+        println!(
+            "patient skin to model over the face: mean {:.2} mm, p95 {:.2} mm, max {:.2} mm ({} vertices)",
+            d.mean, d.p95, d.max, d.count
+        );
+    }
+    let s = &report.skin_distance_mm;
+    println!(
+        "model skin to patient (what the fit projected onto): mean {:.2} mm, p95 {:.2} mm, max {:.2} mm; {} elements repaired, min scaled Jacobian {:.3}",
+        s.mean, s.p95, s.max, report.repaired_elements, report.min_scaled_jacobian
+    );
+    if let Some(line) = bone_line(report) {
+        println!("{line}");
+    }
+    for w in &report.warnings {
+        println!("warning: {w}");
+    }
 }
 
 /// The bone figures of a fit with a bone surface, for the text output: the covered

@@ -77,7 +77,10 @@ pub fn run() -> i32 {
         Ok(()) => 0,
         Err(error) => {
             eprintln!("error: {error}");
-            1
+            match error {
+                crate::Error::FitFailed(_) => crate::Error::FIT_FAILED_EXIT_CODE,
+                _ => 1,
+            }
         }
     }
 }

@@ -92,6 +92,18 @@ impl ImageVolume {
         })
     }
 
+    /// The same image with every length (voxel sizes and origin) multiplied by `mm_per_unit`:
+    /// for a volume whose header states no length unit, or a wrong one.
+    pub fn with_length_unit(mut self, mm_per_unit: f64) -> Self {
+        for row in self.affine.iter_mut().take(3) {
+            for value in row.iter_mut() {
+                *value *= mm_per_unit;
+            }
+        }
+        self.spacing = column_norms(&self.affine);
+        self
+    }
+
     /// An axis-aligned affine: voxel (0,0,0) at `origin`, steps `spacing` along +x, +y, +z.
     pub fn axis_aligned_affine(spacing: [f64; 3], origin: Vec3) -> [[f64; 4]; 4] {
         [

@@ -58,6 +58,15 @@ pub fn distances(points: &[Vec3], surface: &SurfaceIndex) -> Vec<f64> {
 /// The whole report, as `--report qa.json` writes it.
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct QaReport {
+    /// `ok`, `doubtful` (look at the fit before using it) or `failed` (a gross misplacement or an
+    /// invalid mesh: do not use it), from the figures the fit did not optimise
+    /// ([`super::fit::checks::assess`]).
+    pub status: super::fit::checks::FitStatus,
+    /// Why the status is not `ok`: each figure against its limit.
+    pub status_reasons: Vec<String>,
+    /// The patient's anatomy where the fit put the face: its mirror symmetry about the fitted
+    /// face's mid-plane and the nose at the fitted nose tip.
+    pub anatomy_checks: super::fit::checks::AnatomyChecks,
     /// "landmarks_tps", "anatomical_axes_icp" (a volume's data, in its patient frame) or
     /// "principal_axes_icp".
     pub start: String,

@@ -132,22 +132,43 @@ pub fn read_scan(
         }
     }
     let report = check_surface(&surface);
-    let size = report.extent.iter().cloned().fold(0.0, f64::max);
-    if !(30.0..=1500.0).contains(&size) {
-        let raw = size / scale;
-        let hint = [Units::M, Units::Cm, Units::Mm, Units::Um]
-            .into_iter()
-            .find(|u| (30.0..=1500.0).contains(&(raw * u.to_mm())))
-            .map(|u| format!("; if the file is in {0}, pass --units {0}", u.name()))
-            .unwrap_or_default();
-        let [x, y, z] = report.extent;
-        return Err(Error::Invalid(format!(
-            "{}: the surface spans {x:.4} x {y:.4} x {z:.4} {} (largest {raw:.4}), which does not look like a face in mm (30..1500 mm){hint}",
-            path.display(),
-            units.unwrap_or_default().name(),
-        )));
-    }
+    check_head_extent(path, "surface", report.extent, units)?;
     Ok((surface, report))
+}
+
+/// The extent (mm) a face or head scan can have: from a face alone to a head with the neck and
+/// shoulders.
+pub const HEAD_EXTENT_MM: std::ops::RangeInclusive<f64> = 30.0..=1500.0;
+
+/// Fails unless the largest side of `extent_mm` (already converted from `units`, mm by default)
+/// lies in [`HEAD_EXTENT_MM`]; the error gives the measured size in the file's numbers and the
+/// `--units` that would make it a head, so that a file in metres, centimetres or micrometres is
+/// not fitted as a tiny or huge object.
+pub fn check_head_extent(
+    path: &Path,
+    what: &str,
+    extent_mm: [f64; 3],
+    units: Option<Units>,
+) -> Result<()> {
+    let size = extent_mm.iter().cloned().fold(0.0, f64::max);
+    if HEAD_EXTENT_MM.contains(&size) {
+        return Ok(());
+    }
+    let units = units.unwrap_or_default();
+    let raw = size / units.to_mm();
+    let hint = [Units::M, Units::Cm, Units::Mm, Units::Um]
+        .into_iter()
+        .find(|u| HEAD_EXTENT_MM.contains(&(raw * u.to_mm())))
+        .map(|u| format!("; if the file is in {0}, pass --units {0}", u.name()))
+        .unwrap_or_default();
+    let [x, y, z] = extent_mm.map(|e| e / units.to_mm());
+    Err(Error::Invalid(format!(
+        "{}: the {what} spans {x:.4} x {y:.4} x {z:.4} {} (largest {raw:.4}), which does not look like a face or head in mm ({:.0}..{:.0} mm){hint}",
+        path.display(),
+        units.name(),
+        HEAD_EXTENT_MM.start(),
+        HEAD_EXTENT_MM.end(),
+    )))
 }
 
 /// Counts degenerate triangles, non-manifold, boundary and inconsistently oriented edges and

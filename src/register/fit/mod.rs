@@ -29,6 +29,7 @@ use super::repair::{jacobian_stats, repair, RepairParams};
 use super::surface::{boundary_surface, ElasticParams};
 use super::tps::ThinPlateSpline;
 
+pub mod checks;
 mod report;
 mod stages;
 use report::{bone_figures, fascia_check, patient_skin_to_model, thin_bone_distances, BoneNodes};
@@ -347,8 +348,12 @@ pub fn fit_with_progress(
     let patient_to_model =
         patient_skin_to_model(&mesh, model, patient, &skin_index, &skin_triangles);
     let hausdorff = summarize(&d).max.max(patient_to_model.distance_mm.max);
+    let anatomy_checks = anatomy_checks_of(model, &mesh, &skin_triangles, &skin_index);
     stages.distances = laps.lap();
-    let report = QaReport {
+    let mut report = QaReport {
+        status: checks::FitStatus::Ok,
+        status_reasons: Vec::new(),
+        anatomy_checks,
         start,
         method,
         image_registration,
@@ -385,6 +390,7 @@ pub fn fit_with_progress(
         warnings,
         seconds: clock.elapsed().as_secs_f64(),
     };
+    (report.status, report.status_reasons) = checks::assess(&report);
     Ok(Fit {
         mesh,
         report,
@@ -392,6 +398,30 @@ pub fn fit_with_progress(
         node_bone_distance: bone.node_distance,
         bone_pairings,
     })
+}
+
+/// [`checks::anatomy_checks`] of the fitted mesh.
+fn anatomy_checks_of(
+    model: &FitModel,
+    mesh: &VolumeMesh,
+    skin_triangles: &[[u32; 3]],
+    patient_skin: &SurfaceIndex,
+) -> checks::AnatomyChecks {
+    let Ok(model_skin) = SurfaceIndex::new(&TriSurface {
+        positions: mesh.positions.clone(),
+        triangles: skin_triangles.to_vec(),
+        ..Default::default()
+    }) else {
+        return checks::AnatomyChecks::default();
+    };
+    checks::anatomy_checks(
+        &model.mesh.positions,
+        &mesh.positions,
+        model.skin_nodes,
+        model.landmarks,
+        patient_skin,
+        &model_skin,
+    )
 }
 
 /// The normal of the patient surface under each node put on one (skin nodes on the skin, bone
