@@ -774,14 +774,19 @@ function showQa() {
   const mm = (v) => `${v.toFixed(2)} mm`;
   const d = r.skin_distance_mm;
   const back = r.patient_skin_to_model?.distance_mm;
+  // The verdict first: from the figures the fit did not optimise (see `model fit --help`).
+  const status = r.status ?? 'ok';
   const figures = [
+    ['status', status + (r.status_reasons?.length ? `: ${r.status_reasons.join('; ')}` : '')],
+    // What the fit did not project onto leads: the patient's skin over the face to the model.
+    ...(back?.count ? [['patient skin to model', `p95 ${mm(back.p95)}, max ${mm(back.max)} (${back.count} vertices)`]] : []),
+    ...(r.anatomy_checks?.mirrored_skin_distance_mm ? [['mirror symmetry', `p50 ${mm(r.anatomy_checks.mirrored_skin_distance_mm.p50)}, p90 ${mm(r.anatomy_checks.mirrored_skin_distance_mm.p90)} (the patient's skin under the face mirrored in the fitted mid-plane)`]] : []),
+    ...(r.anatomy_checks?.nose_projection_mm != null ? [['nose projection', mm(r.anatomy_checks.nose_projection_mm)]] : []),
     ['start', r.start.replaceAll('_', ' ')],
     // Which fit ran: surface, image, or image then surface (the default for a CT).
     ['method', (r.method ?? 'surface').replaceAll('_', ' ')],
-    ['skin distance', `mean ${mm(d.mean)}, p95 ${mm(d.p95)}, max ${mm(d.max)} (${d.count} nodes)`],
+    ['model skin to patient', `mean ${mm(d.mean)}, p95 ${mm(d.p95)}, max ${mm(d.max)} (${d.count} nodes; the surface the fit projected onto)`],
     ['within 2 mm', `${r.within_2mm_percent.toFixed(1)} % of the measured skin nodes`],
-    // The other direction: the patient's skin over the face to the model's.
-    ...(back?.count ? [['patient skin to model', `p95 ${mm(back.p95)}, max ${mm(back.max)} (${back.count} vertices)`]] : []),
     ...(r.bone_distance_mm ? [['bone distance', `mean ${mm(r.bone_distance_mm.mean)}, p95 ${mm(r.bone_distance_mm.p95)}, max ${mm(r.bone_distance_mm.max)}`]] : []),
     ...(r.bone_within_2mm_percent != null ? [['bone within 2 mm', boneWithin(r)]] : []),
     ['Jacobians', `min scaled ${r.min_scaled_jacobian.toFixed(3)}; ${r.jacobian_after_repair.non_positive} inverted and ${r.jacobian_after_repair.below_threshold} below ${r.jacobian_after_repair.threshold} after the repair (${r.jacobian_before_repair.below_threshold} before)`],
@@ -789,6 +794,7 @@ function showQa() {
     ['time', `${r.seconds.toFixed(1)} s`],
   ];
   $('#qa-name').textContent = `(fit ${job.id})`;
+  $('#qa').dataset.status = status;
   $('#qa-figures').replaceChildren(...figures.flatMap(([term, value]) => {
     const dt = document.createElement('dt');
     dt.textContent = term;

@@ -376,7 +376,8 @@ async function main() {
     check(fitted.state === 'done', `the fit job finished: ${fitted.state} ${fitted.error ?? ''}`);
     await page.waitForSelector('#qa:not([hidden])');
     const qa = await page.textContent('#qa-figures');
-    check(/skin distance/.test(qa) && /min scaled/.test(qa), `the fit's QA figures are shown: ${qa}`);
+    check(/model skin to patient/.test(qa) && /min scaled/.test(qa), `the fit's QA figures are shown: ${qa}`);
+    check(/^status\s*(ok|doubtful|failed)/.test(qa), `the QA leads with the fit's status: ${qa}`);
     check(/method\s*surface/.test(qa), `the QA says which fit ran (a scan: the surface fit): ${qa}`);
     check(/patient skin to model\s*p95 \d+\.\d\d mm, max \d+\.\d\d mm \(\d+ vertices\)/.test(qa), `the QA gives the other direction too, the patient's skin to the model's: ${qa}`);
     check((await page.inputValue('#outline')).endsWith('fitted.json'), 'the fitted model is outlined');
