@@ -1110,10 +1110,9 @@ fn calculix_cauchy(
         .arg("cube")
         .current_dir(&dir)
         .output();
-    let Ok(output) = run else {
-        eprintln!("ccx not found: the CalculiX cross-check is skipped");
-        return None;
-    };
+    let output = run.unwrap_or_else(|e| {
+        panic!("cannot run ccx (CalculiX) for the cross-check: {e}; `./build.sh deps` installs it (Debian calculix-ccx)")
+    });
     assert!(
         output.status.success(),
         "ccx failed: {}",
