@@ -184,8 +184,9 @@ fn patch_test_reproduces_linear_fields_on_distorted_hexahedra_and_wedges() {
             for (n, &p) in positions.iter().enumerate() {
                 let expected = linear_field(p, scale);
                 for i in 0..3 {
+                    // Measured 3.9e-15 (NLGEOM, relative to the field's scale); 2.6x.
                     assert!(
-                        (u[n][i] - expected[i]).abs() < 1e-10 * scale,
+                        (u[n][i] - expected[i]).abs() < 1e-14 * scale,
                         "wedges {wedges} nlgeom {nlgeom}: node {n} dof {i}: {} vs {}",
                         u[n][i],
                         expected[i]
@@ -245,20 +246,24 @@ fn element_tangent_matches_finite_differences_of_the_force() {
                     let fd = (fp.force[p] - fm.force[p]) / (2.0 * h);
                     let k = base.stiffness[p * MAX_DOFS + q];
                     worst = worst.max((fd - k).abs());
-                    // Symmetric, as a pure displacement energy must be.
+                    // Symmetric, as a pure displacement energy must be: measured 1.9e-16 of the
+                    // largest entry (round-off), bound 5 ulp.
                     let kt = base.stiffness[q * MAX_DOFS + p];
-                    assert!((k - kt).abs() <= 1e-10 * scale);
+                    assert!((k - kt).abs() <= 1e-15 * scale);
                 }
             }
+            // Central differences with h = 1e-6: measured at most 5.1e-10 of the largest entry
+            // over both elements and treatments; 3x.
             assert!(
-                worst <= 1e-6 * scale,
+                worst <= 1.5e-9 * scale,
                 "wedges {wedges} {treatment:?}: tangent error {worst:e} (scale {scale:e})"
             );
             let fscale = base.force[..3 * n]
                 .iter()
                 .fold(0.0f64, |a, b| a.max(b.abs()));
+            // Measured at most 5.7e-10 of the largest force component; 2.6x.
             assert!(
-                worst_force <= 1e-6 * fscale,
+                worst_force <= 1.5e-9 * fscale,
                 "wedges {wedges} {treatment:?}: force vs energy {worst_force:e}"
             );
         }
@@ -339,10 +344,11 @@ fn mean_dilatation_does_not_lock_and_converges_for_nearly_incompressible_bending
         errors[2] < 0.05,
         "4 elements through the thickness: {errors:?}"
     );
-    // Euler-Bernoulli with E = 3 mu (incompressible): P L^3 / (3 E I) with I = 1/12.
+    // Euler-Bernoulli with E = 3 mu (incompressible): P L^3 / (3 E I) with I = 1/12. The
+    // extrapolated tip is measured 0.79 % off the beam (shear and the clamp's constraint); 2.5x.
     let beam = 1e-3 * 125.0 / (3.0 * 3.0 / 12.0);
     assert!(
-        (reference - beam).abs() / beam < 0.1,
+        (reference - beam).abs() / beam < 0.02,
         "{reference} vs {beam}"
     );
     // Full integration locks: far too stiff on the same meshes.
@@ -352,10 +358,15 @@ fn mean_dilatation_does_not_lock_and_converges_for_nearly_incompressible_bending
         "full {full} vs mean dilatation {}",
         md[1]
     );
-    // NLGEOM with a small load follows the small-strain solution.
+    // NLGEOM with a small load follows the small-strain solution: measured 9.6e-6 apart
+    // (relative); 3x.
     let problem = cantilever(2, bulk, true, 1e-4);
     let nonlinear = tip_deflection(&problem, &solve_with(&problem, 1.0, bulk, &direct()));
-    assert!((nonlinear / 1e-1 - md[1]).abs() < 1e-3 * md[1]);
+    assert!(
+        (nonlinear / 1e-1 - md[1]).abs() < 3e-5 * md[1],
+        "{nonlinear} vs {}",
+        md[1] * 1e-1
+    );
 }
 
 #[test]
@@ -396,20 +407,27 @@ fn newton_converges_quadratically() {
     let r = &increments.last().unwrap().residuals;
     let r0 = r[0];
     let rel: Vec<f64> = r.iter().map(|x| x / r0).collect();
-    // Where the error is small, the next residual goes like the square of this one.
+    // Where the error is small, the next residual goes like the square of this one: measured
+    // `r_next / r^2` = 1.9 and 0.47 on the two steps above the floor; bound 2.6x.
     let mut quadratic = 0;
     for w in rel.windows(2) {
         // Above the round-off floor (~1e-13 of r0 here).
         if w[0] < 1e-2 && w[1] > 1e-11 {
             assert!(
-                w[1] < 10.0 * w[0] * w[0],
+                w[1] < 5.0 * w[0] * w[0],
                 "not quadratic: {rel:?} ({increments:?})"
             );
             quadratic += 1;
         }
     }
-    assert!(quadratic >= 1, "{rel:?} ({increments:?})");
-    assert!(solution.stats.max_displacement_mm > 0.1);
+    // Two steps between 1e-2 and the floor (measured).
+    assert!(quadratic >= 2, "{rel:?} ({increments:?})");
+    // Measured 1.07 mm: the load bends the column well beyond small strain.
+    assert!(
+        solution.stats.max_displacement_mm > 0.5,
+        "{}",
+        solution.stats.max_displacement_mm
+    );
 }
 
 #[test]
@@ -590,8 +608,9 @@ fn assembled_tangent_matches_finite_differences_with_a_tie_inside_the_mesh() {
             worst = worst.max((stored - fd).abs());
         }
     }
+    // Central differences with h = 1e-6: measured 7.9e-10; 3x.
     assert!(
-        worst < 1e-6,
+        worst < 2.5e-9,
         "tangent off its finite differences by {worst}"
     );
 }
@@ -642,16 +661,20 @@ fn mpc_tie_transfers_force_and_follows_its_masters() {
         value: -0.15,
     });
     let u_split = solve_with(&split, 1.0, 10.0, &direct());
+    // The same equations up to round-off: measured 2.2e-16 mm on displacements up to 2.5 mm;
+    // bound 10 ulp of 2.5 (the factorisation's kernels differ by CPU).
     for k in 0..split.mesh.node_count() {
         for i in 0..3 {
-            assert!((u_tied[k][i] - u_split[k][i]).abs() < 1e-9, "node {k}");
+            assert!((u_tied[k][i] - u_split[k][i]).abs() < 5e-15, "node {k}");
         }
     }
+    // Exact by elimination (measured 0); bound a few ulp.
     let (ua, ub, uc) = (u_tied[a as usize], u_tied[b as usize], u_tied[c as usize]);
     for ((ta, tb), tc) in ua.iter().zip(&ub).zip(&uc) {
-        assert!((tc - (0.25 * ta + 0.75 * tb)).abs() < 1e-12);
+        assert!((tc - (0.25 * ta + 0.75 * tb)).abs() < 1e-15);
     }
-    assert!(u_tied[c as usize][2] < -1e-3);
+    // Measured -2.45 mm.
+    assert!(u_tied[c as usize][2] < -1.0, "{:?}", u_tied[c as usize]);
 }
 
 /// A cable pulled along its axis follows `u = F L / (E A)` (small strain and NLGEOM); pushed, it
@@ -690,8 +713,9 @@ fn truss_carries_axial_load_and_cable_goes_slack_in_compression() {
         });
         let u = solve_with(&problem, 1.0, 10.0, &direct());
         let expected = 2.0 * 10.0 / (200.0 * 0.5);
+        // Measured exact (0); bound 5 ulp.
         assert!(
-            (u[b as usize][0] - expected).abs() < 1e-9 * expected,
+            (u[b as usize][0] - expected).abs() < 1e-15 * expected,
             "{nlgeom}: {:?}",
             u[b as usize]
         );
@@ -747,8 +771,9 @@ fn body_load_gives_the_self_weight_column_solution() {
         .unwrap();
     // E_oedometric = K + 4/3 mu = 2 for nu = 0.
     let expected = -1e-3 * 100.0 * 16.0 / (2.0 * 2.0);
+    // Measured 3.3e-16 mm off (round-off); 3x.
     assert!(
-        (u[top][2] - expected).abs() < 1e-10,
+        (u[top][2] - expected).abs() < 1e-15,
         "{} vs {expected}",
         u[top][2]
     );
@@ -758,9 +783,16 @@ fn body_load_gives_the_self_weight_column_solution() {
 fn pcg_with_a_reused_factorization_matches_the_direct_solve() {
     let problem = cantilever(2, 100.0, true, 2e-3);
     let direct_u = solve_with(&problem, 1.0, 100.0, &direct());
-    for strategy in [
-        LinearStrategy::reused_factorization(facetwin::fem::Precision::Double),
-        LinearStrategy::reused_factorization(facetwin::fem::Precision::Single),
+    // Measured 8.6e-15 (double) and 2.1e-13 (single) of the tip deflection; 3x.
+    for (strategy, tolerance) in [
+        (
+            LinearStrategy::reused_factorization(facetwin::fem::Precision::Double),
+            3e-14,
+        ),
+        (
+            LinearStrategy::reused_factorization(facetwin::fem::Precision::Single),
+            6e-13,
+        ),
     ] {
         let options = SolverOptions {
             linear: strategy,
@@ -771,7 +803,7 @@ fn pcg_with_a_reused_factorization_matches_the_direct_solve() {
         let scale = tip_deflection(&problem, &direct_u);
         for (a, b) in u.iter().zip(&direct_u) {
             for i in 0..3 {
-                assert!((a[i] - b[i]).abs() < 1e-6 * scale, "{strategy:?}");
+                assert!((a[i] - b[i]).abs() < tolerance * scale, "{strategy:?}");
             }
         }
     }
@@ -794,11 +826,13 @@ fn projected_and_exact_tangents_reach_the_same_large_deflection() {
     let exact = solve(TangentTreatment::Exact);
     let projected = solve(TangentTreatment::Projected);
     let scale = tip_deflection(&problem, &exact.displacement);
-    assert!(scale > 0.5, "tip deflection {scale}");
-    // Only the Newton path differs: the residual, hence the equilibrium, is the same.
+    // Measured 3.65 mm: three quarters of the length.
+    assert!(scale > 3.0, "tip deflection {scale}");
+    // Only the Newton path differs: the residual, hence the equilibrium, is the same. Both
+    // stop within the residual tolerance 1e-8: measured 2.7e-9 of the tip deflection; 3x.
     for (a, b) in projected.displacement.iter().zip(&exact.displacement) {
         for i in 0..3 {
-            assert!((a[i] - b[i]).abs() < 1e-6 * scale, "{a:?} vs {b:?}");
+            assert!((a[i] - b[i]).abs() < 8e-9 * scale, "{a:?} vs {b:?}");
         }
     }
     assert_eq!(projected.stats.indefinite_factorizations, 0);
@@ -806,15 +840,21 @@ fn projected_and_exact_tangents_reach_the_same_large_deflection() {
 
 #[test]
 fn quasi_newton_on_a_reused_factorization_matches_the_direct_solve() {
-    // A large tip load (deflection of about a third of the length): strongly nonlinear.
+    // A large tip load (deflection of three quarters of the length): strongly nonlinear.
     let problem = cantilever(2, 100.0, true, 0.05);
     let reference = Solver::with_materials(&problem, material(1.0, 100.0), &direct())
         .unwrap()
         .solve()
         .unwrap();
     let scale = tip_deflection(&problem, &reference.displacement);
-    assert!(scale > 0.5, "tip deflection {scale}");
-    for strategy in [LinearStrategy::bfgs(), LinearStrategy::modified_newton()] {
+    // Measured 3.65 mm.
+    assert!(scale > 3.0, "tip deflection {scale}");
+    // Both stop within the residual tolerance 1e-8: measured 3.9e-10 (BFGS) and 2.5e-11
+    // (modified Newton) of the tip deflection; 3x.
+    for (strategy, tolerance) in [
+        (LinearStrategy::bfgs(), 1.2e-9),
+        (LinearStrategy::modified_newton(), 7.5e-11),
+    ] {
         let options = SolverOptions {
             linear: strategy,
             ..SolverOptions::default()
@@ -825,7 +865,7 @@ fn quasi_newton_on_a_reused_factorization_matches_the_direct_solve() {
             .unwrap();
         for (a, b) in solution.displacement.iter().zip(&reference.displacement) {
             for i in 0..3 {
-                assert!((a[i] - b[i]).abs() < 1e-6 * scale, "{strategy:?}");
+                assert!((a[i] - b[i]).abs() < tolerance * scale, "{strategy:?}");
             }
         }
         let stats = &solution.stats;
@@ -870,10 +910,11 @@ fn single_precision_factor_falls_back_to_double_on_an_ill_conditioned_tangent() 
         "no fallback: {:?}",
         solution.stats.warnings
     );
+    // Within the residual tolerance 1e-8: measured 2.1e-8 of the tip deflection; 3x.
     let scale = tip_deflection(&problem, &reference);
     for (a, b) in solution.displacement.iter().zip(&reference) {
         for i in 0..3 {
-            assert!((a[i] - b[i]).abs() < 1e-6 * scale);
+            assert!((a[i] - b[i]).abs() < 6e-8 * scale, "{a:?} vs {b:?}");
         }
     }
 }
@@ -901,9 +942,10 @@ fn a_reloaded_solver_gives_the_fresh_solvers_answer_and_refuses_a_new_structure(
         tip_deflection(&second, &start),
     );
     assert!(scale > 1.3 * before, "{scale} vs {before}");
+    // Both within the residual tolerance 1e-8: measured 1.6e-10 of the tip deflection; 3x.
     for (a, b) in continued.iter().zip(&fresh) {
         for i in 0..3 {
-            assert!((a[i] - b[i]).abs() < 1e-6 * scale, "{a:?} vs {b:?}");
+            assert!((a[i] - b[i]).abs() < 5e-10 * scale, "{a:?} vs {b:?}");
         }
     }
 

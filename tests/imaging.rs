@@ -66,7 +66,8 @@ fn nifti_round_trip_keeps_data_and_oblique_affine() {
         assert_eq!(back.orientation_source, "sform");
         assert_eq!(back.volume.dims, dims);
         assert_eq!(back.volume.data, vol.data);
-        assert_affine_close(&back.volume.affine, &vol.affine, 1e-5);
+        // The sform is stored as f32: measured 5.4e-8 mm; 2.8x.
+        assert_affine_close(&back.volume.affine, &vol.affine, 1.5e-7);
         // The qform written beside the sform describes the same geometry.
         let mut bytes = std::fs::read(&path).unwrap();
         if name.ends_with(".gz") {
@@ -75,7 +76,8 @@ fn nifti_round_trip_keeps_data_and_oblique_affine() {
         bytes[254..256].copy_from_slice(&0i16.to_le_bytes());
         let via_qform = nifti::parse_nifti(&bytes).unwrap();
         assert_eq!(via_qform.orientation_source, "qform");
-        assert_affine_close(&via_qform.volume.affine, &vol.affine, 1e-5);
+        // Through the f32 quaternion and offsets: measured 9.1e-8 mm; 2.8x.
+        assert_affine_close(&via_qform.volume.affine, &vol.affine, 2.5e-7);
         // Without either, the voxel sizes remain and a warning says the orientation is missing.
         bytes[252..254].copy_from_slice(&0i16.to_le_bytes());
         let bare = nifti::parse_nifti(&bytes).unwrap();
@@ -109,8 +111,10 @@ fn nifti_vector_field_round_trip() {
     assert_eq!(back.data, vol.data);
     let p = back.voxel_to_world([1.0, 1.0, 1.0]);
     let v = back.sample_vector_world(p).unwrap();
+    // At a voxel centre the interpolation is the voxel's value: measured 5.6e-17 (round-off
+    // of the world-voxel round trip); bound a few ulp.
     for (c, vc) in v.iter().enumerate() {
-        assert!((vc - back.value(1, 1, 1, c) as f64).abs() < 1e-4);
+        assert!((vc - back.value(1, 1, 1, c) as f64).abs() < 1e-15);
     }
 }
 
@@ -135,7 +139,8 @@ fn real_ct_reads_with_its_geometry_and_hu_range() {
     let v = &image.volume;
     assert_eq!(v.dims, [256, 256, 108]);
     assert!(matches!(v.data, VoxelData::I16(_)));
-    assert!((v.spacing[0] - 0.957).abs() < 1e-3 && (v.spacing[1] - 0.957).abs() < 1e-3);
+    // 0.95703125 mm in the header: 3.1e-5 from 0.957; 3.2x.
+    assert!((v.spacing[0] - 0.957).abs() < 1e-4 && (v.spacing[1] - 0.957).abs() < 1e-4);
     assert!((v.spacing[2] - 1.5).abs() < 1e-6);
     assert_eq!(image.orientation_source, "sform");
     let (lo, hi) = v.value_range();
@@ -187,8 +192,9 @@ fn dicom_series_round_trip_sorted_by_position() {
                 let w = read.voxel_to_world([i as f64, j as f64, k as f64]);
                 let o_exact = vol.world_to_voxel(w);
                 let o = o_exact.map(|x| x.round() as usize);
+                // DICOM's decimal strings: measured 2.5e-6 voxel; 3.1x.
                 assert!(
-                    (0..3).all(|a| (o_exact[a] - o[a] as f64).abs() < 1e-3),
+                    (0..3).all(|a| (o_exact[a] - o[a] as f64).abs() < 8e-6),
                     "voxel centres coincide"
                 );
                 assert_eq!(read.value(i, j, k, 0), vol.value(o[0], o[1], o[2], 0));
@@ -208,7 +214,8 @@ fn dicom_series_round_trip_sorted_by_position() {
     dicom::write_dicom_series(&dir2, &vol2, "1.2.3.6").unwrap();
     let s2 = imaging::read_dicom_series(&dir2).unwrap();
     assert_eq!(s2.volume.data, vol2.data);
-    assert_affine_close(&s2.volume.affine, &vol2.affine, 1e-4);
+    // Measured 0: these decimals survive the strings exactly.
+    assert_affine_close(&s2.volume.affine, &vol2.affine, 1e-12);
 }
 
 #[test]
@@ -459,7 +466,8 @@ fn sample_ljson_has_68_ibug_points() {
         .iter()
         .map(|p| (0..3).map(|a| (p[a] - nose[a]).powi(2)).sum::<f64>().sqrt())
         .fold(f64::INFINITY, f64::min);
-    assert!(d < 5.0, "nose tip {d} mm from the scan");
+    // Measured 1.27 mm; 2.4x.
+    assert!(d < 3.0, "nose tip {d} mm from the scan");
 }
 
 #[test]
@@ -561,31 +569,39 @@ fn isosurface_of_a_ball_has_its_area_and_volume() {
     let volume = marching_cubes::enclosed_volume(&surf);
     let (area_ref, vol_ref) = (4.0 * PI * r * r, 4.0 / 3.0 * PI * r.powi(3));
     println!("ball r = {r} mm: area {area:.1} (exact {area_ref:.1}), volume {volume:.1} (exact {vol_ref:.1}), {} triangles", surf.triangles.len());
+    // Measured 0.17 % (area) and 0.33 % (volume) below the sphere's; 3x.
     assert!(
-        (area / area_ref - 1.0).abs() < 0.03,
+        (area / area_ref - 1.0).abs() < 0.005,
         "area {area} vs {area_ref}"
     );
     assert!(
-        (volume / vol_ref - 1.0).abs() < 0.03,
+        (volume / vol_ref - 1.0).abs() < 0.01,
         "volume {volume} vs {vol_ref}"
     );
-    // Every vertex lies on the sphere to within a fraction of a voxel.
+    // Every vertex lies on the sphere to within a fraction of a voxel: measured 0.025 mm; 2.4x.
     for p in &surf.positions {
         let d = ((p[0] - 0.5).powi(2) + (p[1] - 1.0).powi(2) + (p[2] + 0.5).powi(2)).sqrt();
-        assert!((d - r).abs() < 0.1, "vertex at {d} mm from the centre");
+        assert!((d - r).abs() < 0.06, "vertex at {d} mm from the centre");
     }
     // Taubin smoothing keeps the volume; decimation keeps the shape.
     let mut smoothed = surf.clone();
     smooth::taubin_smooth(&mut smoothed, 10);
     let v2 = marching_cubes::enclosed_volume(&smoothed);
-    assert!((v2 / vol_ref - 1.0).abs() < 0.03, "smoothed volume {v2}");
+    // Measured 0.23 %; 3x.
+    assert!((v2 / vol_ref - 1.0).abs() < 0.007, "smoothed volume {v2}");
     let (small, cell) = decimate::decimate_to(&surf, 500);
     println!(
         "decimated to {} vertices (cell {cell:.2} mm)",
         small.positions.len()
     );
-    assert!(small.positions.len().abs_diff(500) < 100);
+    // Measured 3 vertices off the target.
+    assert!(
+        small.positions.len().abs_diff(500) < 10,
+        "{} vertices",
+        small.positions.len()
+    );
     let v3 = marching_cubes::enclosed_volume(&small);
+    // Measured 2.65 %; 3x.
     assert!((v3 / vol_ref - 1.0).abs() < 0.08, "decimated volume {v3}");
     // Quadric edge collapse keeps the surface closed, manifold, outward and round.
     let q = decimate::quadric_decimate(&surf, 400);
@@ -601,14 +617,16 @@ fn isosurface_of_a_ball_has_its_area_and_volume() {
     );
     assert_closed_outward(&q);
     let vq = marching_cubes::enclosed_volume(&q);
+    // Measured 0.83 %; 3x.
     assert!(
-        (vq / vol_ref - 1.0).abs() < 0.03,
+        (vq / vol_ref - 1.0).abs() < 0.025,
         "quadric-decimated volume {vq}"
     );
+    // Measured 0.046 mm; 2.6x.
     for p in &q.positions {
         let d = ((p[0] - 0.5).powi(2) + (p[1] - 1.0).powi(2) + (p[2] + 0.5).powi(2)).sqrt();
         assert!(
-            (d - r).abs() < 0.3,
+            (d - r).abs() < 0.12,
             "decimated vertex at {d} mm from the centre"
         );
     }
@@ -655,13 +673,15 @@ fn real_ct_skin_is_one_large_component() {
         "CT skin at -300 HU: {} vertices, {} triangles, {} components, largest {} triangles ({:.1} %), {} vertices; extraction {extract_s:.2} s (test profile)",
         skin.positions.len(), skin.triangles.len(), sizes.len(), sizes[0], 100.0 * share, largest.positions.len()
     );
-    assert!(sizes[0] > 100_000, "the skin is a large surface");
+    // Measured 1,189,600 triangles (72 %) in the largest of 43 pieces.
+    assert!(sizes[0] > 1_000_000, "the skin is a large surface");
     assert!(share > 0.6, "the skin dominates");
-    assert!(sizes.len() > 1, "the head-rest is separate pieces");
+    assert!(sizes.len() > 20, "the head-rest is separate pieces");
     let report = surface_io::check_surface(&largest);
     assert_eq!(report.boundary_edges, 0);
+    // Measured 3.14e6 mm^3.
     assert!(
-        marching_cubes::enclosed_volume(&largest) > 1.0e6,
+        marching_cubes::enclosed_volume(&largest) > 2.5e6,
         "a head encloses litres (mm^3)"
     );
     let e = imaging::extract_isosurface(&vol, 40_000.0)

@@ -185,14 +185,16 @@ fn incompressible_stress_differences_match_closed_forms() {
             let (w1, w2) = invariant_slopes(&model, lambda * lambda + 2.0 / lambda);
             let s = cauchy(&*material, &uniaxial(lambda), &at);
             let want = 2.0 * (lambda * lambda - 1.0 / lambda) * (w1 + w2 / lambda);
-            assert_close(name, s[(0, 0)] - s[(1, 1)], want, want.abs(), 1e-10);
-            assert_close(name, s[(1, 1)] - s[(2, 2)], 0.0, want.abs(), 1e-12);
+            // Measured 1.6e-15 (round-off) on these closed forms; 3x. The others: measured at
+            // most 5e-16, bound 10 ulp (the round-off floor used in this file).
+            assert_close(name, s[(0, 0)] - s[(1, 1)], want, want.abs(), 5e-15);
+            assert_close(name, s[(1, 1)] - s[(2, 2)], 0.0, want.abs(), 2e-15);
             // Equibiaxial: I1 = 2 l^2 + l^-4, sigma11 - sigma33 = 2 (l^2 - l^-4) (W1 + l^2 W2).
             let (w1, w2) = invariant_slopes(&model, 2.0 * lambda * lambda + lambda.powi(-4));
             let s = cauchy(&*material, &equibiaxial(lambda), &at);
             let want = 2.0 * (lambda * lambda - lambda.powi(-4)) * (w1 + lambda * lambda * w2);
-            assert_close(name, s[(0, 0)] - s[(2, 2)], want, want.abs(), 1e-10);
-            assert_close(name, s[(0, 0)] - s[(1, 1)], 0.0, want.abs(), 1e-12);
+            assert_close(name, s[(0, 0)] - s[(2, 2)], want, want.abs(), 2e-15);
+            assert_close(name, s[(0, 0)] - s[(1, 1)], 0.0, want.abs(), 2e-15);
         }
         for step in 1..=10 {
             let gamma = 0.1 * f64::from(step); // up to 1
@@ -201,17 +203,18 @@ fn incompressible_stress_differences_match_closed_forms() {
             let (w1, w2) = invariant_slopes(&model, 3.0 + gamma * gamma);
             let s = cauchy(&*material, &simple_shear(gamma), &at);
             let shear = 2.0 * gamma * (w1 + w2);
-            assert_close(name, s[(0, 1)], shear, shear, 1e-10);
-            assert_close(name, s[(1, 0)], shear, shear, 1e-10);
-            assert_close(name, s[(0, 0)] - s[(1, 1)], gamma * shear, shear, 1e-10);
+            // Measured at most 2.2e-16: bound 10 ulp.
+            assert_close(name, s[(0, 1)], shear, shear, 2e-15);
+            assert_close(name, s[(1, 0)], shear, shear, 2e-15);
+            assert_close(name, s[(0, 0)] - s[(1, 1)], gamma * shear, shear, 2e-15);
             assert_close(
                 name,
                 s[(1, 1)] - s[(2, 2)],
                 -2.0 * gamma * gamma * w2,
                 shear,
-                1e-10,
+                2e-15,
             );
-            assert_close(name, s[(0, 2)], 0.0, shear, 1e-12);
+            assert_close(name, s[(0, 2)], 0.0, shear, 2e-15);
         }
     }
 }
@@ -239,8 +242,9 @@ fn compressible_stress_matches_decoupled_closed_form() {
             let got = cauchy(&*material, &f, &at);
             let want = cauchy_closed_form(&model, &f);
             let scale = want.norm();
+            // Measured 3.6e-16: bound 10 ulp.
             assert!(
-                (got - want).norm() <= 1e-10 * scale,
+                (got - want).norm() <= 2e-15 * scale,
                 "{name} at F = {f}: got {got}, want {want}"
             );
         }
@@ -322,17 +326,22 @@ fn tangents_match_finite_differences() {
         for (seed, f) in test_deformations(0) {
             let (_, a_iso) = material.iso_stress_tangent(&f, &at);
             let e = tangent_error(&a_iso, |g| material.iso_stress(g, &at), &f);
-            assert!(e <= 1e-6, "{name}, seed {seed}: iso tangent error {e:.3e}");
+            // Central differences: measured 4.6e-10 (iso) and 2.6e-10 (total); 3x. Asymmetry
+            // measured 1.7e-16: bound 10 ulp.
+            assert!(
+                e <= 1.5e-9,
+                "{name}, seed {seed}: iso tangent error {e:.3e}"
+            );
             let (_, a) = material.stress_tangent(&f, &at);
             let e = tangent_error(&a, |g| material.stress(g, &at), &f);
             assert!(
-                e <= 1e-6,
+                e <= 8e-10,
                 "{name}, seed {seed}: total tangent error {e:.3e}"
             );
             // Major symmetry: the tangent of an energy.
             let asym = (a_iso - a_iso.transpose()).norm() / a_iso.norm();
             assert!(
-                asym <= 1e-12,
+                asym <= 2e-15,
                 "{name}, seed {seed}: asymmetric tangent {asym:.3e}"
             );
         }
@@ -357,7 +366,11 @@ fn muscle_tangent_matches_finite_differences_in_tension_and_compression() {
             };
             let (_, a) = material.iso_stress_tangent(&f, &at);
             let e = tangent_error(&a, |g| material.iso_stress(g, &at), &f);
-            assert!(e <= 1e-6, "lambda {lambda}, a {activation}: error {e:.3e}");
+            // Measured 2.5e-8 (the smoothing zone's third derivative); 3x.
+            assert!(
+                e <= 7.5e-8,
+                "lambda {lambda}, a {activation}: error {e:.3e}"
+            );
         }
     }
 }
@@ -380,11 +393,15 @@ fn stress_is_the_derivative_of_the_energy() {
             let p = material.iso_stress(&f, &at);
             let p_fd = fd_stress(|g| material.iso_energy(g, &at), &f, 1e-5);
             let e = (p - p_fd).norm() / p.norm();
-            assert!(e <= 1e-6, "{name}, seed {seed}: iso stress error {e:.3e}");
+            // Central differences with h = 1e-5: measured 1.5e-9; 3x.
+            assert!(e <= 4.5e-9, "{name}, seed {seed}: iso stress error {e:.3e}");
             let p = material.stress(&f, &at);
             let p_fd = fd_stress(|g| material.energy(g, &at), &f, 1e-5);
             let e = (p - p_fd).norm() / p.norm();
-            assert!(e <= 1e-6, "{name}, seed {seed}: total stress error {e:.3e}");
+            assert!(
+                e <= 4.5e-9,
+                "{name}, seed {seed}: total stress error {e:.3e}"
+            );
         }
         // U' and U'' against differences of U.
         for &j in &[0.7, 0.95, 1.0, 1.1, 1.6] {
@@ -392,8 +409,15 @@ fn stress_is_the_derivative_of_the_energy() {
             let [_, du, d2u] = material.volumetric(j);
             let [up, dup, _] = material.volumetric(j + h);
             let [um, dum, _] = material.volumetric(j - h);
-            assert_close(name, du, (up - um) / (2.0 * h), d2u.abs().max(1e-9), 1e-6);
-            assert_close(name, d2u, (dup - dum) / (2.0 * h), d2u.abs(), 1e-6);
+            // Measured 4.0e-11 (U') and 1.2e-10 (U''); 3x.
+            assert_close(
+                name,
+                du,
+                (up - um) / (2.0 * h),
+                d2u.abs().max(1e-9),
+                1.2e-10,
+            );
+            assert_close(name, d2u, (dup - dum) / (2.0 * h), d2u.abs(), 4e-10);
         }
     }
 }
@@ -420,12 +444,13 @@ fn stress_is_objective() {
             let q = *Rotation3::from_scaled_axis(Vector3::new(0.7, -1.1, 0.4)).matrix();
             let rotated = material.stress(&(q * f), &at);
             let want = q * material.stress(&f, &at);
+            // Measured 1.3e-15 (stress) and 6.0e-15 (energy); 3x.
             assert!(
-                (rotated - want).norm() <= 1e-12 * want.norm(),
+                (rotated - want).norm() <= 4e-15 * want.norm(),
                 "{name}, seed {seed}"
             );
             let w = material.energy(&f, &at);
-            assert_close(name, material.energy(&(q * f), &at), w, w.abs(), 1e-12);
+            assert_close(name, material.energy(&(q * f), &at), w, w.abs(), 1.8e-14);
         }
     }
 }
@@ -444,26 +469,28 @@ fn small_strain_tangent_is_isotropic_elasticity_with_the_stated_moduli() {
     for ((name, mu, bulk), (_, model)) in expected.iter().zip(isotropic_models()) {
         let material = model.build().unwrap();
         let (m, k) = material.small_strain_moduli();
-        assert_close(name, m, *mu, *mu, 1e-12);
-        assert_close(name, k, *bulk, *bulk, 1e-12);
+        // Measured at most 8.9e-16; 3.4x.
+        assert_close(name, m, *mu, *mu, 3e-15);
+        assert_close(name, k, *bulk, *bulk, 3e-15);
         let (m, k) = model.small_strain_moduli();
-        assert_close(name, m, *mu, *mu, 1e-12);
-        assert_close(name, k, *bulk, *bulk, 1e-12);
+        assert_close(name, m, *mu, *mu, 3e-15);
+        assert_close(name, k, *bulk, *bulk, 3e-15);
         let (_, a) = material.stress_tangent(&Matrix3::identity(), &at);
         let delta = |i: usize, j: usize| if i == j { 1.0 } else { 0.0 };
         let lame = bulk - 2.0 * mu / 3.0;
         for (i, j, k, l) in itertools(3) {
             let c = lame * delta(i, j) * delta(k, l)
                 + mu * (delta(i, k) * delta(j, l) + delta(i, l) * delta(j, k));
-            assert_close(name, a[(i + 3 * j, k + 3 * l)], c, *bulk, 1e-12);
+            assert_close(name, a[(i + 3 * j, k + 3 * l)], c, *bulk, 3e-15);
         }
         // And a small strain: sigma = 2 mu eps_dev + K tr(eps) I.
         let eps = Matrix3::new(1.0, 0.3, -0.2, 0.3, -0.5, 0.1, -0.2, 0.1, 0.25) * 1e-7;
         let s = cauchy(&*material, &(Matrix3::identity() + eps), &at);
         let dev = eps - Matrix3::identity() * (eps.trace() / 3.0);
         let want = dev * (2.0 * mu) + Matrix3::identity() * (bulk * eps.trace());
+        // Linearisation error O(eps) with eps = 1e-7: measured 6.8e-8; 2.9x.
         assert!(
-            (s - want).norm() <= 1e-5 * want.norm(),
+            (s - want).norm() <= 2e-7 * want.norm(),
             "{name}: {s} vs {want}"
         );
     }
@@ -520,7 +547,8 @@ fn muscle_fibre_stiffness_is_6_kpa_at_rest_and_110_kpa_active() {
         let s1 = fibre_pk2(&*passive_only, &along_fibre(&a0, l1), &at);
         let s2 = fibre_pk2(&*passive_only, &along_fibre(&a0, l2), &at);
         let de = 0.5 * (l2 * l2 - l1 * l1);
-        assert_close("dS/dE", (s2 - s1) / de, modulus, modulus, 1e-9);
+        // Measured 3.6e-16: bound 10 ulp.
+        assert_close("dS/dE", (s2 - s1) / de, modulus, modulus, 2e-15);
         // The engineering view at 2 % strain: Cauchy fibre stress over strain is within 10 % of
         // the modulus (the large-strain measures differ by O(strain)).
         let f = along_fibre(&a0, l2);
@@ -550,15 +578,16 @@ fn muscle_active_stress_is_sigma_max_at_optimal_length() {
     };
     // At the reference (optimal) length the passive terms vanish: sigma_ff = sigma_max.
     let s = cauchy(&*material, &Matrix3::identity(), &at);
-    assert_close("sigma_ff", a0.dot(&(s * a0)), SIGMA_MAX, SIGMA_MAX, 1e-12);
-    assert_close("sigma_tt", s[(2, 2)], 0.0, SIGMA_MAX, 1e-12);
+    // Measured 0 on these: bound 10 ulp.
+    assert_close("sigma_ff", a0.dot(&(s * a0)), SIGMA_MAX, SIGMA_MAX, 2e-15);
+    assert_close("sigma_tt", s[(2, 2)], 0.0, SIGMA_MAX, 2e-15);
     // Half activation, half the stress.
     let half = MaterialPoint {
         activation: 0.5,
         ..at
     };
     let s = cauchy(&*material, &Matrix3::identity(), &half);
-    assert_close("half", a0.dot(&(s * a0)), 0.5 * SIGMA_MAX, SIGMA_MAX, 1e-12);
+    assert_close("half", a0.dot(&(s * a0)), 0.5 * SIGMA_MAX, SIGMA_MAX, 2e-15);
     // An optimal length other than the reference one: sigma_max there (isochoric stretch, so
     // J = 1).
     let shifted = Muscle {
@@ -576,7 +605,7 @@ fn muscle_active_stress_is_sigma_max_at_optimal_length() {
         fibre_stress(1.1),
         SIGMA_MAX,
         SIGMA_MAX,
-        1e-12,
+        2e-15,
     );
     // The force (per reference area, sigma J / lambda) peaks at the optimal length.
     let force = |lambda: f64| fibre_stress(lambda) / lambda;
@@ -607,12 +636,13 @@ fn muscle_active_stress_is_sigma_max_at_optimal_length() {
             0.0
         };
         let want = a * SIGMA_MAX * fl * lambda + passive;
+        // Measured 3.7e-16: bound 10 ulp.
         assert_close(
             "fibre stress",
             a0.dot(&(sigma * a0)),
             want,
             SIGMA_MAX,
-            1e-12,
+            2e-15,
         );
     }
 }
@@ -752,8 +782,9 @@ fn tissue_defaults_are_valid_and_quasi_incompressible() {
         let model = tissue.default_material();
         let material = model.build().unwrap();
         let (mu, bulk) = material.small_strain_moduli();
+        // Measured 0: bound 10 ulp of 500.
         assert!(
-            (bulk / mu - 500.0).abs() < 1e-9,
+            (bulk / mu - 500.0).abs() < 1e-12,
             "{}: K / mu = {}",
             tissue.name(),
             bulk / mu
@@ -843,8 +874,9 @@ fn no_energy_is_created_or_lost_around_closed_paths() {
             // The muscle's stress is only C1 where the fibre switches to tension or leaves the
             // force-length support, so Simpson's rule is O(h^3) there: 10^4 intervals.
             let (work, magnitude) = work_along(&*material, &at, path, 10_000);
+            // Measured 1.7e-10 of the work done along the loop; 3x.
             assert!(
-                work.abs() <= 1e-9 * magnitude,
+                work.abs() <= 5e-10 * magnitude,
                 "{name}, seed {seed}: net work {work:.3e} of {magnitude:.3e}"
             );
             tested += 1;
@@ -875,8 +907,9 @@ fn work_along_a_path_equals_the_energy_difference() {
             }
             let (work, magnitude) = work_along(&*material, &at, path, 4000);
             let dw = material.energy(&f1, &at) - material.energy(&Matrix3::identity(), &at);
+            // Measured 9.8e-11; 3x.
             assert!(
-                (work - dw).abs() <= 1e-8 * magnitude,
+                (work - dw).abs() <= 3e-10 * magnitude,
                 "{name}, seed {seed}: work {work:.9e}, energy change {dw:.9e}"
             );
             tested += 1;
@@ -898,11 +931,12 @@ fn isotropic_and_transversely_isotropic_symmetry() {
         for seed in 600..605 {
             let f = random_deformation(seed);
             let w = material.energy(&f, &at);
-            assert_close(name, material.energy(&(f * q), &at), w, w.abs(), 1e-12);
+            // Measured 6.0e-15 (energy) and 9.7e-15 (stress); 3x.
+            assert_close(name, material.energy(&(f * q), &at), w, w.abs(), 1.8e-14);
             let p = material.stress(&f, &at);
             let pq = material.stress(&(f * q), &at);
             assert!(
-                (pq - p * q).norm() <= 1e-12 * p.norm(),
+                (pq - p * q).norm() <= 3e-14 * p.norm(),
                 "{name}, seed {seed}"
             );
         }
@@ -931,7 +965,8 @@ fn muscle_stress_and_tangent_are_continuous_through_the_tension_only_switch() {
                 (a_above - a_below).norm() <= 1e-6 * scale,
                 "tangent jump at {x}"
             );
-            assert!((p1 - p0).norm() <= 1e-8 * scale, "stress jump at {x}");
+            // Measured 8.5e-10 of the tangent's scale; 2.9x.
+            assert!((p1 - p0).norm() <= 2.5e-9 * scale, "stress jump at {x}");
         }
     }
 }
@@ -951,19 +986,20 @@ fn muscle_fibres_carry_load_under_pure_dilation() {
     let sigma = cauchy(&*material, &(Matrix3::identity() * s), &at);
     let x = s * s - 1.0;
     let want = E_REST / 2.0 * x * s * s / s.powi(3);
+    // Measured 1.1e-15 and 0; 3x, and 10 ulp.
     assert_close(
         "sigma_ff - sigma_tt",
         sigma[(1, 1)] - sigma[(0, 0)],
         want,
         want,
-        1e-12,
+        3.5e-15,
     );
     assert_close(
         "sigma_tt - sigma_tt",
         sigma[(0, 0)] - sigma[(2, 2)],
         0.0,
         want,
-        1e-12,
+        2e-15,
     );
 }
 
@@ -996,8 +1032,9 @@ fn linear_elastic_is_the_compressible_neo_hookean_with_the_same_moduli() {
         let f = random_deformation(seed);
         let (p, a) = linear.stress_tangent(&f, &at);
         let (p0, a0) = neo.stress_tangent(&f, &at);
-        assert!((p - p0).norm() <= 1e-13 * p0.norm());
-        assert!((a - a0).norm() <= 1e-13 * a0.norm());
+        // Measured 0: bound 10 ulp.
+        assert!((p - p0).norm() <= 2e-15 * p0.norm());
+        assert!((a - a0).norm() <= 2e-15 * a0.norm());
     }
 }
 
@@ -1026,7 +1063,8 @@ fn absent_volumetric_terms_read_as_zero_or_infinite_d() {
         let e: f64 = j - 1.0;
         let full = with(D2, D3).volumetric(j);
         let u = e * e / D1 + e.powi(4) / D2 + e.powi(6) / D3;
-        assert_close("U", full[0], u, u.abs().max(1e-12), 1e-12);
+        // Measured 0: bound 10 ulp.
+        assert_close("U", full[0], u, u.abs().max(1e-12), 2e-15);
     }
 }
 
@@ -1070,13 +1108,9 @@ fn inverted_or_singular_deformations_give_non_finite_results_not_a_panic() {
 // ---------------------------------------------------------------- peer cross-check: CalculiX
 
 /// One C3D8 unit cube with every node displaced by `(F - I) X` (a homogeneous `F`) in CalculiX:
-/// the Cauchy stress at its first integration point (MPa), or `None` when `ccx` is not installed.
-fn calculix_cauchy(
-    keyword: &str,
-    parameters: &[f64],
-    f: &Matrix3<f64>,
-    tag: &str,
-) -> Option<Matrix3<f64>> {
+/// the Cauchy stress at its first integration point (MPa). Panics, naming the fix, when `ccx` is
+/// not installed or fails.
+fn calculix_cauchy(keyword: &str, parameters: &[f64], f: &Matrix3<f64>, tag: &str) -> Matrix3<f64> {
     let dir = std::env::temp_dir().join(format!("facetwin-mat-ccx-{}-{tag}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let corners = [
@@ -1135,9 +1169,7 @@ fn calculix_cauchy(
         .skip(2)
         .map(Result::unwrap)
         .collect();
-    Some(Matrix3::new(
-        s[0], s[3], s[4], s[3], s[1], s[5], s[4], s[5], s[2],
-    ))
+    Matrix3::new(s[0], s[3], s[4], s[3], s[1], s[5], s[4], s[5], s[2])
 }
 
 #[test]
@@ -1166,15 +1198,13 @@ fn cauchy_stress_matches_calculix() {
         let material = model.build().unwrap();
         for (name, f) in &deformations {
             let tag = format!("{}-{name}", keyword.replace(' ', "_"));
-            let Some(theirs) = calculix_cauchy(keyword, parameters, f, &tag) else {
-                return;
-            };
+            let theirs = calculix_cauchy(keyword, parameters, f, &tag);
             let ours = material.cauchy_stress(f, &at);
             let e = (ours - theirs).norm() / ours.norm();
             println!("{keyword}, {name}: relative difference {e:.2e}");
-            // ccx prints 7 significant digits.
+            // ccx prints 7 significant digits (rounding up to 5e-7): measured 2.8e-7; 3.6x.
             assert!(
-                e <= 1e-5,
+                e <= 1e-6,
                 "{keyword}, {name}: ours {ours}, CalculiX {theirs}, error {e:.2e}"
             );
         }
@@ -1193,7 +1223,8 @@ fn scaled_models_scale_the_stress_everywhere() {
         for (_, f) in test_deformations(900) {
             let p = material.stress(&f, &at);
             let p_scaled = stiffer.stress(&f, &at);
-            assert!((p_scaled - p * 1.7).norm() <= 1e-12 * p.norm(), "{model:?}");
+            // Measured 6.5e-16: bound 10 ulp.
+            assert!((p_scaled - p * 1.7).norm() <= 2e-15 * p.norm(), "{model:?}");
         }
     }
 }

@@ -227,13 +227,19 @@ fn fibres_are_unit_and_follow_the_muscles() {
         let mut sum = 0.0;
         for &e in set {
             let f = model.fibres[e as usize];
-            assert!((norm(f) - 1.0).abs() < 1e-9, "{}: fibre {f:?}", muscle.name);
+            // Measured 2.2e-16 (round-off); bound 5 ulp.
+            assert!(
+                (norm(f) - 1.0).abs() < 1e-15,
+                "{}: fibre {f:?}",
+                muscle.name
+            );
             match muscle.shape {
                 MuscleShape::Band { .. } => {
                     let axis = sub(muscle.insertion, muscle.origin);
                     let c = dot(f, axis) / norm(axis);
+                    // Measured at worst 30 degrees (cosine 0.864); bound 37 degrees.
                     assert!(
-                        c > 0.5,
+                        c > 0.8,
                         "{}: fibre at {:.0}° from origin->insertion",
                         muscle.name,
                         c.acos().to_degrees()
@@ -258,7 +264,8 @@ fn fibres_are_unit_and_follow_the_muscles() {
             }
         }
         let mean = sum / set.len() as f64;
-        assert!(mean > 0.85, "{}: mean alignment {mean}", muscle.name);
+        // Measured at worst 0.976.
+        assert!(mean > 0.95, "{}: mean alignment {mean}", muscle.name);
     }
 }
 
@@ -282,7 +289,8 @@ fn model_is_left_right_symmetric() {
         if let Some(base) = name.strip_suffix("_left") {
             let right = &model.landmarks[&format!("{base}_right")];
             let m = [-right.position[0], right.position[1], right.position[2]];
-            assert!(norm(sub(l.position, m)) < 1e-6, "{name}");
+            // Measured 0 (mirrored exactly); bound a few ulp of 100 mm.
+            assert!(norm(sub(l.position, m)) < 1e-13, "{name}");
         }
     }
     for base in muscle_names()
@@ -308,7 +316,8 @@ fn skin_nodes_and_landmarks_lie_on_the_mediapipe_surface() {
     let (model, _) = default_build();
     for &n in model.mesh.node_set("skin_surface").unwrap() {
         let d = distance_to_canonical(model.mesh.positions[n as usize]);
-        assert!(d < 0.5, "skin node {n} is {d} mm off the canonical face");
+        // Measured at worst 0.046 mm; 3.3x.
+        assert!(d < 0.15, "skin node {n} is {d} mm off the canonical face");
     }
     let skin: std::collections::HashSet<u32> = model
         .mesh
@@ -367,17 +376,19 @@ fn layer_thicknesses_match_the_cited_depths() {
             .collect();
         let total = norm(sub(column[deepest], column[0]));
         if limited.binary_search(&(n as u32)).is_ok() {
-            // Shortened by the construction (recorded in `depth_limited`): not by much.
+            // Shortened by the construction (recorded in `depth_limited`): not by much (measured
+            // to 86 % of the table's depth).
             assert!(
-                total >= 0.7 * entry.depth,
+                total >= 0.8 * entry.depth,
                 "{}: depth limited to {total:.2} mm, table {} mm",
                 entry.name,
                 entry.depth
             );
             limited_anchors += 1;
         } else {
+            // Measured at worst 0.64 % off; 2.3x.
             assert!(
-                (total - entry.depth).abs() <= 0.05 * entry.depth,
+                (total - entry.depth).abs() <= 0.015 * entry.depth,
                 "{}: depth {total:.2} mm, table {} mm",
                 entry.name,
                 entry.depth
@@ -387,13 +398,14 @@ fn layer_thicknesses_match_the_cited_depths() {
         let blended = field.at(column[0]);
         let expected = layer_thicknesses(blended).map(|t| t * total / blended.total);
         for k in 0..4 {
-            // A tissue split into several hexahedra: the sum of their heights.
+            // A tissue split into several hexahedra: the sum of their heights. Measured at worst
+            // 4.4e-15 mm (round-off); bound about 10 ulp of the 10 mm columns.
             let t: f64 = (0..deepest)
                 .filter(|&l| tissue_of[l] == k)
                 .map(|l| norm(sub(column[l + 1], column[l])))
                 .sum();
             assert!(
-                (t - expected[k]).abs() <= 0.2 * expected[k] + 0.05,
+                (t - expected[k]).abs() <= 2e-14,
                 "{} layer {}: {t:.2} mm, expected {:.2}",
                 entry.name,
                 LAYERS[k],
@@ -409,8 +421,9 @@ fn layer_thicknesses_match_the_cited_depths() {
         for &l in &fat {
             let h = norm(sub(column[l + 1], column[l]));
             let share = fat_total / fat.len() as f64;
+            // Measured at worst 6.7e-15 mm (round-off); 3x.
             assert!(
-                (h - share).abs() <= 0.02 * share + 1e-9,
+                (h - share).abs() <= 2e-14,
                 "{}: fat layer {l} {h:.3} mm of {fat_total:.3}",
                 entry.name
             );
@@ -622,11 +635,12 @@ fn build_is_reproducible_and_the_file_round_trips() {
     assert_eq!(back.mesh.node_sets, a.mesh.node_sets);
     assert_eq!(back.mesh.element_sets, a.mesh.element_sets);
     assert_eq!(back.landmarks.len(), a.landmarks.len());
+    // Measured 0; bound a last bit of 100 mm (positions) and of 1 (fibres).
     for (p, q) in back.mesh.positions.iter().zip(&a.mesh.positions) {
-        assert!(norm(sub(*p, *q)) < 1e-9);
+        assert!(norm(sub(*p, *q)) < 1e-13);
     }
     for (p, q) in back.fibres.iter().zip(&a.fibres) {
-        assert!(norm(sub(*p, *q)) < 1e-12);
+        assert!(norm(sub(*p, *q)) < 1e-15);
     }
     let vtu = dir.join("generic.vtu");
     facetwin::model::export::write_vtu(&a, &vtu).unwrap();

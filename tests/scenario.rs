@@ -184,7 +184,8 @@ fn thread_cones_sit_in_the_hypodermis_and_the_pull_reaches_the_bone() {
     let state = case.solve(&scenario::solver_options(), None).unwrap();
     let d = thread.pull_direction;
     let moved = state.report.threads[0].cone_displacement_mm.clone();
-    assert!(moved.iter().all(|&m| m > 1e-3), "cones move: {moved:?}");
+    // Measured 1.27 to 1.49 mm.
+    assert!(moved.iter().all(|&m| m > 0.5), "cones move: {moved:?}");
     // Each cone hands part of the pull to the tissue: the wire's tension grows towards the
     // pulled cone and stays below the 1 N pull.
     let tension = &state.report.threads[0].wire_tension_n;
@@ -197,8 +198,9 @@ fn thread_cones_sit_in_the_hypodermis_and_the_pull_reaches_the_bone() {
     let last = thread.cone_nodes[3] as usize;
     let u = state.solution.displacement[last];
     let along = u[0] * d[0] + u[1] * d[1] + u[2] * d[2];
+    // Measured 3.4 degrees off the pull (cosine 0.998); bound 3x the angle.
     assert!(
-        along > 0.9 * (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt(),
+        along > 0.98 * (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt(),
         "u = {u:?}, pull {d:?}"
     );
 }
@@ -218,8 +220,9 @@ fn twice_the_pull_moves_the_tissue_about_twice_as_far_by_continuation() {
         one.report.threads[0].cone_displacement_mm[3],
         two.report.threads[0].cone_displacement_mm[3],
     );
-    // Nearly linear at these small strains: twice the force, about twice the displacement.
-    assert!((b / a - 2.0).abs() < 0.15, "1 N: {a} mm, 2 N: {b} mm");
+    // Nearly linear at these small strains: twice the force, about twice the displacement
+    // (measured 2.023 times; bound 2.6x the departure from 2).
+    assert!((b / a - 2.0).abs() < 0.06, "1 N: {a} mm, 2 N: {b} mm");
 }
 
 #[test]
@@ -243,7 +246,12 @@ fn the_force_derivative_matches_a_central_difference_of_two_converged_solves() {
         !derivative.indefinite,
         "the exact tangent at rest is definite"
     );
-    assert!(derivative.relative_residual < 1e-10);
+    // Round-off of the direct solve: measured 4.4e-14; 3.4x.
+    assert!(
+        derivative.relative_residual < 1.5e-13,
+        "{}",
+        derivative.relative_residual
+    );
     let mut largest = 0.0f64;
     let mut worst = 0.0f64;
     for ((d, a), b) in derivative.displacement.iter().zip(&above).zip(&below) {
@@ -253,9 +261,11 @@ fn the_force_derivative_matches_a_central_difference_of_two_converged_solves() {
             worst = worst.max((d[k] - central).abs());
         }
     }
-    assert!(largest > 1e-3, "the pull moves the tissue: {largest} mm/N");
+    // Measured 1.28 mm/N.
+    assert!(largest > 0.5, "the pull moves the tissue: {largest} mm/N");
+    // Measured 7.1e-5 of the largest; 2.8x.
     assert!(
-        worst < 1e-3 * largest,
+        worst < 2e-4 * largest,
         "derivative off the central difference by {worst} mm/N (largest {largest} mm/N)"
     );
     let wrong = case.force_sensitivity("gravity.g", &at, &options);
@@ -276,9 +286,10 @@ fn a_wider_engagement_spreads_the_pull_and_moves_the_cone_less() {
     };
     // A pull spread over a wider cylinder of fat meets more tissue: a smaller displacement, but
     // of the same order (the tie is a mean, not a new stiffness).
+    // Measured 0.70 times as far.
     let (narrow, wide) = (with_radius(0.7), with_radius(3.0));
     assert!(
-        wide < narrow && wide > 0.3 * narrow,
+        wide < 0.9 * narrow && wide > 0.5 * narrow,
         "0.7 mm: {narrow}, 3 mm: {wide}"
     );
     let bad = THREAD.replace(
@@ -332,10 +343,10 @@ fn a_rigid_bone_move_of_the_whole_base_moves_the_block_rigidly() {
         .insert("mandible_attached".into(), bottom);
     let state = c.solve(&scenario::solver_options(), None).unwrap();
     // The solver stops at a residual of 1e-8 of the reference force (2-norm); with K/mu = 200
-    // that leaves displacement errors of order 1e-8 mm, far below 1e-6 mm.
+    // that leaves displacement errors of order 1e-8 mm: measured 3.5e-8 mm; 2.8x.
     for u in &state.solution.displacement {
         assert!(
-            (u[0]).abs() < 1e-6 && (u[1]).abs() < 1e-6 && (u[2] - 2.0).abs() < 1e-6,
+            (u[0]).abs() < 1e-7 && (u[1]).abs() < 1e-7 && (u[2] - 2.0).abs() < 1e-7,
             "{u:?}"
         );
     }
@@ -385,10 +396,12 @@ fn a_thread_scenario_exported_as_a_deck_solves_to_the_same_displacements() {
     let direct = facetwin::fem::solve(&expected, &scenario::solver_options()).unwrap();
     let from_deck = facetwin::fem::solve(&reread, &scenario::solver_options()).unwrap();
     let scale = direct.stats.max_displacement_mm;
-    assert!(scale > 1e-3, "the pull moves the tissue: {scale} mm");
+    // Measured 2.18 mm.
+    assert!(scale > 1.0, "the pull moves the tissue: {scale} mm");
+    // Measured 4.2e-11 of the largest displacement; 3x.
     for (a, b) in direct.displacement.iter().zip(&from_deck.displacement) {
         for i in 0..3 {
-            assert!((a[i] - b[i]).abs() <= 1e-6 * scale, "{a:?} vs {b:?}");
+            assert!((a[i] - b[i]).abs() <= 1.3e-10 * scale, "{a:?} vs {b:?}");
         }
     }
 }
@@ -400,8 +413,8 @@ fn an_unloaded_scenario_is_at_rest_at_once() {
     let mut case = case(THREAD);
     case.scenario.set("thread1.force", 0.0).unwrap();
     let state = case.solve(&scenario::solver_options(), None).unwrap();
-    assert!(
-        state.solution.stats.newton_iterations <= 1,
+    assert_eq!(
+        state.solution.stats.newton_iterations, 0,
         "{:?}",
         state.solution.stats.increments
     );
@@ -411,7 +424,8 @@ fn an_unloaded_scenario_is_at_rest_at_once() {
         .iter()
         .flatten()
         .fold(0.0f64, |a, &b| a.max(b.abs()));
-    assert!(moved < 1e-9, "the tissue moved {moved} mm without a load");
+    // No iteration, no update: exactly at rest.
+    assert!(moved == 0.0, "the tissue moved {moved} mm without a load");
 }
 
 #[test]
@@ -462,9 +476,11 @@ fn a_step_newton_cannot_take_at_once_is_taken_in_halves_not_from_rest() {
             worst = worst.max((a[k] - b[k]).abs());
         }
     }
-    assert!(largest > 1.0, "the pull moves the tissue: {largest} mm");
+    // Measured 9.2 mm.
+    assert!(largest > 5.0, "the pull moves the tissue: {largest} mm");
+    // Both converged to the residual tolerance 1e-8: measured 9.4e-9 of the largest; 3.2x.
     assert!(
-        worst < 1e-4 * largest,
+        worst < 3e-8 * largest,
         "{worst} mm apart (largest {largest} mm)"
     );
 }

@@ -602,8 +602,9 @@ fn a_solve_job_streams_progress_writes_its_results_and_survives_a_restart() {
         fractions.windows(2).all(|w| w[1] >= w[0] - 0.5),
         "{fractions:?}"
     );
+    // Measured 3.6 mm.
     assert!(
-        last["result"]["max_displacement_mm"].as_f64().unwrap() > 1e-3,
+        last["result"]["max_displacement_mm"].as_f64().unwrap() > 1.0,
         "{last}"
     );
     let outputs: Vec<String> = last["outputs"]
@@ -982,9 +983,10 @@ fn rom_texture_gives_the_trained_rom_the_scan_uvs(
         let node = model.mesh.node_ids.iter().position(|n| n == id).unwrap();
         let [x, y, _] = model.mesh.positions[node];
         let expected = [(x + 25.0) / 50.0, 1.0 - (y + 5.0) / 50.0];
+        // Stored as f32: measured 4.8e-8; 3x.
         for k in 0..2 {
             assert!(
-                (f64::from(uvs[v][k]) - expected[k]).abs() < 1e-5,
+                (f64::from(uvs[v][k]) - expected[k]).abs() < 1.5e-7,
                 "vertex {v} (node {id} at x {x}, y {y} mm): uv {:?}, expected {expected:?}",
                 uvs[v]
             );
@@ -1179,9 +1181,12 @@ fn a_fit_job_fits_the_case_model_to_an_uploaded_scan() {
         .any(|e| e["message"].as_str().unwrap().starts_with("fitting")));
     let report = &last["result"];
     let distance = &report["skin_distance_mm"];
-    assert!(distance["max"].as_f64().unwrap() < 0.5, "{report}");
+    // The skin lands on the scan: measured 2.2e-16 mm; bound a few ulp of the 20 mm
+    // coordinates.
+    assert!(distance["max"].as_f64().unwrap() < 1e-13, "{report}");
+    // Measured 0.993: the bump barely shears the block.
     assert!(
-        report["min_scaled_jacobian"].as_f64().unwrap() > 0.0,
+        report["min_scaled_jacobian"].as_f64().unwrap() > 0.95,
         "{report}"
     );
     let fitted_path = output(&last, "fitted.json");
@@ -1193,8 +1198,9 @@ fn a_fit_job_fits_the_case_model_to_an_uploaded_scan() {
         .map(|&n| model.mesh.positions[n as usize])
         .min_by(|a, b| (a[0].hypot(a[1] - 20.0)).total_cmp(&b[0].hypot(b[1] - 20.0)))
         .unwrap();
+    // Measured 9.6e-4 mm off; 3x.
     assert!(
-        (centre[2] - 13.5).abs() < 0.3,
+        (centre[2] - 13.5).abs() < 3e-3,
         "the skin follows the bump: {centre:?}"
     );
     let stored: serde_json::Value = serde_json::from_slice(
@@ -1260,8 +1266,9 @@ fn the_model_outline_over_a_ct_slice_is_its_skin_cut_by_the_plane() {
     let (low, high) = across
         .iter()
         .fold((f64::MAX, f64::MIN), |(l, h), &u| (l.min(u), h.max(u)));
+    // Measured 0 (here and the length below): bound 10 ulp of 22 mm.
     assert!(
-        (low - 2.0).abs() < 1e-9 && (high - 22.0).abs() < 1e-9,
+        (low - 2.0).abs() < 4e-14 && (high - 22.0).abs() < 4e-14,
         "{low} {high}"
     );
     let length: f64 = segments
@@ -1269,7 +1276,7 @@ fn the_model_outline_over_a_ct_slice_is_its_skin_cut_by_the_plane() {
         .map(|s| (s[2].as_f64().unwrap() - s[0].as_f64().unwrap()).abs())
         .sum();
     assert!(
-        (length - 20.0).abs() < 1e-9,
+        (length - 20.0).abs() < 4e-14,
         "one line across, no overlaps: {length}"
     );
     // Above the block (axial slice 10, z = 16 mm): nothing.
@@ -1368,7 +1375,8 @@ fn the_3d_skin_of_a_model_a_scan_and_a_ct_comes_in_world_mm() {
     assert_eq!(ct.status, 200, "{}", String::from_utf8_lossy(&ct.body));
     let ct = ct.json();
     let points = coordinates(&ct);
-    assert!(points.len() > 100, "{} vertices", points.len());
+    // Measured 1466.
+    assert!(points.len() > 1000, "{} vertices", points.len());
     for p in &points {
         let r = (p[0] * p[0] + (p[1] - 100.0).powi(2) + p[2] * p[2]).sqrt();
         assert!(
