@@ -236,7 +236,8 @@ mod tests {
         let p = img.voxel_to_world([1.25, 0.5, 1.0]);
         let back = img.world_to_voxel(p);
         for a in 0..3 {
-            assert!((back[a] - [1.25, 0.5, 1.0][a]).abs() < 1e-12);
+            // Measured 0: bound 10 ulp of 1.25.
+            assert!((back[a] - [1.25, 0.5, 1.0][a]).abs() < 3e-15);
         }
     }
 
@@ -244,12 +245,13 @@ mod tests {
     fn trilinear_reproduces_a_linear_field() {
         let img = ramp();
         let v = img.sample_voxel([2.5, 1.25, 0.5], 0).unwrap();
-        assert!((v - (2.5 + 12.5 + 50.0)).abs() < 1e-9);
+        // Measured 0: bound 10 ulp of 128.
+        assert!((v - (2.5 + 12.5 + 50.0)).abs() < 2e-13);
         let last = img.sample_voxel([3.0, 2.0, 1.0], 0).unwrap();
-        assert!((last - 123.0).abs() < 1e-9);
+        assert!((last - 123.0).abs() < 2e-13);
         assert!(img.sample_voxel([3.01, 0.0, 0.0], 0).is_none());
         let w = img.voxel_to_world([0.5, 0.5, 0.5]);
-        assert!((img.sample_world(w, 0).unwrap() - 55.5).abs() < 1e-9);
+        assert!((img.sample_world(w, 0).unwrap() - 55.5).abs() < 2e-13);
     }
 
     #[test]

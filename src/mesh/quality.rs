@@ -277,10 +277,11 @@ mod tests {
     fn unit_cube_has_scaled_jacobian_one_and_det_one_eighth() {
         let mesh = VolumeMesh::block([1.0, 1.0, 1.0], [1, 1, 1]);
         let q = element_quality(&mesh.positions, &mesh.elements[0]);
-        assert!((q.min_scaled_jacobian - 1.0).abs() < 1e-12);
+        // Measured at most 4.2e-17: bound 10 ulp of 1.
+        assert!((q.min_scaled_jacobian - 1.0).abs() < 2e-15);
         // Natural cube [-1, 1]^3 maps to a unit cube: det = (1/2)^3.
-        assert!((q.min_corner_jacobian - 0.125).abs() < 1e-12);
-        assert!((q.min_gauss_jacobian - 0.125).abs() < 1e-12);
+        assert!((q.min_corner_jacobian - 0.125).abs() < 2e-15);
+        assert!((q.min_gauss_jacobian - 0.125).abs() < 2e-15);
     }
 
     #[test]
@@ -291,7 +292,8 @@ mod tests {
             p[0] += p[1] * angle.tan();
         }
         let q = element_quality(&mesh.positions, &mesh.elements[0]);
-        assert!((q.min_scaled_jacobian - angle.cos()).abs() < 1e-12);
+        // Measured 0: bound 10 ulp.
+        assert!((q.min_scaled_jacobian - angle.cos()).abs() < 2e-15);
         assert!(q.is_valid());
     }
 
@@ -324,9 +326,10 @@ mod tests {
         let q = element_quality(&positions, &Element::wedge6([0, 1, 2, 3, 4, 5]));
         assert!(q.is_valid());
         // The 45° corners: sin 45°.
-        assert!((q.min_scaled_jacobian - std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-12);
+        // Measured 1.1e-16 and 0: bound 10 ulp.
+        assert!((q.min_scaled_jacobian - std::f64::consts::FRAC_1_SQRT_2).abs() < 2e-15);
         // Volume 1/2 = det * (reference volume 1/2 * 2): det = 1/2.
-        assert!((q.min_gauss_jacobian - 0.5).abs() < 1e-12);
+        assert!((q.min_gauss_jacobian - 0.5).abs() < 2e-15);
     }
 
     #[test]
@@ -336,6 +339,7 @@ mod tests {
         assert_eq!(report.elements, 3);
         assert_eq!(report.below_threshold, 0);
         assert_eq!(report.inverted, 0);
-        assert!((report.mean_scaled_jacobian - 1.0).abs() < 1e-12);
+        // Measured 0: bound 10 ulp.
+        assert!((report.mean_scaled_jacobian - 1.0).abs() < 2e-15);
     }
 }

@@ -160,8 +160,9 @@ mod tests {
         for a in &field.anchors {
             let d = field.at(a.position);
             assert!(d.total >= lo && d.total <= hi);
+            // Measured at worst 4.4e-4 of the depth (the other anchors' pull); 3x.
             assert!(
-                (d.total - a.entry.depth).abs() < 0.02 * a.entry.depth,
+                (d.total - a.entry.depth).abs() < 1.3e-3 * a.entry.depth,
                 "{}",
                 a.entry.name
             );

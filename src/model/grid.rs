@@ -610,10 +610,11 @@ mod tests {
         let steps = [1.0, 3.0, 1.0, 3.0];
         let lines = invert_cumulative(&steps, 4);
         assert_eq!(lines.len(), 5);
-        assert!((lines[0] - 0.0).abs() < 1e-12);
-        assert!((lines[1] - (1.0 + 1.0 / 3.0)).abs() < 1e-12);
-        assert!((lines[2] - 2.0).abs() < 1e-12);
-        assert!((lines[4] - 4.0).abs() < 1e-12);
+        // Measured 0: bound 10 ulp of 4.
+        assert!((lines[0] - 0.0).abs() < 1e-14);
+        assert!((lines[1] - (1.0 + 1.0 / 3.0)).abs() < 1e-14);
+        assert!((lines[2] - 2.0).abs() < 1e-14);
+        assert!((lines[4] - 4.0).abs() < 1e-14);
     }
 
     #[test]

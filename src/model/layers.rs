@@ -124,7 +124,8 @@ mod tests {
     fn thicknesses_sum_to_depth_and_keep_fat() {
         for (total, muscle) in [(2.5, 0.5), (12.0, 6.0), (24.0, 4.0), (1.0, 1.0)] {
             let t = layer_thicknesses(TissueDepth { total, muscle });
-            assert!((t.iter().sum::<f64>() - total).abs() < 1e-12);
+            // Measured 0: bound 10 ulp of 16 mm.
+            assert!((t.iter().sum::<f64>() - total).abs() < 4e-14);
             assert!(t.iter().all(|&x| x > 0.0));
             assert!(t[2] >= MIN_HYPODERMIS_FRACTION * total - 1e-12);
         }

@@ -179,10 +179,12 @@ mod tests {
                 }
             }
             for k in 0..3 {
-                assert!((x[k] - p[k]).abs() < 1e-9, "{x:?} vs {p:?}");
+                // Measured 4.4e-16: bound 10 ulp of 4.
+                assert!((x[k] - p[k]).abs() < 1e-14, "{x:?} vs {p:?}");
             }
             let sum: f64 = found.weights.iter().map(|w| w.1).sum();
-            assert!((sum - 1.0).abs() < 1e-12);
+            // Measured 0: bound 10 ulp.
+            assert!((sum - 1.0).abs() < 3e-15);
         }
         assert!(locator.locate([-1.0, 1.0, 1.0]).is_none());
         assert!(locator.locate([2.0, 1.0, 2.5]).is_none());

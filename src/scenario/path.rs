@@ -159,7 +159,8 @@ mod tests {
         let guess = secant(Some(&(0.25, state(0.25))), (0.5, &state(0.5)), 0.875);
         for (g, e) in guess.iter().zip(state(0.875)) {
             for k in 0..3 {
-                assert!((g[k] - e[k]).abs() < 1e-12, "{g:?} vs {e:?}");
+                // Measured 0: bound 10 ulp of 4.
+                assert!((g[k] - e[k]).abs() < 1e-14, "{g:?} vs {e:?}");
             }
         }
         assert_eq!(secant(None, (0.5, &state(0.5)), 1.0), state(0.5));

@@ -207,12 +207,13 @@ mod tests {
         assert_eq!(one.predict(1.6).unwrap(), field(0.8), "one state: itself");
         let two = history(&[0.8, 1.6], field);
         let secant = 2.0 * field(1.6)[0][0] - field(0.8)[0][0];
-        assert!((two.predict(2.4).unwrap()[0][0] - secant).abs() < 1e-12);
+        // Measured 8.9e-16: bound 10 ulp of 4.
+        assert!((two.predict(2.4).unwrap()[0][0] - secant).abs() < 1e-14);
         let four = history(&[0.8, 1.6, 2.4, 3.2], field);
         assert_eq!(four.best_warp(), Warp::Linear);
         let next = four.predict(4.0).unwrap();
         for k in 0..3 {
-            assert!((next[0][k] - field(4.0)[0][k]).abs() < 1e-12, "{next:?}");
+            assert!((next[0][k] - field(4.0)[0][k]).abs() < 1e-14, "{next:?}");
         }
         assert!(History::new(&[]).predict(1.0).is_none());
     }
@@ -226,8 +227,14 @@ mod tests {
         let warped = h.predict(3.2).unwrap()[0][0];
         let plain = extrapolate(&h.states[1..], 3.2, |x| x).unwrap()[0][0];
         let exact = field(3.2)[0][0];
+        // The warp fits the log exactly: measured 2.7e-15 off, bound 10 ulp of 4.8 (libm's ln may
+        // differ by an ulp). Extrapolated in the input instead: measured 0.085 off.
         assert!(
-            (warped - exact).abs() < 0.2 * (plain - exact).abs(),
+            (warped - exact).abs() < 1e-14,
+            "warped {warped}, plain {plain}, exact {exact}"
+        );
+        assert!(
+            (plain - exact).abs() > 0.05,
             "warped {warped}, plain {plain}, exact {exact}"
         );
     }

@@ -114,9 +114,11 @@ mod tests {
         let skin = SkinNormals::new(&mesh, &top);
         assert_eq!(skin.nodes.len(), 25);
         for n in &skin.normals {
-            assert!((n.z - 1.0).abs() < 1e-12, "{n:?}");
+            // Measured 0: bound 10 ulp.
+            assert!((n.z - 1.0).abs() < 2e-15, "{n:?}");
         }
         let (q, inward) = skin.project(DVec3::new(1.2, 2.9, 2.7));
-        assert!((q.z - 2.0).abs() < 1e-12 && (inward.z + 1.0).abs() < 1e-12);
+        // Bound 10 ulp of 2 and of 1.
+        assert!((q.z - 2.0).abs() < 4e-15 && (inward.z + 1.0).abs() < 2e-15);
     }
 }

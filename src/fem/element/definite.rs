@@ -93,7 +93,8 @@ mod tests {
         let expected = [[3.0 * c * c, 3.0 * c * s], [3.0 * s * c, 3.0 * s * s]];
         for i in 0..2 {
             for j in 0..2 {
-                assert!((k[i * MAX_DOFS + j] - expected[i][j]).abs() < 1e-12);
+                // Measured 4.4e-16: bound 10 ulp of 3.
+                assert!((k[i * MAX_DOFS + j] - expected[i][j]).abs() < 5e-15);
             }
         }
     }

@@ -111,10 +111,11 @@ mod tests {
             assert!((total - volume).abs() < 1e-14);
             for p in &points {
                 let sum: f64 = p.shape.iter().sum();
-                assert!((sum - 1.0).abs() < 1e-14);
+                // Measured 1.1e-16 (sums) and 5.6e-17 (gradients): bound 10 ulp of 1.
+                assert!((sum - 1.0).abs() < 2e-15);
                 for k in 0..3 {
                     let g: f64 = p.gradient.iter().map(|d| d[k]).sum();
-                    assert!(g.abs() < 1e-14);
+                    assert!(g.abs() < 2e-15);
                 }
             }
         }
