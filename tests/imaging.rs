@@ -459,7 +459,7 @@ fn sample_ljson_has_68_ibug_points() {
     let mouth = l.groups.iter().find(|g| g.0 == "mouth").unwrap();
     assert_eq!(mouth.1, (48..68).collect::<Vec<_>>());
     // The landmarks lie on the scan: within a few mm of a vertex.
-    let s = imaging::read_surface(&sample(samples::JAMES_OBJ)).unwrap();
+    let s = imaging::read_surface(sample(samples::JAMES_OBJ)).unwrap();
     let nose = l.landmarks.get("ibug_31").unwrap();
     let d = s
         .positions
