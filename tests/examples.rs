@@ -8,8 +8,8 @@
 //! below its pull.
 //!
 //! The model is the default generic one at [`RESOLUTION`] (a 4.3 mm skin grid instead of 3 mm,
-//! about half the nodes): at 0.6 to 1 the paralysed commissure sags 0.35 to 0.45 mm below the
-//! healthy one, while at 0.5 (6 mm) it is 0.14 mm above it, too coarse for that figure.
+//! about half the nodes), the coarsest at which the paralysed commissure sags below the healthy
+//! one as on the default model: on a 6 mm grid (0.5) it does not.
 //! Needs the sample data (`facetwin data fetch --dir data`, or FACETWIN_DATA).
 
 use std::path::{Path, PathBuf};
