@@ -7,6 +7,14 @@
 //   node tests/e2e/e2e.mjs --bin target/debug/facetwin --rom ROM.ftr [--bench-rom BIG.ftr]
 //                          [--native-bench target/release/examples/rom_bench]
 //                          [--out out] [--backend auto|webgpu|webgl2] [--compositor vulkan|gl]
+//                          [--url http://127.0.0.1:PORT/?rom=rom/ROM.ftr]
+//
+// The page must show ROM.ftr: its vertex and mode counts and creation time are the ones
+// `facetwin rom info` reads from the file, and the left commissure's displacement with the first
+// input at its maximum is the one `facetwin rom eval` computes natively.
+//
+// --url drives a page already served (`facetwin serve ROM.ftr`, e.g. by scripts/demo.sh
+// --check) instead of starting a server; ROM.ftr is then the file that server serves.
 //
 // --bench-rom times BIG.ftr in the page: `timeUpdate(200)` (all the CPU work of a slider move)
 // and `timeEvaluate(200)` (the ROM evaluation alone), 5 runs each; --native-bench then runs the
@@ -23,7 +31,7 @@
 import { execFileSync, spawn } from 'node:child_process';
 import { mkdirSync, writeFileSync } from 'node:fs';
 import { loadavg } from 'node:os';
-import { join, resolve } from 'node:path';
+import { basename, join, resolve } from 'node:path';
 import { chromium } from 'playwright-core';
 
 const args = parseArgs(process.argv.slice(2));
@@ -95,9 +103,20 @@ const CHROMIUM_ARGS = [
 // loses the WebGPU device and every later buffer creation or map fails.
 const VULKAN_COMPOSITOR_ARGS = ['--enable-features=Vulkan', '--use-vulkan=swiftshader'];
 
+// A server already running at --url: its announcement as startServer gives it.
+function runningServer(url) {
+  const { port } = new URL(url);
+  return { server: { kill: () => {} }, announced: Promise.resolve({ url, port: Number(port), roms: [basename(args.rom)] }) };
+}
+
+function facetwinJson(...command) {
+  return JSON.parse(execFileSync(bin, command, { encoding: 'utf8' }));
+}
+
 async function main() {
   const roms = [args.rom, ...(args.benchRom ? [args.benchRom] : [])].map((p) => resolve(p));
-  const { server, announced } = startServer(roms);
+  if (args.url && args.benchRom) fail('--bench-rom needs the server e2e.mjs starts: drop --url');
+  const { server, announced } = args.url ? runningServer(args.url) : startServer(roms);
   let browser;
   try {
     const { url, port, roms: served } = await announced;
@@ -135,6 +154,10 @@ async function main() {
     }
     check((await page.locator('#error').isHidden()), 'no error is shown after loading the ROM');
     check((await page.locator('#drop').isHidden()), 'the drop overlay is hidden until a file is dragged');
+    const info = facetwinJson('rom', 'info', roms[0], '--json');
+    const loaded = await page.evaluate(() => window.facetwin.summary());
+    check(loaded.vertices === info.skin.vertices && loaded.modes === info.modes.count && loaded.provenance.created_utc === info.provenance.created_utc,
+      `the page shows ${basename(roms[0])}: ${loaded.vertices} vertices (file ${info.skin.vertices}), ${loaded.modes} modes (file ${info.modes.count}), created ${loaded.provenance.created_utc} (file ${info.provenance.created_utc})`);
 
     const inputs = await page.evaluate(() => window.facetwin.inputs());
     check(inputs.length > 0, `the ROM has ${inputs.length} inputs with sliders`);
@@ -147,8 +170,13 @@ async function main() {
     const first = inputs[0];
     // Attribute selector: real input names carry dots (thread1.force), which `#id` would misread.
     const slider = page.locator(`[id="input-${first.name}"]`);
+    await page.evaluate(() => window.facetwin.view('front'));
+    await shot(page, 'before the slider');
     await slider.focus();
     await page.keyboard.press('End');
+    await shot(page, 'after the slider');
+    const reshaped = await differing(page, 'before the slider', 'after the slider');
+    check(reshaped > 0.02, `moving ${first.name} to its maximum changes the face drawn (${(100 * reshaped).toFixed(1)}% of pixels change)`);
     const moved = await page.evaluate(() => window.facetwin.inputs());
     check(Math.abs(moved[0].value - first.max) < 1e-9, `End moved ${first.name} to its maximum ${first.max} ${first.unit} (now ${moved[0].value})`);
     const after = await page.evaluate(() => window.facetwin.landmarks());
@@ -156,6 +184,11 @@ async function main() {
       const row = page.locator(`#landmarks tr[data-landmark="${commissure}"] td`).first();
       const shown = Number(await row.textContent());
       check(Math.abs(shown - after[commissure].magnitude) < 0.006, `the ${commissure} readout (${shown} mm) is the evaluator's ${after[commissure].magnitude.toFixed(4)} mm`);
+      const native = facetwinJson('rom', 'eval', roms[0], '--set', `${first.name}=${first.max}`, '--json').landmarks.find((l) => l.name === commissure);
+      const gap = Math.hypot(after[commissure].x - native.ux, after[commissure].y - native.uy, after[commissure].z - native.uz);
+      // Both evaluate in single precision: equal to about its rounding (1e-7 relative).
+      const bound = 1e-7 * Math.hypot(native.ux, native.uy, native.uz) + 1e-9;
+      check(gap <= bound, `the page's ${commissure} at ${first.name} = ${first.max} is the native evaluator's (${gap.toExponential(1)} mm apart, bound ${bound.toExponential(1)} mm)`);
       check(Math.abs(after[commissure].magnitude - before[commissure].magnitude) > 1e-3, `moving ${first.name} moves the ${commissure} (${before[commissure].magnitude.toFixed(3)} -> ${after[commissure].magnitude.toFixed(3)} mm)`);
       const asymmetry = await page.locator('#asymmetry').textContent();
       check(/mm/.test(asymmetry), `the asymmetry readout shows a value: ${asymmetry}`);
