@@ -123,6 +123,8 @@ run_e2e() {
   node tests/e2e/e2e.mjs --bin target/debug/facetwin --rom tests/data/web/fixture.ftr --out out/e2e-fallback --backend auto --compositor gl
   log "end-to-end test of the planning page (tests/e2e/plan.mjs: case, landmarks, thread, solve job)"
   node tests/e2e/plan.mjs --bin target/debug/facetwin
+  log "demo smoke test (scripts/demo.sh --coarse --check: the pipeline on the sample data, the page served with the trained ROM and driven in Chromium)"
+  scripts/demo.sh --coarse --check
 }
 
 run_lints() {

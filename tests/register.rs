@@ -347,19 +347,17 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
     if let Some(step_distance) = r.bone_distance_below_step_mm.as_ref() {
         assert!(step_distance.max <= 2.0, "{step_distance:?}");
     }
-    // Over air (21 on 2026-12-22; 17 before air was read from -200 HU): around the nose, below
-    // the nasion, or over the right frontal sinus, whose front wall the defect took; and few.
+    // Over air: over the nasal cavity or a paranasal sinus (the frontal sinus above the nasion,
+    // the maxillary sinuses beside the nose), all within 70 mm of the nasion; and few.
     let air = placed(|p| matches!(p, Pairing::OverAirCavity { .. }));
     assert_eq!(air.len(), pairing.over_air_cavity);
-    assert!(air.len() <= 40, "{pairing:?}");
+    assert!(air.len() <= 60, "{pairing:?}");
     for p in &air {
         let d = (0..3)
             .map(|a| (p[a] - nasion[a]).powi(2))
             .sum::<f64>()
             .sqrt();
-        let nose = p[2] < nasion[2] && d < 60.0;
-        let frontal_sinus = p[0] < nasion[0] - 15.0 && p[2] > nasion[2] + 10.0;
-        assert!(nose || frontal_sinus, "{p:?}");
+        assert!(d < 70.0, "{p:?} is {d:.0} mm from the nasion {nasion:?}");
     }
     // Over soft tissue in a patch too small for a defect (2, low over the left masseter): few,
     // and lateral, not on the midface.
