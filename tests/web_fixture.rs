@@ -3,20 +3,17 @@
 //! displacements the native evaluator gives for it, committed in `tests/data/web/` so that the
 //! browser test (`tests/web.rs`) can check that the WebAssembly decoder and evaluator agree with
 //! the native ones (<= 1e-6 mm). This test fails when the committed files no longer match what the
-//! native code produces (a format or evaluator change); rewrite them with
-//! `FACETWIN_BLESS=1 cargo test --test web_fixture`.
+//! native code produces (a format or evaluator change), or when they are missing; write them
+//! with `FACETWIN_BLESS=1 cargo test --test web_fixture`, the only way this test writes a file.
 //!
-//! It also writes the benchmark ROM of the page (about 5,000 vertices, 10 modes) to
-//! `out/bench-5000x10.ftr` for `./build.sh bench` / the e2e benchmark.
+//! It also checks that the page's benchmark ROM builds (`facetwin bench page-rom` writes it).
 
 use std::path::Path;
 
-use facetwin::rom::quantize::{assemble, RomParts};
-use facetwin::rom::{self, fixture, Evaluator, InterpolationData, RomFile};
+use facetwin::rom::{self, fixture, Evaluator, RomFile};
 
 const FIXTURE: &str = "tests/data/web/fixture.ftr";
 const EXPECTED: &str = "tests/data/web/fixture_expected.json";
-const BENCH_ROM: &str = "out/bench-5000x10.ftr";
 
 /// Lip commissures (cheilion) of the fixture's face: the skin vertices nearest these points (mm).
 const CHEILION: [(&str, [f32; 3]); 2] = [
@@ -96,20 +93,19 @@ fn the_committed_browser_fixture_matches_the_native_code() {
     let rom = browser_fixture();
     let bytes = rom::encode(&rom).expect("the fixture encodes");
     let expected = serde_json::to_string(&expected_json(&rom)).unwrap();
-    let bless = std::env::var_os("FACETWIN_BLESS").is_some();
-    if bless || !Path::new(FIXTURE).exists() || !Path::new(EXPECTED).exists() {
+    if std::env::var_os("FACETWIN_BLESS").is_some_and(|v| v == "1") {
         write(FIXTURE, &bytes);
         write(EXPECTED, expected.as_bytes());
         eprintln!("wrote {FIXTURE} ({} bytes) and {EXPECTED}", bytes.len());
     }
-    let committed = std::fs::read(FIXTURE).unwrap();
+    let committed = read_committed(FIXTURE);
     assert!(
         committed == bytes,
         "{FIXTURE} is not what the native encoder writes now: rewrite it with FACETWIN_BLESS=1 cargo test --test web_fixture"
     );
     let decoded = rom::decode(&committed).expect("the committed fixture decodes");
     let committed_expected: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(EXPECTED).unwrap()).unwrap();
+        serde_json::from_str(&String::from_utf8(read_committed(EXPECTED)).unwrap()).unwrap();
     // Compared as JSON text parsed back: f32 values print as their shortest decimal form.
     let recomputed: serde_json::Value =
         serde_json::from_str(&serde_json::to_string(&expected_json(&decoded)).unwrap()).unwrap();
@@ -126,67 +122,27 @@ fn the_committed_browser_fixture_matches_the_native_code() {
     assert_eq!(asymmetric_landmarks, 2, "both commissures are in the file");
 }
 
-/// The page's benchmark ROM: the fixture's skin at about 5,000 vertices with 10 modes (its three
-/// shapes plus seven smooth fields with smooth reduced coordinates), 3 inputs.
-fn bench_rom() -> RomFile {
-    let base = fixture::synthetic(5000, 3);
-    let n = base.vertex_count();
-    let k0 = base.mode_count();
-    let extra = 10 - k0;
-    let mut modes: Vec<f64> = (0..k0)
-        .flat_map(|k| (0..3 * n).map(move |j| (k, j)))
-        .map(|(k, j)| f64::from(base.modes.value(k, j, n)))
-        .collect();
-    for m in 0..extra {
-        let f = (m + 1) as f64;
-        for p in &base.skin.positions {
-            let [x, y, z] = p.map(f64::from);
-            for c in 0..3 {
-                let phase = c as f64 * 0.7;
-                modes.push(
-                    0.02 * ((0.03 * f * x + phase).sin() * (0.02 * (f + 1.0) * z).cos()
-                        + 0.1 * (0.01 * y).sin()),
-                );
-            }
-        }
-    }
-    let inputs = base.input_count();
-    let samples = &base.interpolation.samples;
-    let mut coordinates = Vec::new();
-    for (s, x) in samples.chunks_exact(inputs).enumerate() {
-        coordinates.extend_from_slice(&base.interpolation.coordinates[s * k0..(s + 1) * k0]);
-        for m in 0..extra {
-            let f = (m + 1) as f64;
-            coordinates.push((0.2 * f * x[0] + 0.01 * x[1]).sin() + 0.5 * x[2] * f.sqrt());
-        }
-    }
-    let mut header = base.header.clone();
-    header.provenance.model = "synthetic benchmark ROM (fixture skin, 10 modes)".into();
-    assemble(RomParts {
-        header,
-        skin: base.skin.clone(),
-        mean: base.mean.iter().map(|&v| f64::from(v)).collect(),
-        modes,
-        interpolation: InterpolationData {
-            samples: samples.clone(),
-            coordinates,
-            slopes: Vec::new(),
-        },
+/// A committed file; a missing one fails and says how to write it.
+fn read_committed(path: &str) -> Vec<u8> {
+    std::fs::read(path).unwrap_or_else(|e| {
+        panic!(
+            "{path} cannot be read ({e}): write the browser fixture with \
+             FACETWIN_BLESS=1 cargo test --test web_fixture, then commit it"
+        )
     })
-    .expect("the benchmark ROM assembles")
 }
 
 #[test]
-fn writes_the_benchmark_rom_of_the_page() {
-    let rom = bench_rom();
-    assert_eq!(rom.mode_count(), 10);
+fn the_page_benchmark_rom_builds_at_its_size() {
+    let rom = fixture::page_benchmark(fixture::PAGE_BENCHMARK_VERTICES);
+    assert_eq!(rom.mode_count(), fixture::PAGE_BENCHMARK_MODES);
+    assert_eq!(rom.input_count(), 3);
+    let vertices = rom.vertex_count();
     assert!(
-        (4500..=5500).contains(&rom.vertex_count()),
-        "{} vertices",
-        rom.vertex_count()
+        (5000..=5500).contains(&vertices),
+        "{vertices} vertices, asked for at least 5,000"
     );
-    let bytes = rom::encode(&rom).unwrap();
-    let decoded = rom::decode(&bytes).unwrap();
-    assert_eq!(decoded.vertex_count(), rom.vertex_count());
-    write(BENCH_ROM, &bytes);
+    let decoded = rom::decode(&rom::encode(&rom).unwrap()).unwrap();
+    assert_eq!(decoded.vertex_count(), vertices);
+    assert_eq!(decoded.mode_count(), rom.mode_count());
 }

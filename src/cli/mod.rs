@@ -45,9 +45,9 @@ pub enum Command {
     /// Export a model to another program's format (an Abaqus/CalculiX .inp deck).
     #[command(subcommand)]
     Export(export::ExportCommand),
-    /// Benchmarks against peer tools (CalculiX, elastix; long, see BENCHMARKS.md); print JSON.
-    #[command(subcommand)]
-    Bench(bench::BenchCommand),
+    /// Benchmarks against peer tools and the issues' targets (long, see BENCHMARKS.md): with no
+    /// subcommand every native one, JSON reports in out/bench.
+    Bench(bench::BenchArgs),
     /// Reduced order model files (.ftr): `rom info`, `rom eval`, `rom fixture`.
     Rom(rom::RomArgs),
     /// Image registration (B-spline free-form deformation); see `register image --help`.
@@ -68,7 +68,7 @@ pub fn run() -> i32 {
         Command::Solve(args) => solve::run(&args),
         Command::Sweep(args) => scenario::run_sweep(&args),
         Command::Export(command) => export::run(command),
-        Command::Bench(command) => bench::run(command),
+        Command::Bench(args) => bench::run(args),
         Command::Rom(args) => rom::run(args),
         Command::Register(command) => register::run(command),
         Command::Serve(args) => serve::run(args),

@@ -305,3 +305,26 @@ pub fn with_modes(vertices: usize, inputs: usize, modes: usize) -> RomFile {
     };
     assemble(parts).expect("the synthetic fixture is consistent by construction")
 }
+
+/// Skin vertices of the page's benchmark ROM at least: about the default generic model's skin
+/// (3,940 vertices) rounded up, so that the page and the native evaluator are timed on a skin of
+/// the size a patient ROM has.
+pub const PAGE_BENCHMARK_VERTICES: usize = 5000;
+
+/// Modes of the page's benchmark ROM: about what a one-thread ROM of the default model keeps.
+pub const PAGE_BENCHMARK_MODES: usize = 10;
+
+/// The page's benchmark ROM: [`with_modes`] with 3 inputs, [`PAGE_BENCHMARK_MODES`] modes and at
+/// least `min_vertices` skin vertices (the fixture's grid rounds a request down, so the request
+/// grows until it is met). The same file is timed in the browser and natively
+/// (`facetwin bench page-rom`, `tests/e2e/e2e.mjs --bench-rom`).
+pub fn page_benchmark(min_vertices: usize) -> RomFile {
+    let mut asked = min_vertices;
+    loop {
+        let rom = with_modes(asked, 3, PAGE_BENCHMARK_MODES);
+        if rom.vertex_count() >= min_vertices {
+            return rom;
+        }
+        asked += min_vertices / 50 + 1;
+    }
+}

@@ -12,7 +12,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
-use clap::{Args, Subcommand, ValueEnum};
+use clap::{Args, ValueEnum};
 use serde::Serialize;
 
 use crate::fem::inp::ccx::{find_ccx, run_ccx, run_measured, CcxRun};
@@ -21,16 +21,6 @@ use crate::fem::material::MaterialModel;
 use crate::fem::problem::{Boundary, NamedMaterial, NodalForce, Problem, Section, Step};
 use crate::mesh::VolumeMesh;
 use crate::{Error, Result};
-
-#[derive(Subcommand, Debug)]
-pub enum BenchCommand {
-    /// The FE solver against CalculiX (ccx) on the Yeoh slab: wall time and peak memory of both,
-    /// and both errors against a converged reference (ccx C3D20R on a series of meshes, the
-    /// finest being the reference). Prints one JSON object and writes it to OUT/bench.json.
-    Solver(BenchSolverArgs),
-    /// Registration of a known synthetic warp of the real CT, facetwin vs elastix.
-    Register(super::register::BenchRegisterArgs),
-}
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum Reference {
@@ -335,13 +325,6 @@ fn slab_c3d20r_deck(cells: [usize; 3]) -> (String, HashMap<u64, [usize; 3]>) {
     (deck, points)
 }
 
-pub fn run(command: BenchCommand) -> Result<()> {
-    match command {
-        BenchCommand::Solver(args) => bench_solver(&args),
-        BenchCommand::Register(args) => super::register::run_bench(&args),
-    }
-}
-
 /// Displacements by doubled-grid point.
 type Field = HashMap<[usize; 3], [f64; 3]>;
 
@@ -445,25 +428,6 @@ fn reference_json(series: &[ReferenceRun]) -> serde_json::Value {
     })
 }
 
-fn machine() -> serde_json::Value {
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|t| {
-            t.lines()
-                .find(|l| l.starts_with("model name"))
-                .and_then(|l| l.split_once(':'))
-                .map(|(_, v)| v.trim().to_string())
-        })
-        .unwrap_or_else(|| "unknown".into());
-    let nproc = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
-    serde_json::json!({
-        "nproc": nproc,
-        "cpu": cpu,
-        "loadavg": load.split_whitespace().take(3).collect::<Vec<_>>().join(" "),
-    })
-}
-
 fn run_summary(run: &CcxRun) -> serde_json::Value {
     serde_json::json!({
         "wall_seconds": run.measured.wall_seconds,
@@ -471,7 +435,7 @@ fn run_summary(run: &CcxRun) -> serde_json::Value {
     })
 }
 
-fn bench_solver(args: &BenchSolverArgs) -> Result<()> {
+pub fn bench_solver(args: &BenchSolverArgs) -> Result<()> {
     if find_ccx().is_none() {
         return Err(Error::Invalid(
             "ccx (CalculiX) is not on the PATH; install calculix-ccx (./build.sh deps)".into(),
@@ -557,7 +521,7 @@ fn bench_solver(args: &BenchSolverArgs) -> Result<()> {
     let report = serde_json::json!({
         "benchmark": "solver",
         "command": std::env::args().collect::<Vec<_>>().join(" "),
-        "machine": machine(),
+        "machine": super::report::machine(),
         "threads": threads,
         "cells": cells,
         "nodes": problem.mesh.node_count(),
