@@ -43,7 +43,7 @@ pub struct GenericArgs {
     pub resolution: f64,
     /// Hexahedra through the hypodermis (fat, up to 16 mm thick in the cheek); skin, dermis and
     /// muscle have one each. From 1 to 8; each adds 3,930 nodes and 3,730 hexahedra at
-    /// resolution 1. The default 2 is within 1 % of 4 at the lip commissure under a thread.
+    /// resolution 1. Default 2: see `model::layers::DEFAULT_HYPODERMIS_LAYERS` for why.
     #[arg(long, default_value_t = crate::model::layers::DEFAULT_HYPODERMIS_LAYERS)]
     pub hypodermis_layers: usize,
     /// The MediaPipe canonical face OBJ (cm). Default: mediapipe_canonical_face_468.obj in

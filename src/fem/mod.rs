@@ -97,17 +97,18 @@ pub enum LinearStrategy {
 }
 
 impl Default for LinearStrategy {
-    /// BFGS on a reused factorization: on the benchmark slab it needed 3 factorizations where
-    /// full Newton needed 6 and was 1.3-2.2x faster than Direct, which in turn beat PCG with a
-    /// reused factorization; a single-precision factor made it 1.7x faster again with the
-    /// same iterations and the same answer (BENCHMARKS.md).
+    /// BFGS on a reused single-precision factorization: a factorization costs far more than a
+    /// quasi-Newton iteration (two triangular solves), and on the benchmark slab BFGS needs half
+    /// the factorizations of full Newton with the same answer, the f32 factor the same
+    /// iterations as the f64 one at half the memory traffic.
     fn default() -> Self {
         LinearStrategy::bfgs()
     }
 }
 
 impl LinearStrategy {
-    /// PCG preconditioned by an older factorization, with the settings measured in BENCHMARKS.md.
+    /// PCG preconditioned by an older factorization: at most 300 iterations per solve,
+    /// refactorized after 40.
     pub fn reused_factorization(precision: Precision) -> Self {
         LinearStrategy::Pcg {
             precision,
@@ -116,8 +117,9 @@ impl LinearStrategy {
         }
     }
 
-    /// BFGS on a reused single-precision factorization with the settings measured in
-    /// BENCHMARKS.md (falls back to double precision when f32 cannot solve the tangent).
+    /// BFGS on a reused single-precision factorization: at most 15 updates, refactorized when
+    /// an iteration leaves more than half of the residual (falls back to double precision when
+    /// f32 cannot solve the tangent).
     pub fn bfgs() -> Self {
         LinearStrategy::QuasiNewton {
             bfgs_updates: 15,
@@ -163,9 +165,9 @@ pub struct SolverOptions {
     pub linear: LinearStrategy,
     pub ordering: OrderingChoice,
     /// Run the numeric Cholesky and the triangular solves on rayon's threads (faer `Par::rayon`)
-    /// rather than on one thread. The sequential kernels won on the slab when the machine was
-    /// shared and loaded (BENCHMARKS.md), so they stay the default for `.inp` decks; scenarios
-    /// use the parallel ones, which factorized the cheek sweep 1.4x faster on a quiet host.
+    /// rather than on one thread. Off by default for `.inp` decks: on a machine shared with
+    /// other work the threads compete with it and the sequential kernels win; scenarios turn it
+    /// on (`scenario::solver_options`), since their factorizations dominate a sweep.
     pub parallel_factorization: bool,
     pub volumetric: VolumetricTreatment,
     /// Exact or element-wise positive semi-definite tangent (see [`TangentTreatment`]).

@@ -54,10 +54,9 @@ pub(crate) const EXACT_BELOW: f64 = 1e-3;
 /// The same threshold for a solve that starts from a predicted state (a continuation sweep's
 /// extrapolation of its last states): that start is already near the equilibrium, where the exact
 /// tangent is positive definite, so Newton may begin with it and skip the projected
-/// factorization. On the 26-value cheek-thread sweep: 51 factorizations instead of 64 (one per
-/// state from 9.6 N on; 49 with the principal-direction ordering, by round-off), the same
-/// displacements to 1e-8 mm (BENCHMARKS.md, issue 4); 0.3 gave 53, with exact tangents
-/// indefinite at the low forces. An exact tangent that comes out indefinite
+/// factorization: most states of a sweep then need one factorization, with the same answer.
+/// Much larger, the exact tangent is tried where it is still indefinite (at the low forces of a
+/// thread sweep) and the factorization is wasted. An exact tangent that comes out indefinite
 /// still falls back to the projected one.
 pub(crate) const EXACT_BELOW_FROM_PREDICTION: f64 = 0.05;
 

@@ -3,19 +3,17 @@
 //! principal direction or a coordinate axis, near the median (see `CUT_QUANTILES`), whichever
 //! gives the best ratio of separator to part sizes; the nodes of one side that touch the other
 //! form the separator, the smaller of the two sides' such sets, ordered last; both parts are
-//! dissected recursively. The permutation goes to faer as a custom ordering. On the default
-//! face (60,936 unknowns) the factor has 30.4 M entries, where the median across the principal
-//! direction alone gave 37.7 M (coordinate axes alone, 42.0 M): the curved shell's principal
-//! direction is not always the cheapest cut, and the median is not always the place
-//! (BENCHMARKS.md, issue 4).
+//! dissected recursively. The permutation goes to faer as a custom ordering. Several
+//! candidate cuts, not the median across the principal direction alone: a curved shell's
+//! principal direction is not always the cheapest cut, and the median is not always the place,
+//! and the factor's fill (its memory and factorization time) follows the separators' sizes.
 
 use super::assembly::Model;
 
-/// Parts this small are ordered as they come. On the default face 8, 16, 48 and 96 gave 36.9,
-/// 37.0, 37.6 and 38.5 M factor entries with this splitting and alike factorization times; on a
-/// small mesh tiny leaves turn most nodes into separators, and with 16 the single-precision
-/// factor of the reused-factorization test cantilever (`tests/fem_solver.rs`) solved its own
-/// tangent only to 2.3e-2, so 48 stays.
+/// Parts this small are ordered as they come. The leaf size barely changes the fill of the
+/// default face, but on a small mesh tiny leaves turn most nodes into separators and the
+/// single-precision factor of the reused-factorization test cantilever (`tests/fem_solver.rs`)
+/// no longer solves its own tangent well enough to precondition it.
 const LEAF_NODES: usize = 48;
 
 /// The permutation `new -> old` of the reduced unknowns.
@@ -243,14 +241,13 @@ struct Cut {
 }
 
 /// Separator size over the product of the parts' sizes (a ratio cut): small separators that
-/// leave two large parts. On the default face it gave 30.4 M factor entries where the
-/// smallest separator alone gave 31.0 M.
+/// leave two large parts, which gives less fill than the smallest separator alone.
 fn ratio(separator: usize, first: usize, second: usize) -> f64 {
     separator as f64 / (first.max(1) * second.max(1)) as f64
 }
 
 /// Where a part may be cut along each direction, as quantiles of its nodes' coordinates: off
-/// the median by up to a tenth (0.3 to 0.7 in finer steps gave 30.6 M entries, no better).
+/// the median by up to a tenth (a wider or finer set of quantiles gives no less fill).
 const CUT_QUANTILES: [f64; 5] = [0.4, 0.45, 0.5, 0.55, 0.6];
 
 /// Power iterations for a part's principal direction: the covariance is 3x3 and a split needs

@@ -36,8 +36,8 @@ const CG_ITERATIONS: usize = 100;
 
 /// `K x = b` for every `b` of `rhs` by conjugate gradients on the double-precision `K`,
 /// preconditioned by its own single-precision factorization: a factorization with half the
-/// memory traffic, and CG wins back the digits f32 loses (on the cheek thread the derivative
-/// solves took 2.2-4.0 s each with the double-precision factor). `None` when `K` is not positive
+/// memory traffic, and CG wins back the digits f32 loses, faster than a double-precision
+/// factorization of the same tangent. `None` when `K` is not positive
 /// definite (LDLT needed: CG would not apply) or CG does not reach the tolerance for some `b`;
 /// the caller then factorizes in double precision.
 fn solve_all_on_single_precision(

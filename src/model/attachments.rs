@@ -15,14 +15,13 @@
 //!   229, 230, 231, 232, 233; 230 the suborbital point), the medial rim at the inner canthus
 //!   (243) and the medial end of the upper eye contour 1 (190, 56), and the upper lid sulcus
 //!   under the supraorbital margin along the upper eye contour 2 (221, 222, 223, 224, 225, 113;
-//!   the brow above it lies on the rim: on the sample CT the columns under the brow meet bone).
+//!   the brow above it lies on the rim, so the columns under the brow reach bone).
 //! * `nasal_cartilage_held` (held like bone, but not on bone): the external nose below the nasal
 //!   bones, over the nasal aperture, where the deep surface is the septal and alar cartilage and
 //!   the nasal cavity: the polygon through the MediaPipe vertices [`NASAL_CARTILAGE`] (rhinion
 //!   level 195, 3, 236; the nose's sidewall at the piriform rim 198, 209, 129; the alar base 64,
 //!   98 and the nostril sill 97) and its mirror. Subnasale stays on the maxilla's side: with it
-//!   in the polygon one column under it, between the held nose and the free upper lip, was
-//!   folded and ended 3.8 mm off the bone after the repair on the sample CT (0.66 mm without).
+//!   in the polygon the column under it, between the held nose and the free upper lip, folds.
 //! * `fascia_held` (held like bone, but not on bone): over the muscles of mastication, where the
 //!   face's soft tissue ends on the deep fascia and the bone lies under a muscle 10 to 25 mm
 //!   thick that the model does not contain. Two regions (see [`FasciaRules`]): the temporal
@@ -36,10 +35,8 @@
 //!   (192), above the mandible's set). Anatomy: Standring (ed.), Gray's Anatomy, 42nd ed. 2020,
 //!   the temporal and infratemporal fossae and the muscles of mastication; the SMAS and the
 //!   facial fat over the deep temporal and parotideomasseteric fascia: Mitz & Peyronie, Plast
-//!   Reconstr Surg 1976;58:80-88. Why: on the sample CT 312 of the 445 bone-attached columns
-//!   that met no bone within the model's depth + 12 mm lay there (the temporalis and masseter
-//!   between), and a fat-to-muscle interface lay on 292 of those 312 at about 0.65 of the
-//!   model's depth; the others there met the bone through the muscle. A column-wise mesh cannot
+//!   Reconstr Surg 1976;58:80-88. Why: there the bone lies beyond the temporalis and the
+//!   masseter, out of a column's reach or only through the muscle; a column-wise mesh cannot
 //!   follow the bone into the fossa under the arch, and the masticatory muscles are not part of
 //!   a facial soft-tissue model, so their fascia is the deep boundary.
 //! * `bone_attached`: every other deep node (fixed to the skull).

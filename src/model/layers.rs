@@ -44,10 +44,9 @@ pub const MIN_HYPODERMIS_FRACTION: f64 = 0.2;
 
 /// Hexahedra through the hypodermis by default. The cheek fat is up to 16 mm thick under a
 /// 3 mm grid: one trilinear hexahedron through it is too stiff in bending and shear between a
-/// thread's cones at mid-depth and the skin (the default cheek thread at 2 N: the commissure
-/// moves 3.07 mm with one, 3.67 with two, 3.52 with three, 3.64 with four; the uppermost cone
-/// 4.70, 6.47, 6.27, 6.50 mm; BENCHMARKS.md, issue 4). An even count puts a node layer at
-/// mid-fat, the default depth of a thread; two are within 1 % of four at half the unknowns.
+/// thread's cones at mid-depth and the skin. An even count puts a node layer at mid-fat, the
+/// default depth of a thread; two is the smallest count whose thread response agrees with a
+/// four-layer model to about a percent (the through-thickness study in BENCHMARKS.md).
 pub const DEFAULT_HYPODERMIS_LAYERS: usize = 2;
 
 /// The tissue layer (index into [`LAYERS`]) of each layer of hexahedra, surface inwards, with

@@ -176,8 +176,8 @@ pub const MODEL_TO_RAS: [[f64; 3]; 3] = [[-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0
 ///
 /// Why not principal axes: a CT's skin covers the whole skull, the model only the face, so the
 /// two point clouds' axes have nothing in common and ICP from them settles on any part of the
-/// head (the sample CT's fit put the face on the side of the skull, 1.5 times too large, with a
-/// skin distance of 0.1 mm). `anterior` is the model frame's anterior axis.
+/// head (the face on the side of the skull, scaled up, with a small skin distance all the
+/// same). `anterior` is the model frame's anterior axis.
 pub fn anatomical_start(
     model: &[Vec3],
     anterior: Vec3,

@@ -15,7 +15,7 @@ use crate::mesh::Vec3;
 
 use super::vec::{add, scale};
 
-/// Sampling step along a column (mm): a quarter of the sample CT's 0.96 mm pixels.
+/// Sampling step along a column (mm): a quarter of a head CT's typical 1 mm pixels.
 pub const STEP_MM: f64 = 0.25;
 
 /// What marks the fascia.

@@ -168,8 +168,8 @@ impl ScenarioSnapshots {
     /// The solve starts from the nearest state solved so far. When that is farther than
     /// [`MAX_CONTINUATION_STEP`] in some input, the inputs move there along the straight line in
     /// even steps, each solved from the extrapolation of the states before it (the sweep's
-    /// predictor), as a one-input sweep does: a jump of 20 N on a thread from the nearest state
-    /// took minutes of load stepping from rest. The intermediate states are kept as starts for
+    /// predictor), as a one-input sweep does: a large jump from the nearest state would fall
+    /// back to load stepping from rest, many times slower. The intermediate states are kept as starts for
     /// later solves and counted in [`ScenarioSnapshots::continuation_states`].
     pub fn solve(&mut self, x: &[f64]) -> Result<Vec<f64>> {
         let unit = self.to_unit(x)?;

@@ -43,9 +43,9 @@ pub struct Case {
     /// Where the model was read from.
     pub model_path: PathBuf,
     /// The solver of the last solve, kept for the next one when only loads change (a sweep,
-    /// ROM training): its set-up and symbolic analysis are reused. (Starting the next solve on
-    /// the last one's factorization as well was tried on the 26-value cheek-thread sweep: 72
-    /// factorizations and 256 iterations instead of 64 and 209; each solve factorizes afresh.)
+    /// ROM training): its set-up and symbolic analysis are reused. Each solve factorizes
+    /// afresh: the last state's factorization is a poor start at the next load and costs more
+    /// iterations and factorizations than it saves.
     solver: Option<fem::Solver<'static>>,
 }
 
@@ -234,10 +234,9 @@ impl Case {
 /// The solver settings for scenarios: the defaults, with element tangents projected to positive
 /// semi-definite ([`fem::TangentTreatment::Projected`]). A thread's cones pull soft fat hard
 /// enough to make the exact tangent indefinite far from the thread; the projected one solves
-/// the default cheek thread in one load step instead of twelve (BENCHMARKS.md, issue 4).
-/// The numeric factorization runs on rayon's threads: on the quiet 2-core host the 26-state
-/// cheek sweep factorized in 45-47 s instead of 64-68 s (BENCHMARKS.md, "The sweep's predictor
-/// and the parallel factorization").
+/// a thread's pull in one load step where the exact one needs cutbacks. The numeric
+/// factorization runs on rayon's threads: a sweep's time is mostly factorizations, and they
+/// run faster on all cores when nothing else competes for them.
 pub fn solver_options() -> SolverOptions {
     SolverOptions {
         tangent: fem::TangentTreatment::Projected,

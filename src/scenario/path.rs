@@ -2,13 +2,13 @@
 //! trainer's continuation).
 //!
 //! The step is first tried in one Newton increment from the predicted start, then from the
-//! last converged state itself. When both fail (on the three-thread model at 4 N and 6 N
-//! the predicted increment inverted an element), the inputs move from the converged state
+//! last converged state itself. When both fail (the predicted increment inverts an element),
+//! the inputs move from the converged state
 //! towards the target in steps halved until Newton converges, each started from the secant
 //! through the last two states, the step growing again after a quick one. Only when the step
-//! falls below [`MIN_STEP_FRACTION`] is the whole load ramped from rest, which is what every
-//! failure did before: 39 of the 44 factorizations of the 4 N state of that diagnostic
-//! (BENCHMARKS.md, issue 5). Inputs are in their own units (N, mm, degrees, 0..1), node
+//! falls below [`MIN_STEP_FRACTION`] is the whole load ramped from rest, which costs many times
+//! the factorizations of a step from a nearby state. Inputs are in their own units (N, mm,
+//! degrees, 0..1), node
 //! displacements in mm.
 
 use super::{Case, Fallback, SolvedState};

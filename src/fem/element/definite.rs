@@ -18,10 +18,9 @@ use super::MAX_DOFS;
 /// Tolerance of the positive-definiteness test, relative to the largest diagonal entry: an
 /// element whose eigenvalues all exceed `-SHIFT * max |K_ii|` is kept exact. Rigid-body modes
 /// are zero only to round-off, so the tolerance must be well above 1e-16; slightly negative
-/// curvature is harmless to Newton and keeping it exact keeps convergence fast. Measured on the
-/// default face with a 2 N thread (BENCHMARKS.md, issue 4): 1e-10 projects 63 % of the element
-/// evaluations and takes 17.4 s of CPU, 1e-4 projects 13 % and takes 13.8 s, 1e-3 takes 14.8 s,
-/// 1e-2 leaves too much negative curvature and the solve needs cutbacks again.
+/// curvature is harmless to Newton and keeping it exact keeps convergence fast. Much smaller
+/// values project most element evaluations for nothing (slower); at 1e-2 too much negative
+/// curvature is left and the cheek-thread solve needs load cutbacks again.
 const SHIFT: f64 = 1e-4;
 
 /// Projects the leading `nd x nd` block of the row-major `stiffness` onto the positive

@@ -184,8 +184,8 @@ pub enum TangentTreatment {
     /// Each element's tangent projected onto the positive semi-definite matrices
     /// ([`definite::project_semidefinite`]) where it is indefinite, exact elsewhere: descent
     /// directions on soft tissue under concentrated loads; the residual, hence the answer, is
-    /// unchanged. The default for scenarios: on the face with a 2 N thread it needs 1 load step
-    /// instead of 12 and a tenth of the CPU time (BENCHMARKS.md, issue 4). Not for nearly
+    /// unchanged. The default for scenarios: a thread's pull on the face then converges in one
+    /// load step where the exact tangent needs load cutbacks. Not for nearly
     /// incompressible decks (bulk / shear of 1e5): there the clamp removes the pressure's
     /// curvature, which the quasi-Newton updates do not recover (`tests/fem_solver.rs`).
     Projected,

@@ -59,7 +59,7 @@ pub fn cofactor(f: &Matrix3<f64>) -> Matrix3<f64> {
     Matrix3::from_columns(&[c1.cross(&c2), c2.cross(&c0), c0.cross(&c1)])
 }
 
-/// `J^(-2/3)` by a cube root (cheaper than `powf`, which was 2 % of a scenario solve); NaN for
+/// `J^(-2/3)` by a cube root (cheaper than `powf`, and on every stress evaluation); NaN for
 /// `J <= 0` as `powf` gives, so that an inverted point never yields a finite stress.
 fn j_minus_two_thirds(j: f64) -> f64 {
     if j > 0.0 {

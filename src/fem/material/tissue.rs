@@ -31,8 +31,8 @@
 //!   `G = 748.5 C^-1.18 Pa` with `C` the compressive stretch squared. Yeoh's shear modulus in
 //!   incompressible uniaxial compression is `mu(1 + 2 (C20 / C10)(I1 - 3))`; `C20 = 2 C10 =
 //!   1.08 kPa` follows that law within 13 % from 20 % to 40 % compression (the tissue ahead of a
-//!   thread's cones). Without the term the fat ahead of the top cone collapses under 4.5 N on the
-//!   default cheek thread (BENCHMARKS.md, issue 4).
+//!   thread's cones). Without the term the fat ahead of a pulled cone collapses (an element turns
+//!   inside out) at forces a thread carries.
 //! * `Muscle`: matrix `E = 6 kPa` (`C10 = 1 kPa`) for relaxed muscle and fibre moduli of 6 kPa at
 //!   rest and 110 kPa fully active (Duck 1990, Physical Properties of Tissue; used by Nazari et al.
 //!   2010); peak active stress 0.3 MPa, the specific tension used by Blemker, Pinsky & Delp (2005,

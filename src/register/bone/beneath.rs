@@ -17,13 +17,12 @@
 //!   samples, and it belongs to a
 //!   patch of such columns at least `min_defect_diameter_mm` across: a single column over soft
 //!   tissue is more likely a muscle or gland the model's attachments missed than a hole in the
-//!   skull. The sample CT (InVesalius' cranium 0051, a cranioplasty case) has such a defect in
-//!   the right frontal bone.
+//!   skull (a craniectomy or cranioplasty leaves such a defect).
 //! - **An air cavity with no bone in front of it**: from the skin down to `window_mm` beyond the
 //!   placed depth the CT reaches air (below `air_hu`) with nothing at or above `thin_bone_hu`
 //!   before it: skin, fat, cartilage (+80 to +130 HU) and mucosa over the air. That is the nasal
-//!   aperture beyond the model's `nasal_cartilage_held` (the nasal bones end higher in this
-//!   patient than in the generic model), or a sinus wall too thin to show. Thin bone shows
+//!   aperture beyond the model's `nasal_cartilage_held` (where a patient's nasal bones end
+//!   higher than the generic model's), or a sinus wall too thin to show. Thin bone shows
 //!   above `thin_bone_hu` even at partial volume: a column whose ray meets such a wall in front
 //!   of air ([`thin_wall`]) is put on the wall's front and stays covered.
 //! - **Soft tissue in a patch too small for a defect**: the same reading as over a defect, but
@@ -38,13 +37,9 @@
 //! the column's bone node on it. Where the ray meets no iso-surface there, the first value at or
 //! above `thin_bone_hu` is that bone's front: the bone thins toward a defect's edge and shows
 //! only at partial volume, as a sinus's wall does. Where the bone lies deeper than the columns
-//! can reach without crossing, the node goes as deep as they can, short of it. (On the sample
-//! CT, 5 columns at the lower rim of the right frontal defect: 15 mm of soft tissue over 10 mm
-//! of bone with the brain behind it; one of them meets only a plate of +150 to +234 HU, past
-//! the columns' reach by 1.3 mm. And one left of the nasal base, over a plate of +185 HU.) Only
-//! a column not read as a defect is looked at so: faint values under a defect's soft tissue
-//! (broad humps of +150 to +260 HU under 4 of the sample CT's defect columns: the dura, scar
-//! over the cranioplasty) do not make it covered.
+//! can reach without crossing, the node goes as deep as they can, short of it. Only a column
+//! not read as a defect is looked at so: faint values under a defect's soft tissue (broad humps
+//! below the bone's value: the dura, scar over a cranioplasty) do not make it covered.
 //!
 //! Units: mm and HU.
 
@@ -214,7 +209,7 @@ pub fn air_before(
 /// Ends the columns placed at a predicted depth (over an opening, where the CT shows no bone,
 /// held like bone but not on bone) on the air their column meets before that depth, at the
 /// air's wall: a node at a depth its neighbours predict may otherwise lie inside the patient's
-/// nasal cavity (on the sample CT 21 of the 106 `nasal_cartilage_held` nodes did). Never
+/// nasal cavity (where the patient's nasal bones end higher than the generic model assumes). Never
 /// shallower than `min_tissue_mm`. Returns how many columns it ended so.
 pub(super) fn stop_at_air(
     candidates: &[Column],

@@ -14,10 +14,10 @@
 //! sinus, the piriform aperture's rim; [`beneath::thin_wall`]) within the model's depth + reach
 //! is put on that wall's front and counted as on the bone ([`Pairing::OnThinWall`]).
 //!
-//! Columns whose ray misses the bone within the model's depth + reach (on the sample CT 751 of
-//! 2,670: a defect of the right frontal bone, the orbits' openings and rims, the nasal aperture
-//! and the nose's cartilage, the lateral cheeks where the bone lies deeper than the model's
-//! depth + 12 mm) are paired from their neighbours: the paired columns' depth ratios (patient
+//! Columns whose ray misses the bone within the model's depth + reach (over a defect of the
+//! skull, the orbits' openings and rims, the nasal aperture and the nose's cartilage, the
+//! lateral cheeks where the bone lies deeper than the reach) are paired from their neighbours:
+//! the paired columns' depth ratios (patient
 //! over model), spread by a Gaussian over the skin, predict each one's depth; the bone is taken
 //! near that depth only (along the column, else the closest bone point, not behind a wall, not
 //! slanted much and at most 1.5 mm off the column), so that a column over an opening is not
@@ -92,7 +92,7 @@ pub struct BonePairingParams {
     /// face to its nearest columns at least this fraction of that edge's length at the skin
     /// (projected on it): where the skin is strongly convex (the nose's tip and columella, over
     /// the nasal aperture) the columns converge, and continuing them at their neighbours' depth
-    /// ratio (1.8 there on the sample CT) crossed them and inverted the elements. Never
+    /// ratio (well above 1 under the nose's tip) crosses them and inverts the elements. Never
     /// shallower than the model's own depth for that reason.
     pub min_bottom_edge_fraction: f64,
     /// What marks the deep fascia on the CT for the `fascia_held` columns.
@@ -542,9 +542,8 @@ pub fn pair_columns_with_bone(
 /// plus the reach; else whether the ray left the scan first; else `NoBone` (paired later from
 /// its neighbours). A `fascia_held` column, when the CT is given, goes to the fascia instead
 /// ([`super::fascia::first_rise`] from the thinnest tissue down to the same reach). Not the
-/// nearest bone point to the model's depth, unconstrained: tried on the sample CT (within 4 mm
-/// of the model's bone node), it paired 220 more columns but slanted them so much that 80
-/// elements inverted and 2 could not be repaired.
+/// nearest bone point to the model's depth, unconstrained: that pairs more columns but slants
+/// them so much that elements invert beyond what the repair can mend.
 fn pair_one(
     c: &Column,
     patient: &PatientBone,

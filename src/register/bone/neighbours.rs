@@ -18,8 +18,7 @@ use super::{fascia_set, BonePairingParams, Column, Pairing};
 /// start frame's skin), if it lies within `neighbour_reach_mm` of it; a column with none there
 /// is left to [`pair_by_neighbours`] (at that depth). Why: the first rise is sometimes a thick
 /// septum or vessel in the fat, or lies under a muscle's edge where the next column's is on the
-/// bone, and the step of up to 10 mm between neighbouring columns sheared their elements (on
-/// the sample CT 74 elements were bad before the repair, whose largest move was 15 mm).
+/// bone, and a step of up to 10 mm between neighbouring columns shears their elements.
 pub(super) fn settle_fascia(
     candidates: &[Column],
     found: &mut [(Option<Vec3>, Pairing)],
@@ -97,8 +96,8 @@ fn weighted_median_ratio(anchor: Vec3, known: &[(Vec3, f64)], sigma: f64) -> Opt
 /// `neighbour_reach_mm` deeper than the median of their [`ring`]'s first crossings (at least 3
 /// of them paired): such a ray slipped past a rim (the lateral orbital rim, the end of the
 /// nasal bones) to bone far behind it, and the elements between it and its neighbours on the
-/// rim invert (on the sample CT a column 14.5 mm deep beside one 2.3 mm deep: the repair moved
-/// the bone node 6.2 mm). They are paired again from their neighbours, like the misses. One
+/// rim invert (or the repair moves the bone node far off the bone). They are paired again
+/// from their neighbours, like the misses. One
 /// pass, on the first crossings only, so that an unpaired column does not unpair the next.
 /// Returns how many.
 pub(super) fn unpair_slips(

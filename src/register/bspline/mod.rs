@@ -47,12 +47,11 @@ pub struct Params {
     pub max_iterations: usize,
     /// Largest number of fixed-image samples per level (a fixed random subset above it).
     pub max_samples: usize,
-    /// Weight of the bending energy (dimensionless; the metric is normalised to about 1). The
-    /// default, 0.03, was chosen among 0.01, 0.03, 0.1 and 0.3 on the known warps of the sample
-    /// CT (`facetwin bench register`, 2026-12-22): 0.01 left a few control points free to
-    /// overfit the fixed sample set (at 4 mm peak, mean error 0.124 mm and largest 4.4 mm at
-    /// full resolution, 0.223 and 2.15 mm halved), 0.1 and 0.3 over-smooth the 8 mm warp; 0.03
-    /// was within 0.02 mm of the best mean on every pair (BENCHMARKS.md).
+    /// Weight of the bending energy (dimensionless; the metric is normalised to about 1).
+    /// Default 0.03: much less leaves a few control points free to overfit the fixed sample set
+    /// (a large error tail where the image has little structure); much more over-smooths large
+    /// warps. It was chosen on the known synthetic warps of `facetwin bench register`, so that
+    /// benchmark is not a held-out test of it.
     pub bending_weight: f64,
     /// Histogram bins of the mutual information.
     pub histogram_bins: usize,

@@ -93,9 +93,8 @@ pub enum FitMethod {
     Image,
     /// The image fit as the start of the surface fit: the columns' directions and the depths
     /// over the openings come from the registered model, the skin and the bone from the
-    /// surfaces. On the sample CT it puts 99.0 % of the covered bone-attached nodes within 2 mm
-    /// of the bone, against 97.4 % from the global start (95.7 and 90.7 % counting those where
-    /// the CT shows no bone; BENCHMARKS.md).
+    /// surfaces. The default for a CT: the registered model's columns are nearer the patient's
+    /// bone than the global start's, so more bone-attached nodes are paired with it.
     ImageThenSurface,
 }
 

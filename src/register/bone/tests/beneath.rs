@@ -364,7 +364,7 @@ fn columns_below_a_step_deeper_than_they_can_reach_stop_short_of_it() {
 /// The cap's skull with, under its round opening, soft tissue (scar, +40 HU) down to a plate of
 /// bone too thin for the bone surface (+200 HU from r = 25 to 24: bone under a mm thick shows
 /// +150 to +300 HU at partial volume) over the brain (+35); with `fat`, 2 mm of fat (-100 HU,
-/// r = 28 to 26) over the plate, as over the sample CT's sloping rim. The bone surface has the
+/// r = 28 to 26) over the plate, as over a defect's sloping rim. The bone surface has the
 /// opening only: no +300 HU surface under it.
 fn thin_plate_under_the_opening(fat: bool) -> ImageVolume {
     skull_ct(OPENING, move |p| match norm(p) {
@@ -381,7 +381,7 @@ fn thin_plate_under_the_opening(fat: bool) -> ImageVolume {
 /// along their columns, and are counted as on thin bone; the front is found again from the skin
 /// at the node's depth (as the QA reads it along the final column). Under soft tissue alone,
 /// with no fat over the plate, the patch reads as a defect of the skull: faint values there are
-/// the defect's dura and scar (+150 to +260 HU on the sample CT), not bone.
+/// the defect's dura and scar (a CT shows them up to about +260 HU), not bone.
 #[test]
 fn columns_below_a_step_onto_thin_bone_go_on_its_front() {
     let (start, columns, directions) = radial_cap();
