@@ -38,11 +38,22 @@ for plane in axial coronal sagittal; do
 done
 curl -sf -H "$A" -T examples/cheek-thread.json "$U/api/cases/p1/files/scenario.json" -o /dev/null
 ID=$(curl -sf -H "$A" -d '{"kind":"solve","case":"p1","scenario":"scenario.json"}' "$U/api/jobs" | python3 -c 'import json,sys; print(json.load(sys.stdin)["id"])')
+# Polls the job until its JSON matches PATTERN, every STEP seconds, for at most 300 s.
+wait_for_job() {
+  local pattern=$1 step=$2 deadline=$(($(date +%s) + 300))
+  until curl -sf -H "$A" "$U/api/jobs/$ID" | grep -q "$pattern"; do
+    if (($(date +%s) > deadline)); then
+      echo "bench-server: job $ID never showed $pattern within 300 s" >&2
+      exit 1
+    fi
+    sleep "$step"
+  done
+}
 job_start=$(date +%s.%N)
-while ! curl -sf -H "$A" "$U/api/jobs/$ID" | grep -q '"message":"solving'; do sleep 0.2; done
+wait_for_job '"message":"solving' 0.2
 progress=$(date +%s.%N)
 curl -sf -H "$A" -X POST "$U/api/jobs/$ID/cancel" -o /dev/null
-while ! curl -sf -H "$A" "$U/api/jobs/$ID" | grep -q '"state":"cancelled"'; do sleep 0.05; done
+wait_for_job '"state":"cancelled"' 0.05
 cancelled=$(date +%s.%N)
 t1=$(date +%s.%N)
 COMMIT=$(git rev-parse HEAD 2>/dev/null || echo unknown)

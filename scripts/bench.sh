@@ -30,21 +30,23 @@ fi
 # The page on each backend, beside the native evaluator on the same ROM in the same run
 # (tests/e2e/e2e.mjs --bench-rom / --native-bench), then `facetwin bench import-page`.
 page_bench() {
+  # (Called in an `||` list, where `set -e` does not apply: every step says `|| return 1`.)
   local rom=$OUT/page-rom.ftr
-  [[ -f $rom ]] || "$BIN" bench page-rom --out "$rom"
+  [[ -f $rom ]] || "$BIN" bench page-rom --out "$rom" || return 1
   log "page benchmark: release wasm package, the native evaluator, playwright-core"
-  wasm-pack build --target web --release --out-dir pkg --no-typescript
-  cargo build --release --quiet --example rom_bench
+  wasm-pack build --target web --release --out-dir pkg --no-typescript || return 1
+  cargo build --release --quiet --example rom_bench || return 1
   if [[ ! -d tests/e2e/node_modules/playwright-core ]]; then
-    (cd tests/e2e && npm ci --no-audit --no-fund --silent)
+    (cd tests/e2e && npm ci --no-audit --no-fund --silent) || return 1
   fi
   local backend dir command
   for backend in webgl2 webgpu; do
     dir=$OUT/work/page-$backend
+    rm -rf "$dir"
     command="node tests/e2e/e2e.mjs --bin $BIN --rom tests/data/web/fixture.ftr --bench-rom $rom --native-bench target/release/examples/rom_bench --out $dir --backend $backend"
     log "page benchmark on $backend: $command"
-    $command
-    "$BIN" bench import-page "$dir/e2e-bench.json" --out "$OUT" --command "$command"
+    $command || return 1
+    "$BIN" bench import-page "$dir/e2e-bench.json" --out "$OUT" --command "$command" || return 1
   done
 }
 

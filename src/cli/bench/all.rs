@@ -10,7 +10,8 @@
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::time::Instant;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
 
 use clap::Args;
 
@@ -49,7 +50,7 @@ pub struct AllArgs {
 struct Benchmark {
     name: &'static str,
     about: &'static str,
-    /// Its wall time on the project's 2-core machine, for the progress line.
+    /// Its wall time on the project's 2-core machine, quiet to loaded, for the progress line.
     typical: &'static str,
     run: fn(&mut Stage) -> Result<()>,
 }
@@ -58,54 +59,54 @@ const BENCHMARKS: [Benchmark; 8] = [
     Benchmark {
         name: "rom",
         about: super::rom::ABOUT,
-        typical: "20 s",
+        typical: "2 s",
         run: run_rom,
     },
     Benchmark {
         name: "model",
         about: "the generic face model from the MediaPipe canonical face: size, quality, time",
-        typical: "5 s",
+        typical: "1 s",
         run: run_model,
     },
     Benchmark {
         name: "fit-scan",
         about: "the generic model fitted to the sample surface scan with its 68 landmarks",
-        typical: "10 s",
+        typical: "3-10 s",
         run: run_fit_scan,
     },
     Benchmark {
         name: "fit-ct",
         about: "the generic model fitted to the sample head CT, no landmarks (image fit, then \
                 surface fit)",
-        typical: "30 s",
+        typical: "20-50 s",
         run: run_fit_ct,
     },
     Benchmark {
         name: "register",
         about: "B-spline registration of a known synthetic warp of the full-resolution CT, \
                 facetwin against elastix on the same pair",
-        typical: "1 min",
+        typical: "0.5-1.5 min",
         run: run_register,
     },
     Benchmark {
         name: "scenario",
         about: "the cheek-thread scenario on the default model: one solve and the 26-value \
                 sweep 0..20 N, against the issue's time bounds",
-        typical: "1.5 min",
+        typical: "1-2.5 min",
         run: run_scenario,
     },
     Benchmark {
         name: "solver",
         about: "the FE solver against CalculiX on the Yeoh slab deck (46 x 46 x 8 C3D8), both \
                 against a ccx C3D20R reference",
-        typical: "4 min",
+        typical: "2-4 min",
         run: run_solver,
     },
     Benchmark {
         name: "rom-train",
         about: "a one-thread ROM trained from FE solves (26-state sweep, at most 7 training \
                 states, 19 held out), then validated on 19 fresh random forces",
-        typical: "5 min",
+        typical: "4-12 min",
         run: run_rom_train,
     },
 ];
@@ -141,17 +142,17 @@ impl Stage<'_> {
         std::fs::create_dir_all(&self.work).map_err(|e| Error::io(&self.work, e))?;
         let stdout_path = self.work.join(format!("{label}.stdout"));
         let stdout = std::fs::File::create(&stdout_path).map_err(|e| Error::io(&stdout_path, e))?;
-        let measured = run_measured(
-            Command::new(&self.exe)
-                .args(args)
-                .stdin(Stdio::null())
-                .stdout(stdout)
-                .stderr(Stdio::inherit()),
-        )?;
+        let mut command = Command::new(&self.exe);
+        command
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(stdout)
+            .stderr(Stdio::inherit());
+        let measured = with_heartbeat(label, || run_measured(&mut command))?;
         let text = std::fs::read_to_string(&stdout_path).unwrap_or_default();
         if !measured.success {
             return Err(Error::Invalid(format!(
-                "`facetwin {}` failed (exit {:?}); its output is in {}",
+                "`facetwin {}` failed (exit {:?}; its messages are above, its output in {})",
                 shown.join(" "),
                 measured.exit_code,
                 stdout_path.display()
@@ -175,6 +176,7 @@ impl Stage<'_> {
     fn generic_model(&mut self) -> Result<PathBuf> {
         let path = self.model_dir.join("generic.json");
         if !path.is_file() {
+            std::fs::create_dir_all(&self.model_dir).map_err(|e| Error::io(&self.model_dir, e))?;
             self.facetwin(
                 "model-generic",
                 &argv!["model", "generic", "--out", &path, "--json"],
@@ -186,6 +188,31 @@ impl Stage<'_> {
     fn figure(&mut self, figure: Figure) {
         self.figures.push(figure);
     }
+}
+
+/// Seconds between the progress lines of a running child (its own progress output is off with
+/// `--json`).
+const HEARTBEAT_SECONDS: u64 = 30;
+
+/// Runs `work`, printing a line with the elapsed time every [`HEARTBEAT_SECONDS`] meanwhile.
+fn with_heartbeat<T>(label: &str, work: impl FnOnce() -> T) -> T {
+    let done = AtomicBool::new(false);
+    std::thread::scope(|scope| {
+        scope.spawn(|| {
+            let start = Instant::now();
+            let mut next = HEARTBEAT_SECONDS;
+            while !done.load(Ordering::Relaxed) {
+                std::thread::sleep(Duration::from_millis(200));
+                if start.elapsed().as_secs() >= next {
+                    eprintln!("bench: {label} running, {next} s");
+                    next += HEARTBEAT_SECONDS;
+                }
+            }
+        });
+        let outcome = work();
+        done.store(true, Ordering::Relaxed);
+        outcome
+    })
 }
 
 /// The JSON a command printed: the whole output, or its last line that is a JSON object.
@@ -203,6 +230,13 @@ fn parse_output(text: &str) -> serde_json::Value {
 
 fn number(json: &serde_json::Value, pointer: &str) -> Option<f64> {
     json.pointer(pointer).and_then(serde_json::Value::as_f64)
+}
+
+/// The length of the list at `pointer`.
+fn count(json: &serde_json::Value, pointer: &str) -> Option<f64> {
+    json.pointer(pointer)
+        .and_then(serde_json::Value::as_array)
+        .map(|list| list.len() as f64)
 }
 
 fn read_json(path: &Path) -> Result<serde_json::Value> {
@@ -689,7 +723,7 @@ fn run_rom_train(stage: &mut Stage) -> Result<()> {
     stage.figure(Figure::against(
         "training states",
         "1",
-        number(t, "/training_points"),
+        count(t, "/training_points"),
         "target",
         Some(TRAINING_SOLVES_TARGET),
     ));
