@@ -2,8 +2,8 @@
 //! a child of this one (its wall time and peak memory its own), from the repository root (the
 //! scenarios are `examples/*.json`; the sample data as `facetwin data where` finds it).
 //!
-//! Each benchmark writes `<name>.json` (a [`BenchmarkReport`]) into `--out`; the work files go to
-//! `--out`/work/<name>, emptied first, so that nothing is reused from an earlier run (a ROM
+//! Each benchmark writes `NAME.json` (a [`BenchmarkReport`]) into `--out`; the work files go to
+//! `--out`/work/NAME, emptied first, so that nothing is reused from an earlier run (a ROM
 //! training would otherwise take its stored solves). A failed benchmark is reported and the
 //! others still run; the command then fails naming it.
 
