@@ -366,7 +366,13 @@ fn assert_same(a: &serde_json::Value, b: &serde_json::Value, path: &str) {
 
 fn round_trip(problem: &Problem) -> Problem {
     let (text, report) = write_inp(problem, &WriteOptions::default()).unwrap();
-    assert!(report.warnings.is_empty(), "{:?}", report.warnings);
+    // C3D8 over nearly incompressible material is said to lock; nothing else may be said.
+    let unheld: Vec<&String> = report
+        .warnings
+        .iter()
+        .filter(|w| !w.contains("lock volumetrically"))
+        .collect();
+    assert!(unheld.is_empty(), "{unheld:?}");
     parse_inp(&text, "written.inp").unwrap_or_else(|e| panic!("{e}\n{text}"))
 }
 
@@ -408,7 +414,14 @@ fn what_a_deck_cannot_hold_is_reported() {
     };
     p.constraints[0].rhs = 0.5;
     let (text, report) = write_inp(&p, &WriteOptions::default()).unwrap();
-    assert_eq!(report.warnings.len(), 2, "{:?}", report.warnings);
+    assert_eq!(report.warnings.len(), 3, "{:?}", report.warnings);
+    for what in ["tension-only", "material FAT: the muscle's fibre", "FAT (0.4901)"] {
+        assert!(
+            report.warnings.iter().any(|w| w.contains(what)),
+            "{what}: {:?}",
+            report.warnings
+        );
+    }
     // The right-hand side rides on an extra node held at u_x = 1.
     let back = parse_inp(&text, "written.inp").unwrap();
     assert_eq!(back.mesh.node_count(), 15);

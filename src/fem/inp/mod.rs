@@ -1,5 +1,7 @@
 //! Abaqus/CalculiX `.inp` decks: reading a subset into a [`Problem`](super::Problem) and writing a
-//! problem back as a deck that CalculiX 2.20 runs; [`ccx`] runs CalculiX and reads its results.
+//! problem back as a deck that CalculiX 2.20 runs (every field at most 20 characters; the
+//! hexahedra as C3D8, C3D8I, C3D8R or, with mid-side nodes added by [`quadratic`], C3D20 /
+//! C3D20R); [`ccx`] runs CalculiX and reads its results.
 //!
 //! The subset read (keywords and parameters case-insensitive, `**` comments, data lines ending in a
 //! comma continue on the next line, `*INCLUDE, INPUT=` relative to the including file):
@@ -24,8 +26,12 @@
 
 pub mod ccx;
 mod lex;
+pub mod quadratic;
 mod read;
 mod write;
 
 pub use read::{parse_inp, read_inp};
-pub use write::{write_inp, write_inp_file, WriteOptions, WriteReport};
+pub use write::{
+    element_lines, inp_number, write_inp, write_inp_file, HexType, WriteOptions, WriteReport,
+    MAX_FIELD, SCENARIO_INITIAL_INCREMENT,
+};

@@ -1,26 +1,144 @@
 //! The `.inp` writer: a [`Problem`] as a deck that CalculiX 2.20 runs.
 //!
+//! Every number is written in at most [`MAX_FIELD`] characters, the widest field CalculiX 2.20
+//! reads ([`inp_number`]). The hexahedra are written as the [`HexType`] asked for; the quadratic
+//! types get mid-side nodes ([`super::quadratic`]).
+//!
 //! What a deck cannot say is reported in [`WriteReport::warnings`], never dropped silently: muscle
 //! fibre terms and activation (written as the neo-Hookean matrix), tension-only cables (written as
-//! plain trusses).
+//! plain trusses). A linear hexahedron over nearly incompressible material is written as asked,
+//! with a warning that it locks.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
+use super::quadratic::MidSideNodes;
 use crate::fem::material::MaterialModel;
 use crate::fem::problem::Problem;
 use crate::mesh::ElementKind;
 use crate::{Error, Result};
 
+/// The widest data field CalculiX 2.20 reads (characters): a longer number is cut, and the
+/// node, element or equation it belongs to is dropped with an error.
+pub const MAX_FIELD: usize = 20;
+
+/// A number as CalculiX reads it: the shortest text that reads back as the same `f64` (`1e-7`,
+/// `0.0025`, `100.0`) when that fits in [`MAX_FIELD`] characters, else 13 significant digits
+/// in scientific notation (`-2.402015674074e-5`; at most 20 characters with the sign and a
+/// three-digit exponent), a relative round-off of at most 5e-14.
+pub fn inp_number(value: f64) -> String {
+    let shortest = format!("{value:?}");
+    if shortest.len() <= MAX_FIELD {
+        shortest
+    } else {
+        format!("{value:.12e}")
+    }
+}
+
+/// The CalculiX element written for facetwin's hexahedra (and, with it, for the wedges).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum HexType {
+    /// 8 nodes, full integration; locks volumetrically when nearly incompressible.
+    C3d8,
+    /// 8 nodes, incompatible modes.
+    C3d8i,
+    /// 8 nodes, reduced integration (hourglass control).
+    C3d8r,
+    /// 20 nodes, full integration.
+    C3d20,
+    /// 20 nodes, reduced integration: does not lock at Poisson's ratio near 0.5.
+    C3d20r,
+}
+
+impl HexType {
+    /// Reads a CalculiX element name (case-insensitive). `C3D8H` is refused: CalculiX 2.20 has
+    /// no hybrid elements.
+    pub fn parse(name: &str) -> Result<HexType> {
+        let upper = name.trim().to_uppercase();
+        Ok(match upper.as_str() {
+            "C3D8" => HexType::C3d8,
+            "C3D8I" => HexType::C3d8i,
+            "C3D8R" => HexType::C3d8r,
+            "C3D20" => HexType::C3d20,
+            "C3D20R" => HexType::C3d20r,
+            "C3D8H" => {
+                return Err(Error::Invalid(
+                    "hexahedron type C3D8H: CalculiX 2.20 has no hybrid elements; for nearly \
+                     incompressible tissue use C3D20R (quadratic, does not lock), or C3D8I"
+                        .into(),
+                ))
+            }
+            _ => {
+                return Err(Error::Invalid(format!(
+                    "hexahedron type {upper}: use C3D8, C3D8I, C3D8R, C3D20 or C3D20R"
+                )))
+            }
+        })
+    }
+
+    /// The CalculiX name.
+    pub fn name(self) -> &'static str {
+        match self {
+            HexType::C3d8 => "C3D8",
+            HexType::C3d8i => "C3D8I",
+            HexType::C3d8r => "C3D8R",
+            HexType::C3d20 => "C3D20",
+            HexType::C3d20r => "C3D20R",
+        }
+    }
+
+    /// Whether the elements have mid-side nodes.
+    pub fn is_quadratic(self) -> bool {
+        matches!(self, HexType::C3d20 | HexType::C3d20r)
+    }
+
+    /// The CalculiX name of the wedges written beside these hexahedra.
+    pub fn wedge_name(self) -> &'static str {
+        if self.is_quadratic() {
+            "C3D15"
+        } else {
+            "C3D6"
+        }
+    }
+}
+
+/// An `*ELEMENT` data line: the element number and its nodes, continued on further lines (each
+/// ending in a comma) after every 16 entries, as CalculiX wants.
+pub fn element_lines(id: u64, nodes: &[u64]) -> String {
+    let entries: Vec<String> = std::iter::once(id)
+        .chain(nodes.iter().copied())
+        .map(|n| n.to_string())
+        .collect();
+    let lines: Vec<String> = entries.chunks(16).map(|c| c.join(", ")).collect();
+    let mut text = lines.join(",\n");
+    text.push('\n');
+    text
+}
+
+/// The initial increment the export gives CalculiX for a scenario (a fraction of the load):
+/// CalculiX's Newton, without line search, does not start a face under a thread and gravity at
+/// the full load, and its cutbacks (to a quarter) lose two attempts before this size.
+pub const SCENARIO_INITIAL_INCREMENT: f64 = 0.05;
+
+/// Poisson's ratio above which the linear hexahedra are said to lock.
+const LOCKING_POISSON_RATIO: f64 = 0.45;
+
 /// How to write a deck.
 #[derive(Clone, Debug)]
 pub struct WriteOptions {
-    /// The CalculiX type of the 8-node hexahedra: `C3D8` (full integration, the closest to
-    /// facetwin's element), `C3D8I` (incompatible modes) or `C3D8R` (reduced integration).
+    /// The CalculiX type of the hexahedra ([`HexType::parse`]): `C3D8` (the default; full
+    /// integration, one element per facetwin element, locks when nearly incompressible),
+    /// `C3D8I`, `C3D8R`, or the quadratic `C3D20R` / `C3D20` (mid-side nodes added; `C3D20R` is
+    /// the reference for tissue at Poisson's ratio near 0.5). Wedges follow: `C3D6`, or `C3D15`
+    /// with the quadratic types.
     pub hex_type: String,
     /// The first line of `*HEADING`.
     pub heading: String,
+    /// The step's initial increment (a fraction of the load in (0, 1]) instead of the
+    /// problem's: CalculiX's Newton has no line search, so a nonlinear problem that facetwin
+    /// takes in one increment may need CalculiX to start smaller. `None` keeps the problem's.
+    pub initial_increment: Option<f64>,
 }
 
 impl Default for WriteOptions {
@@ -28,6 +146,7 @@ impl Default for WriteOptions {
         WriteOptions {
             hex_type: "C3D8".into(),
             heading: "facetwin model (units: mm, N, MPa, t/mm^3, s)".into(),
+            initial_increment: None,
         }
     }
 }
@@ -36,6 +155,8 @@ impl Default for WriteOptions {
 #[derive(Clone, Debug, Default)]
 pub struct WriteReport {
     pub warnings: Vec<String>,
+    /// The mid-side nodes added for quadratic elements (0 for the linear types).
+    pub mid_side_nodes: usize,
 }
 
 /// Writes the deck atomically (a temporary file beside `path`, then a rename).
@@ -51,16 +172,25 @@ pub fn write_inp_file(
 
 /// The deck as text.
 pub fn write_inp(problem: &Problem, options: &WriteOptions) -> Result<(String, WriteReport)> {
-    let mut deck = Deck::new(problem)?;
+    let hex_type = HexType::parse(&options.hex_type)?;
+    if let Some(initial) = options.initial_increment {
+        if !(initial > 0.0 && initial <= 1.0) {
+            return Err(Error::Invalid(format!(
+                "initial increment {initial}: use a fraction of the load in (0, 1], e.g. 0.05"
+            )));
+        }
+    }
+    let mut deck = Deck::new(problem, hex_type)?;
     deck.heading(&options.heading);
     deck.nodes();
-    deck.solid_elements(&options.hex_type)?;
+    deck.solid_elements();
     let truss_groups = deck.truss_elements();
     deck.sets()?;
     deck.materials();
     deck.sections(&truss_groups);
     deck.equations();
-    deck.step();
+    deck.step(options.initial_increment);
+    deck.report.mid_side_nodes = deck.mid.as_ref().map_or(0, |m| m.edges.len());
     Ok((deck.out, deck.report))
 }
 
@@ -78,11 +208,14 @@ struct Deck<'p> {
     /// An extra node fixed at u_x = 1, which carries the right-hand sides of `*EQUATION`s
     /// (CalculiX's equations are homogeneous).
     rhs_node: Option<u64>,
+    hex_type: HexType,
+    /// The mid-side nodes, numbered after the mesh's nodes and the right-hand-side node, when
+    /// the elements are quadratic.
+    mid: Option<MidSideNodes>,
 }
 
-/// Shortest text that reads back as the same `f64` (`1e-7`, `0.0025`, `100.0`).
 fn num(value: f64) -> String {
-    format!("{value:?}")
+    inp_number(value)
 }
 
 /// CalculiX replaces a zero D2 or D3 of YEOH by a default compressibility instead of dropping
@@ -109,7 +242,7 @@ fn check_name(kind: &str, name: &str) -> Result<()> {
 }
 
 impl<'p> Deck<'p> {
-    fn new(problem: &'p Problem) -> Result<Self> {
+    fn new(problem: &'p Problem, hex_type: HexType) -> Result<Self> {
         let mesh = &problem.mesh;
         if mesh.node_ids.len() != mesh.positions.len()
             || mesh.element_ids.len() != mesh.elements.len()
@@ -133,17 +266,52 @@ impl<'p> Deck<'p> {
                     .into(),
             ));
         }
+        let last_id = mesh.node_ids.iter().copied().max().unwrap_or(0);
         let rhs_node = problem
             .constraints
             .iter()
             .any(|c| c.rhs != 0.0)
-            .then(|| mesh.node_ids.iter().copied().max().unwrap_or(0) + 1);
-        Ok(Deck {
+            .then_some(last_id + 1);
+        let first_mid_id = rhs_node.unwrap_or(last_id) + 1;
+        let mid = hex_type
+            .is_quadratic()
+            .then(|| MidSideNodes::new(mesh, first_mid_id));
+        let mut deck = Deck {
             problem,
             out: String::new(),
             report: WriteReport::default(),
             rhs_node,
-        })
+            hex_type,
+            mid,
+        };
+        deck.warn_of_locking();
+        Ok(deck)
+    }
+
+    /// Linear hexahedra over nearly incompressible material lock: CalculiX's displacements then
+    /// come out too small, so the deck says so.
+    fn warn_of_locking(&mut self) {
+        if self.hex_type.is_quadratic() || self.hex_type == HexType::C3d8i {
+            return;
+        }
+        let locking: Vec<String> = self
+            .problem
+            .materials
+            .iter()
+            .filter_map(|material| {
+                let (mu, bulk) = material.model.small_strain_moduli();
+                let nu = (3.0 * bulk - 2.0 * mu) / (2.0 * (3.0 * bulk + mu));
+                (nu > LOCKING_POISSON_RATIO).then(|| format!("{} ({nu:.4})", material.name))
+            })
+            .collect();
+        if !locking.is_empty() {
+            self.report.warnings.push(format!(
+                "{} elements lock volumetrically at the Poisson's ratio of {}, so CalculiX's \
+                 displacements come out too small: use --hex-type C3D20R for a reference",
+                self.hex_type.name(),
+                locking.join(", ")
+            ));
+        }
     }
 
     fn node_id(&self, index: u32) -> u64 {
@@ -177,34 +345,46 @@ impl<'p> Deck<'p> {
             self.line("** The node carrying the right-hand sides of the *EQUATIONs (u_x = 1)");
             let _ = writeln!(self.out, "{id}, 0.0, 0.0, 0.0");
         }
+        if let Some(mid) = &self.mid {
+            self.out
+                .push_str("** The mid-side nodes of the quadratic elements (edge midpoints)\n");
+            for i in 0..mid.edges.len() {
+                let p = mid.position(mesh, i);
+                let _ = writeln!(
+                    self.out,
+                    "{}, {}, {}, {}",
+                    mid.first_id + i as u64,
+                    num(p[0]),
+                    num(p[1]),
+                    num(p[2])
+                );
+            }
+        }
     }
 
     /// Consecutive runs of one kind, so that the element order (and so the indices) survive.
-    fn solid_elements(&mut self, hex_type: &str) -> Result<()> {
-        let hex_type = hex_type.to_uppercase();
-        if !["C3D8", "C3D8I", "C3D8R", "C3D8H"].contains(&hex_type.as_str()) {
-            return Err(Error::Invalid(format!(
-                "hexahedron type {hex_type}: use C3D8, C3D8I, C3D8R or C3D8H"
-            )));
-        }
+    fn solid_elements(&mut self) {
         let mesh = &self.problem.mesh;
         let mut current: Option<ElementKind> = None;
-        for (element, id) in mesh.elements.iter().zip(&mesh.element_ids) {
+        for (element, &id) in mesh.elements.iter().zip(&mesh.element_ids) {
             if current != Some(element.kind) {
                 current = Some(element.kind);
                 let type_name = match element.kind {
-                    ElementKind::Hex8 => hex_type.as_str(),
-                    ElementKind::Wedge6 => "C3D6",
+                    ElementKind::Hex8 => self.hex_type.name(),
+                    ElementKind::Wedge6 => self.hex_type.wedge_name(),
                 };
                 let _ = writeln!(self.out, "*ELEMENT, TYPE={type_name}");
             }
-            let _ = write!(self.out, "{id}");
-            for &n in element.node_slice() {
-                let _ = write!(self.out, ", {}", mesh.node_ids[n as usize]);
-            }
-            self.out.push('\n');
+            let nodes: Vec<u64> = match &self.mid {
+                Some(mid) => mid.element_nodes(mesh, element),
+                None => element
+                    .node_slice()
+                    .iter()
+                    .map(|&n| mesh.node_ids[n as usize])
+                    .collect(),
+            };
+            self.out.push_str(&element_lines(id, &nodes));
         }
-        Ok(())
     }
 
     fn truss_elements(&mut self) -> Vec<TrussGroup> {
@@ -281,10 +461,16 @@ impl<'p> Deck<'p> {
 
     fn sets(&mut self) -> Result<()> {
         let mesh = &self.problem.mesh;
+        let mid_members = self.mid.as_ref().map(|m| m.node_sets(mesh));
         for (name, members) in &mesh.node_sets {
             check_name("node set", name)?;
             let _ = writeln!(self.out, "*NSET, NSET={name}");
-            self.id_list(members.iter().map(|&i| mesh.node_ids[i as usize]));
+            let mids = mid_members
+                .as_ref()
+                .and_then(|m| m.get(name))
+                .map_or(&[][..], Vec::as_slice);
+            let ids = members.iter().map(|&i| mesh.node_ids[i as usize]);
+            self.id_list(ids.chain(mids.iter().copied()));
         }
         for (name, members) in &mesh.element_sets {
             check_name("element set", name)?;
@@ -298,12 +484,17 @@ impl<'p> Deck<'p> {
     }
 
     fn materials(&mut self) {
-        if !self.problem.fibres.is_empty() || !self.problem.activation.is_empty() {
-            self.report.warnings.push(
-                "per-element fibre directions and activations are not written (an .inp deck \
-                 has no place for them)"
-                    .into(),
-            );
+        let active = self
+            .problem
+            .activation
+            .iter()
+            .filter(|&&a| a != 0.0)
+            .count();
+        if active > 0 {
+            self.report.warnings.push(format!(
+                "the muscle activation of {active} elements is not written (an .inp deck has no \
+                 place for it): CalculiX solves the muscles at rest"
+            ));
         }
         for material in &self.problem.materials {
             let _ = writeln!(self.out, "*MATERIAL, NAME={}", material.name);
@@ -374,19 +565,30 @@ impl<'p> Deck<'p> {
     }
 
     fn equations(&mut self) {
-        if self.problem.constraints.is_empty() {
-            return;
-        }
-        self.line("*EQUATION");
+        let mut equations: Vec<Vec<(u64, u8, f64)>> = Vec::new();
         for constraint in &self.problem.constraints {
-            let mut terms: Vec<(u64, u8, f64)> = constraint
-                .terms
-                .iter()
-                .map(|t| (self.node_id(t.node), t.dof + 1, t.coefficient))
-                .collect();
+            let mut terms = super::quadratic::numbered_terms(&self.problem.mesh, &constraint.terms);
             if let (Some(node), true) = (self.rhs_node, constraint.rhs != 0.0) {
                 terms.push((node, 1, -constraint.rhs));
             }
+            equations.push(terms);
+        }
+        if let Some(mid) = &self.mid {
+            for (mut terms, rhs) in mid.constraints(self.problem) {
+                if rhs != 0.0 {
+                    let node = self
+                        .rhs_node
+                        .expect("a mid-side right-hand side comes from a constraint's");
+                    terms.push((node, 1, -rhs));
+                }
+                equations.push(terms);
+            }
+        }
+        if equations.is_empty() {
+            return;
+        }
+        self.line("*EQUATION");
+        for terms in equations {
             let _ = writeln!(self.out, "{}", terms.len());
             // At most four terms (twelve fields) on a line, as CalculiX wants.
             for chunk in terms.chunks(4) {
@@ -399,8 +601,12 @@ impl<'p> Deck<'p> {
         }
     }
 
-    fn step(&mut self) {
-        let step = self.problem.step;
+    fn step(&mut self, initial_increment: Option<f64>) {
+        let mut step = self.problem.step;
+        if let Some(initial) = initial_increment {
+            step.initial_increment = initial;
+            step.min_increment = step.min_increment.min(initial);
+        }
         let nlgeom = if step.nlgeom { ", NLGEOM" } else { "" };
         let _ = writeln!(self.out, "*STEP{nlgeom}, INC=10000");
         let _ = writeln!(
@@ -420,6 +626,14 @@ impl<'p> Deck<'p> {
                     self.node_id(b.node),
                     num(b.value)
                 );
+            }
+            for (node, dof, value) in self
+                .mid
+                .iter()
+                .flat_map(|m| m.boundaries(&self.problem.boundaries))
+            {
+                let dof = dof + 1;
+                let _ = writeln!(self.out, "{node}, {dof}, {dof}, {}", num(value));
             }
             if let Some(node) = self.rhs_node {
                 let _ = writeln!(self.out, "{node}, 1, 1, 1.0\n{node}, 2, 3, 0.0");
