@@ -420,9 +420,12 @@ fn ccx_with_reactions(
     )
 }
 
-/// The weight of the problem's elements (N, along the gravity of its body loads): density times
-/// volume (2 x 2 x 2 Gauss, exact for the trilinear hexahedron) times acceleration.
-fn weight(problem: &Problem) -> [f64; 3] {
+/// The weight of the problem's elements (N, along the gravity of its body loads) that rests on
+/// the nodes not in `held`: density times acceleration times the integral of each node's shape
+/// function (2 x 2 x 2 Gauss, exact for the trilinear hexahedron). The share of the held nodes
+/// goes straight into the supports: CalculiX's reaction forces are the elements' internal
+/// forces there, which do not carry it.
+fn free_weight(problem: &Problem, held: &[bool]) -> [f64; 3] {
     let mesh = &problem.mesh;
     let density: BTreeMap<&str, f64> = problem
         .sections
@@ -456,6 +459,12 @@ fn weight(problem: &Problem) -> [f64; 3] {
             ];
             for q in signs {
                 let xi = q.map(|s| s * g);
+                let free_share: f64 = signs
+                    .iter()
+                    .zip(&element.nodes)
+                    .filter(|(_, &n)| !held[n as usize])
+                    .map(|(s, _)| (0..3).map(|o| 0.5 * (1.0 + s[o] * xi[o])).product::<f64>())
+                    .sum();
                 let mut jac = [[0.0; 3]; 3];
                 for (a, s) in signs.iter().enumerate() {
                     for d in 0..3 {
@@ -473,7 +482,7 @@ fn weight(problem: &Problem) -> [f64; 3] {
                 let det = jac[0][0] * (jac[1][1] * jac[2][2] - jac[1][2] * jac[2][1])
                     - jac[0][1] * (jac[1][0] * jac[2][2] - jac[1][2] * jac[2][0])
                     + jac[0][2] * (jac[1][0] * jac[2][1] - jac[1][1] * jac[2][0]);
-                mass += det * density[load.element_set.as_str()];
+                mass += free_share * det * density[load.element_set.as_str()];
             }
         }
         for (t, a) in total.iter_mut().zip(load.acceleration) {
@@ -486,9 +495,9 @@ fn weight(problem: &Problem) -> [f64; 3] {
 /// Every example scenario, exported on the coarse model as C3D8 (CalculiX's fastest), runs in
 /// ccx without an error; what the deck cannot hold is said (muscle fibres always, activation
 /// where the scenario sets it, the tension-only wire); and ccx carries the same gravity: the
-/// reactions at the held nodes balance the weight of the tissue and the thread pulls
-/// (equilibrium holds in any configuration, and the weight of a material volume does not
-/// change under NLGEOM).
+/// reactions at the held nodes balance the thread pulls and the weight of the tissue on the
+/// free nodes (equilibrium holds in any configuration, and the weight of a material volume does
+/// not change under NLGEOM).
 #[test]
 fn every_example_scenario_runs_in_ccx_on_a_coarse_model() {
     if !have_ccx() {
@@ -514,8 +523,10 @@ fn every_example_scenario_runs_in_ccx_on_a_coarse_model() {
         );
         assert_eq!(said("tension-only"), !problem.trusses.is_empty());
         assert!(said("lock"), "C3D8 at nu 0.499: {:?}", report.warnings);
+        // Every data line but the heading's free text.
         let widest = deck
             .lines()
+            .skip(2)
             .filter(|l| !l.starts_with('*') && l.contains(','))
             .flat_map(|l| l.split(','))
             .map(|f| f.trim().len())
@@ -535,7 +546,11 @@ fn every_example_scenario_runs_in_ccx_on_a_coarse_model() {
         let (u, reactions, seconds) = ccx_with_reactions(&deck, &held, &name);
         assert!(u.len() >= problem.mesh.node_count());
         assert!(u.values().flatten().all(|v| v.is_finite()));
-        let weight = weight(problem);
+        let mut is_held = vec![false; problem.mesh.node_count()];
+        for n in case.model.held_nodes().unwrap() {
+            is_held[n as usize] = true;
+        }
+        let weight = free_weight(problem, &is_held);
         let mut pulls = [0.0; 3];
         for f in &problem.forces {
             pulls[f.dof as usize] += f.value;

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use facetwin::fem::inp::{parse_inp, read_inp, write_inp, WriteOptions};
+use facetwin::fem::inp::{inp_number, parse_inp, read_inp, write_inp, WriteOptions, MAX_FIELD};
 use facetwin::fem::material::MaterialModel;
 use facetwin::fem::Problem;
 use facetwin::mesh::ElementKind;
@@ -415,7 +415,11 @@ fn what_a_deck_cannot_hold_is_reported() {
     p.constraints[0].rhs = 0.5;
     let (text, report) = write_inp(&p, &WriteOptions::default()).unwrap();
     assert_eq!(report.warnings.len(), 3, "{:?}", report.warnings);
-    for what in ["tension-only", "material FAT: the muscle's fibre", "FAT (0.4901)"] {
+    for what in [
+        "tension-only",
+        "material FAT: the muscle's fibre",
+        "FAT (0.4901)",
+    ] {
         assert!(
             report.warnings.iter().any(|w| w.contains(what)),
             "{what}: {:?}",
@@ -559,4 +563,69 @@ fn solve_end_to_end() {
     assert_eq!(missing.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&missing.stderr).contains("no such file"));
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Every number the writer makes fits CalculiX 2.20's 20-character field and reads back within
+/// the bound of 13 significant digits (5e-13 relative): 200,000 doubles with random bits (every
+/// sign and normal exponent), plus the widest cases.
+#[test]
+fn numbers_fit_calculix_fields_and_read_back_closely() {
+    let mut state: u64 = 0x2545_f491_4f6c_dd1d;
+    let mut values = vec![
+        -2.402_015_674_074_498e-5,
+        -f64::MIN_POSITIVE,
+        -f64::MAX,
+        0.1 + 0.2,
+    ];
+    while values.len() < 200_000 {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        let v = f64::from_bits(state);
+        if v.is_finite() && v.abs() >= f64::MIN_POSITIVE {
+            values.push(v);
+        }
+    }
+    let (mut widest, mut worst) = (0, 0.0f64);
+    for v in values {
+        let text = inp_number(v);
+        widest = widest.max(text.len());
+        let back: f64 = text.parse().unwrap();
+        worst = worst.max(((back - v) / v).abs());
+    }
+    eprintln!("widest {widest} characters, largest relative round-off {worst:e}");
+    assert!(widest <= MAX_FIELD, "{widest}");
+    // Half a unit of the 13th digit, relative to a mantissa of at least 1.
+    assert!(worst < 5.01e-13, "{worst:e}");
+    assert_eq!(inp_number(0.0025), "0.0025");
+    assert_eq!(inp_number(-2.402_015_674_074_498e-5), "-2.402015674074e-5");
+}
+
+/// C3D8H (no such element in CalculiX 2.20) is refused with what to use instead; the quadratic
+/// types write one mid-side node per edge, 20-node lines continued after 16 entries.
+#[test]
+fn hexahedron_types() {
+    let problem = read_inp(&decks().join("block_tension.inp")).unwrap();
+    let options = |hex: &str| WriteOptions {
+        hex_type: hex.into(),
+        ..WriteOptions::default()
+    };
+    let err = write_inp(&problem, &options("C3D8H"))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("no hybrid") && err.contains("C3D20R"), "{err}");
+    assert!(write_inp(&problem, &options("C3D4")).is_err());
+    let (text, report) = write_inp(&problem, &options("c3d20r")).unwrap();
+    assert_eq!(report.mid_side_nodes, 54);
+    assert!(text.contains("*ELEMENT, TYPE=C3D20R"));
+    let first = text
+        .lines()
+        .skip_while(|l| !l.starts_with("*ELEMENT"))
+        .nth(1)
+        .unwrap();
+    assert_eq!(first.split(',').count(), 17, "{first}");
+    assert!(first.ends_with(','));
+    let (linear, report) = write_inp(&problem, &options("C3D8I")).unwrap();
+    assert_eq!(report.mid_side_nodes, 0);
+    assert!(linear.contains("TYPE=C3D8I"));
 }

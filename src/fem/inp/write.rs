@@ -26,7 +26,7 @@ pub const MAX_FIELD: usize = 20;
 /// A number as CalculiX reads it: the shortest text that reads back as the same `f64` (`1e-7`,
 /// `0.0025`, `100.0`) when that fits in [`MAX_FIELD`] characters, else 13 significant digits
 /// in scientific notation (`-2.402015674074e-5`; at most 20 characters with the sign and a
-/// three-digit exponent), a relative round-off of at most 5e-14.
+/// three-digit exponent), a relative round-off of at most 5e-13.
 pub fn inp_number(value: f64) -> String {
     let shortest = format!("{value:?}");
     if shortest.len() <= MAX_FIELD {
