@@ -627,7 +627,10 @@ fn ccx_c3d20r_agrees_with_facetwin_at_the_commissures() {
     let dir = work_dir("cheek-c3d20r");
     let run = run_ccx(&deck, &dir, "job", 1).unwrap_or_else(|e| panic!("{e}"));
     let _ = std::fs::remove_dir_all(&dir);
-    for side in ["cheilion_left", "cheilion_right"] {
+    // Measured (coarse model, gravity, 2 N): left 4.069 mm facetwin vs 4.234 mm C3D20R (gap
+    // 0.167 mm), right 0.864 vs 0.881 mm (gap 0.050 mm): the tolerances are 2.5 times those
+    // gaps. ccx's plain C3D8 locks: 1.686 mm left (gap 2.4 mm) and 0.532 mm right.
+    for (side, tolerance) in [("cheilion_left", 0.42), ("cheilion_right", 0.125)] {
         let node = state.built.landmarks[side];
         let ours = u_ours[node as usize];
         let theirs = run.displacements[&problem.mesh.node_ids[node as usize]];
@@ -641,5 +644,6 @@ fn ccx_c3d20r_agrees_with_facetwin_at_the_commissures() {
             100.0 * gap / norm(theirs),
             run.measured.wall_seconds
         );
+        assert!(gap < tolerance, "{side}: {gap} mm apart");
     }
 }
