@@ -625,7 +625,8 @@ fn ccx_c3d20r_agrees_with_facetwin_at_the_commissures() {
     assert_eq!(report.warnings.len(), 1, "{:?}", report.warnings);
     assert!(report.warnings[0].contains("tension-only"));
     let dir = work_dir("cheek-c3d20r");
-    let run = run_ccx(&deck, &dir, "job", 1).unwrap_or_else(|e| panic!("{e}"));
+    // The longest test of the suite: ccx on both cores.
+    let run = run_ccx(&deck, &dir, "job", 2).unwrap_or_else(|e| panic!("{e}"));
     let _ = std::fs::remove_dir_all(&dir);
     // Measured (coarse model, gravity, 2 N): left 4.069 mm facetwin vs 4.234 mm C3D20R (gap
     // 0.167 mm), right 0.864 vs 0.881 mm (gap 0.050 mm): the tolerances are 2.5 times those
