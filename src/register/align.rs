@@ -1,7 +1,8 @@
 //! Global alignment: similarity transforms (rotation, uniform scale, translation) from point
-//! pairs (Umeyama 1991), a principal-axes start for when there are no landmarks, and trimmed ICP
-//! with scaling against a surface (point-to-point on exact closest points, the worst pairs
-//! dropped so that hair, neck and the scan's edges do not pull). Units: mm.
+//! pairs (Umeyama 1991), principal axes, and trimmed ICP with scaling against a surface
+//! (point-to-point on exact closest points, the worst pairs dropped so that hair, neck and the
+//! scan's edges do not pull); the start without landmarks that uses them is
+//! [`super::orientation`]. Units: mm.
 
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use rayon::prelude::*;
@@ -9,7 +10,7 @@ use rayon::prelude::*;
 use crate::mesh::Vec3;
 
 use super::closest::SurfaceIndex;
-use super::vec::{centroid, dot, mat_vec, sub};
+use super::vec::{centroid, sub};
 
 /// `x -> scale * rotation * x + translation`.
 #[derive(Clone, Copy, Debug, serde::Serialize)]
@@ -36,6 +37,18 @@ impl Similarity {
         })
     }
 
+    /// The inverse map, `y -> rotation^T * (y - translation) / scale`.
+    pub fn inverse(&self) -> Similarity {
+        let r = to_matrix(&self.rotation).transpose();
+        let s = 1.0 / self.scale;
+        let t = r * Vector3::from(self.translation) * -s;
+        Similarity {
+            rotation: from_matrix(&r),
+            scale: s,
+            translation: [t[0], t[1], t[2]],
+        }
+    }
+
     /// `self` after `first`.
     pub fn compose(&self, first: &Similarity) -> Similarity {
         let a = to_matrix(&self.rotation);
@@ -49,11 +62,11 @@ impl Similarity {
     }
 }
 
-fn to_matrix(r: &[[f64; 3]; 3]) -> Matrix3<f64> {
+pub(crate) fn to_matrix(r: &[[f64; 3]; 3]) -> Matrix3<f64> {
     Matrix3::from_fn(|i, j| r[i][j])
 }
 
-fn from_matrix(m: &Matrix3<f64>) -> [[f64; 3]; 3] {
+pub(crate) fn from_matrix(m: &Matrix3<f64>) -> [[f64; 3]; 3] {
     [0, 1, 2].map(|i| [m[(i, 0)], m[(i, 1)], m[(i, 2)]])
 }
 
@@ -106,7 +119,7 @@ pub fn fit_similarity(
 }
 
 /// Centroid, principal axes (columns, by decreasing variance) and variances of a point set.
-fn principal_axes(points: &[Vec3]) -> (Vec3, Matrix3<f64>, Vector3<f64>) {
+pub(crate) fn principal_axes(points: &[Vec3]) -> (Vec3, Matrix3<f64>, Vector3<f64>) {
     let c = centroid(points);
     let mut cov = Matrix3::<f64>::zeros();
     for p in points {
@@ -129,104 +142,16 @@ pub struct IcpOutcome {
     /// Root mean square of the kept closest-point distances (mm).
     pub rms_mm: f64,
     pub iterations: usize,
-}
-
-/// Principal-axes start: the model's axes onto the patient's, trying the four proper sign
-/// choices and keeping the one whose short ICP fits best.
-pub fn principal_axes_start(
-    model: &[Vec3],
-    patient: &[Vec3],
-    surface: &SurfaceIndex,
-) -> crate::Result<IcpOutcome> {
-    let (cm, am, vm) = principal_axes(model);
-    let (cp, ap, vp) = principal_axes(patient);
-    let scale = (vp.sum() / vm.sum().max(1e-12)).sqrt();
-    let mut best: Option<IcpOutcome> = None;
-    for signs in [
-        [1.0, 1.0, 1.0],
-        [-1.0, -1.0, 1.0],
-        [-1.0, 1.0, -1.0],
-        [1.0, -1.0, -1.0],
-    ] {
-        let flip = Matrix3::from_diagonal(&Vector3::from(signs));
-        let rotation = ap * flip * am.transpose();
-        let rc = rotation * Vector3::from(cm) * scale;
-        let start = Similarity {
-            rotation: from_matrix(&rotation),
-            scale,
-            translation: [cp[0] - rc[0], cp[1] - rc[1], cp[2] - rc[2]],
-        };
-        let outcome = icp(model, surface, start, 15, true, 0.8)?;
-        if best.as_ref().is_none_or(|b| outcome.rms_mm < b.rms_mm) {
-            best = Some(outcome);
-        }
-    }
-    best.ok_or_else(|| crate::Error::Invalid("principal axes: no start".into()))
+    /// How the orientation search chose this start and how sure it is (its fields sit beside
+    /// these in the report); `None` for a bare ICP.
+    #[serde(flatten)]
+    pub search: Option<super::orientation::StartSearch>,
 }
 
 /// The generic model's frame (x toward the subject's left, y up, z out of the face; see
 /// `model::generic`) in a volume's patient frame (RAS: x toward the subject's right, y anterior,
 /// z superior), as rows.
 pub const MODEL_TO_RAS: [[f64; 3]; 3] = [[-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]];
-
-/// Anatomical start for patient data in a known patient frame (a CT: RAS): the model turned by
-/// `rotation` (model frame to patient frame), its most anterior skin point (the nose tip) put on
-/// the patient's most anterior skin point inside `region`, then trimmed ICP with scaling on the
-/// model points that land inside `region` (twice, re-selecting them after the first pass).
-///
-/// Why not principal axes: a CT's skin covers the whole skull, the model only the face, so the
-/// two point clouds' axes have nothing in common and ICP from them settles on any part of the
-/// head (the sample CT's fit put the face on the side of the skull, 1.5 times too large, with a
-/// skin distance of 0.1 mm). `anterior` is the model frame's anterior axis.
-pub fn anatomical_start(
-    model: &[Vec3],
-    anterior: Vec3,
-    rotation: [[f64; 3]; 3],
-    patient: &[Vec3],
-    surface: &SurfaceIndex,
-    region: (Vec3, Vec3),
-) -> crate::Result<IcpOutcome> {
-    let inside = |p: &Vec3| (0..3).all(|a| p[a] >= region.0[a] && p[a] <= region.1[a]);
-    let front = |points: &mut dyn Iterator<Item = Vec3>, axis: Vec3| {
-        points.max_by(|a, b| dot(*a, axis).total_cmp(&dot(*b, axis)))
-    };
-    let patient_anterior = mat_vec(&rotation, anterior);
-    let (Some(model_tip), Some(patient_tip)) = (
-        front(&mut model.iter().copied(), anterior),
-        front(
-            &mut patient.iter().copied().filter(inside),
-            patient_anterior,
-        ),
-    ) else {
-        return Err(crate::Error::Invalid(
-            "anatomical start: no model skin or no patient skin inside the scanned region".into(),
-        ));
-    };
-    let turned = mat_vec(&rotation, model_tip);
-    let mut transform = Similarity {
-        rotation,
-        scale: 1.0,
-        translation: sub(patient_tip, turned),
-    };
-    let mut outcome = None;
-    for iterations in [40, 20] {
-        let covered: Vec<Vec3> = model
-            .iter()
-            .copied()
-            .filter(|p| inside(&transform.apply(*p)))
-            .collect();
-        if covered.len() < 10 {
-            return Err(crate::Error::Invalid(format!(
-                "anatomical start: only {} model skin points land inside the scanned region; is the volume's orientation right (RAS)?",
-                covered.len()
-            )));
-        }
-        let result = icp(&covered, surface, transform, iterations, true, 0.8)?;
-        transform = result.transform;
-        outcome = Some(result);
-    }
-    outcome.ok_or_else(|| crate::Error::Invalid("anatomical start: no ICP".into()))
-}
 
 /// Trimmed ICP: each iteration pairs every transformed model point with its closest surface
 /// point, keeps the `keep` fraction of nearest pairs and refits the similarity.
@@ -270,6 +195,7 @@ pub fn icp(
         transform,
         rms_mm: rms,
         iterations: done,
+        search: None,
     })
 }
 
@@ -307,7 +233,7 @@ mod tests {
     }
 
     #[test]
-    fn icp_from_principal_axes_finds_a_scaled_ellipsoid() {
+    fn icp_from_a_near_start_finds_a_scaled_ellipsoid() {
         // An ellipsoid surface (distinct axes) and a rotated, scaled, shifted copy of its points.
         let mut sphere = crate::register::test_support::sphere(1.0, 20);
         for p in &mut sphere.positions {
@@ -323,7 +249,12 @@ mod tests {
             *p = truth.apply(*p);
         }
         let index = SurfaceIndex::new(&target).unwrap();
-        let outcome = principal_axes_start(&sphere.positions, &target.positions, &index).unwrap();
+        let start = Similarity {
+            rotation: rotation_about(2, 0.35),
+            scale: 1.0,
+            translation: [0.0; 3],
+        };
+        let outcome = icp(&sphere.positions, &index, start, 60, true, 1.0).unwrap();
         assert!(outcome.rms_mm < 0.05, "{outcome:?}");
         assert!((outcome.transform.scale - 1.2).abs() < 0.01);
     }

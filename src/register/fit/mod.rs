@@ -18,12 +18,11 @@ use crate::mesh::face_model::HELD_NOT_BONE_SETS;
 use crate::mesh::ImageVolume;
 use crate::mesh::{Landmarks, TriSurface, Vec3, VolumeMesh};
 
-use super::align::{
-    anatomical_start, fit_similarity, icp, principal_axes_start, IcpOutcome, MODEL_TO_RAS,
-};
+use super::align::{fit_similarity, IcpOutcome, MODEL_TO_RAS};
 use super::bone::{BonePairingParams, Pairing};
 use super::closest::SurfaceIndex;
 use super::image_fit::ImageFitParams;
+use super::orientation::{surface_start, volume_start, ModelFace, PatientSkin, StartSearch};
 use super::qa::{distances, summarize, within_percent, QaReport};
 use super::repair::{jacobian_stats, repair, RepairParams};
 use super::surface::{boundary_surface, ElasticParams};
@@ -449,6 +448,22 @@ fn common_landmarks(model: &Landmarks, patient: &Landmarks) -> (Vec<Vec3>, Vec<V
     (src, dst)
 }
 
+/// Why the start's orientation is not certain, and what to do (`None` when certain, or when only
+/// the scale is implausible: that has its own warning).
+fn orientation_warning(search: &StartSearch) -> Option<String> {
+    if search.orientation_certain {
+        return None;
+    }
+    let (other, angle) = search
+        .runner_up_two_way_face_mm
+        .as_ref()
+        .zip(search.runner_up_angle_deg)?;
+    Some(format!(
+        "the face's orientation is not certain without landmarks: the start's two-way face distance is {:.1} mm (p95), another orientation {angle:.0} degrees away gives {:.1} mm; fit with landmarks",
+        search.two_way_face_mm.p95, other.p95
+    ))
+}
+
 /// Moves every node by the global start; returns its name and, for the starts without
 /// landmarks, the similarity found (its scale and ICP residual tell whether it is plausible).
 fn global_start(
@@ -471,39 +486,22 @@ fn global_start(
             return Ok(("landmarks_tps".into(), None));
         }
         warnings.push(format!(
-            "only {} landmark names are common to the model and the patient (4 needed); started from principal axes instead",
+            "only {} landmark names are common to the model and the patient (4 needed); started without landmarks instead",
             src.len()
         ));
     }
-    let skin: Vec<Vec3> = model
-        .skin_nodes
-        .iter()
-        .map(|&v| mesh.positions[v as usize])
-        .collect();
-    // ICP pairs every point each iteration: about 1,000 skin nodes spread over the model are
-    // enough to place it and keep the start cheap on a CT's million-triangle skin.
-    let stride = skin.len().div_ceil(1000).max(1);
-    let skin: Vec<Vec3> = skin.into_iter().step_by(stride).collect();
+    // The search fits and scores about 1,000 skin nodes spread over the model: enough to place
+    // it and cheap on a CT's million-triangle skin.
+    let face = ModelFace::new(mesh, model.skin_nodes)?;
+    let skin = PatientSkin::new(&patient.skin.positions, skin_index, patient.scanned_region);
     let (name, refined) = match patient.scanned_region {
-        Some(region) => (
+        Some(_) => (
             "anatomical_axes_icp",
-            anatomical_start(
-                &skin,
-                [0.0, 0.0, 1.0],
-                MODEL_TO_RAS,
-                &patient.skin.positions,
-                skin_index,
-                region,
-            )?,
+            volume_start(&face, &skin, MODEL_TO_RAS)?,
         ),
-        None => {
-            let start = principal_axes_start(&skin, &patient.skin.positions, skin_index)?;
-            (
-                "principal_axes_icp",
-                icp(&skin, skin_index, start.transform, 40, true, 0.7)?,
-            )
-        }
+        None => ("orientation_search_icp", surface_start(&face, &skin)?),
     };
+    warnings.extend(refined.search.as_ref().and_then(orientation_warning));
     if !(0.7..=1.4).contains(&refined.transform.scale) {
         warnings.push(format!(
             "the start scaled the generic model by {:.2} (ICP residual {:.1} mm): an implausible head size, the placement is probably wrong; fit with landmarks",
