@@ -257,3 +257,94 @@ fn a_start_90_degrees_off_scores_clearly_worse() {
         );
     }
 }
+
+/// The CT's skin (-300 HU, the largest piece) and scanned region, without the cut planes' caps
+/// (the skin vertices outside the region dropped), so that it can be turned like a tilted head.
+fn ct_skin() -> (TriSurface, (facetwin::mesh::Vec3, facetwin::mesh::Vec3)) {
+    let volume =
+        facetwin::imaging::read_nifti_volume(sample_data(facetwin::imaging::samples::CRANIUM_CT))
+            .unwrap();
+    let ct = facetwin::cli::fit::ct_patient_of(&volume).unwrap();
+    let (lo, hi) = ct.region;
+    let inside = |p: &facetwin::mesh::Vec3| (0..3).all(|a| p[a] >= lo[a] && p[a] <= hi[a]);
+    let skin = TriSurface {
+        positions: ct.skin.positions.clone(),
+        triangles: ct
+            .skin
+            .triangles
+            .iter()
+            .copied()
+            .filter(|t| t.iter().all(|&v| inside(&ct.skin.positions[v as usize])))
+            .collect(),
+        ..Default::default()
+    };
+    (skin, ct.region)
+}
+
+/// The bounding box of a surface's vertices used by its triangles.
+fn used_bounds(surface: &TriSurface) -> (facetwin::mesh::Vec3, facetwin::mesh::Vec3) {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for t in &surface.triangles {
+        for &v in t {
+            let p = surface.positions[v as usize];
+            for a in 0..3 {
+                lo[a] = lo[a].min(p[a]);
+                hi[a] = hi[a].max(p[a]);
+            }
+        }
+    }
+    (lo, hi)
+}
+
+/// The CT's start (declared frame RAS) as it is and with the head turned 20 degrees in the
+/// scanner (nodding, turning, tilting) and shifted: the multi-start around the declared
+/// orientation must follow the turn.
+#[test]
+fn the_ct_start_follows_a_head_turned_20_degrees() {
+    use facetwin::register::align::MODEL_TO_RAS;
+    use facetwin::register::orientation::volume_start;
+    let (skin, region) = ct_skin();
+    let start_of = |surface: &TriSurface, region| {
+        let index = SurfaceIndex::new(surface).unwrap();
+        let patient = PatientSkin::new(&surface.positions, &index, Some(region));
+        let clock = std::time::Instant::now();
+        let outcome = volume_start(face(), &patient, MODEL_TO_RAS).unwrap();
+        (outcome, clock.elapsed().as_secs_f64())
+    };
+    let (base, seconds) = start_of(&skin, region);
+    let s = base.search.as_ref().unwrap();
+    println!(
+        "CT as is: scale {:.3}, {seconds:.2} s, {s:?}",
+        base.transform.scale
+    );
+    assert!(s.orientation_certain, "{s:?}");
+    let centre: Vector3<f64> = (Vector3::from(region.0) + Vector3::from(region.1)) / 2.0;
+    for (name, axis) in [
+        ("nodding (about R-L)", Vector3::x()),
+        ("turning (about S-I)", Vector3::z()),
+        ("tilting (about A-P)", Vector3::y()),
+    ] {
+        let r = about(axis, 20.0);
+        let t = centre - r * centre + Vector3::new(5.0, -8.0, 6.0);
+        let by = Similarity {
+            rotation: rows(&r),
+            scale: 1.0,
+            translation: [t[0], t[1], t[2]],
+        };
+        let turned = moved(&skin, &by);
+        let (outcome, seconds) = start_of(&turned, used_bounds(&turned));
+        let (angle, scale) = error(&outcome.transform, &by.compose(&base.transform));
+        let s = outcome.search.as_ref().unwrap();
+        println!(
+            "CT {name}: {angle:.2} deg, scale {scale:.4} from the turned start; {seconds:.2} s; from declared {:?} deg; p95 {:.2}, runner-up {:?}, certain {}",
+            s.angle_from_declared_frame_deg,
+            s.two_way_face_mm.p95,
+            s.runner_up_two_way_face_mm.map(|u| u.p95),
+            s.orientation_certain
+        );
+        assert!(s.orientation_certain, "{name}: {s:?}");
+        assert!(angle < 8.0, "{name}: {angle:.2} deg from the turned start");
+        assert!((scale - 1.0).abs() < 0.02, "{name}: scale {scale:.4}");
+    }
+}

@@ -8,13 +8,16 @@
 //! ICP with scaling fits it ([`super::align::icp`]). Every result is scored by its two-way face
 //! distance ([`TwoWayDistance`]): what trimmed ICP ignores (the part of the model hanging off the
 //! patient, the patient's surface under the model that it does not explain, a nose in the air)
-//! is what tells a face from the side of a head. The best few distinct orientations are refined
-//! from perturbed starts ([`PERTURB_DEG`] about each axis, [`SHIFT_MM`] along each) and the best
-//! by the score is kept.
+//! is what tells a face from the side of a head. The four best distinct orientations are refined
+//! from perturbed starts ([`PERTURB_DEG`] about each axis; ICP finds the shift), the best by the
+//! score is kept and polished by ICP on both directions' pairs, the score's own terms (trimmed
+//! ICP alone shrinks the model and stops where its start decides).
 //!
-//! A volume (CT, MRI) declares its patient frame: the declared orientation is the start, refined
-//! from the same perturbed starts; the cube group's other orientations are scored only to give
-//! the runner-up, so that a wrong declared frame shows.
+//! A volume (CT, MRI) declares its patient frame: the declared orientation, and it turned by
+//! ±[`PERTURB_DEG`] and twice that about each axis (a head nodding, turning or tilting in the
+//! scanner), each with the nose on the front, are the starts; the best is polished the same way.
+//! The cube group's other orientations are scored only to give the runner-up, so that a wrong
+//! declared frame shows.
 //!
 //! The orientation is certain ([`StartSearch::orientation_certain`]) when the chosen start is
 //! plausible (scale within [`PLAUSIBLE_SCALE`]) and the best start of a clearly different
@@ -34,7 +37,7 @@ use super::align::{
 };
 use super::closest::{Hit, SurfaceIndex};
 use super::surface::boundary_surface;
-use super::vec::{add, bounds, dist, dot, mat_vec, sub};
+use super::vec::{bounds, dist, dot, mat_vec, sub};
 
 /// The model frame's anterior axis (out of the face; see `model::generic`).
 pub const ANTERIOR: Vec3 = [0.0, 0.0, 1.0];
@@ -49,14 +52,15 @@ const KEEP: f64 = 0.7;
 /// Screening and refinement ICP iterations.
 const SCREEN_ITERATIONS: usize = 15;
 const REFINE_ITERATIONS: usize = 30;
+/// Iterations of the screening ICP of a volume's other orientations (only the runner-up).
+const RUNNER_UP_ITERATIONS: usize = 10;
 /// Rotation of the perturbed refinement starts about each axis (degrees, both senses).
 pub const PERTURB_DEG: f64 = 12.0;
-/// Shift of the perturbed refinement starts along each axis (mm, both senses).
-pub const SHIFT_MM: f64 = 8.0;
 /// Orientations further apart than this (degrees) are different answers.
 pub const DISTINCT_DEG: f64 = 30.0;
-/// Distinct orientations refined from perturbed starts (the best and the runner-up).
-const REFINED_ORIENTATIONS: usize = 2;
+/// Distinct orientations refined from perturbed starts (the screening ranks a right orientation
+/// that its short ICP left half-fitted below a wrong one at times).
+const REFINED_ORIENTATIONS: usize = 4;
 /// Iterations of the chosen start's final two-way ICP, and its convergence: no model point moves
 /// farther than this in an iteration (mm).
 const POLISH_ITERATIONS: usize = 40;
@@ -76,6 +80,10 @@ const REACH_MM: f64 = 25.0;
 const FACING_COS: f64 = 0.85;
 /// Offsets shorter than this (mm) count as on the surface whatever their direction.
 const ON_SURFACE_MM: f64 = 1.0;
+/// Patient points deeper than this behind the placed model's skin (mm) are inside the face (a
+/// CT's skin surface also lines the nasal cavity, the sinuses and the airway) and not counted:
+/// a model in front of the patient's face shows in the model-to-patient direction instead.
+const BEHIND_MM: f64 = 2.0;
 /// Model skin within this distance of the nose tip (model mm) is the nose.
 const NOSE_RADIUS_MM: f64 = 20.0;
 
@@ -90,7 +98,8 @@ pub struct TwoWayDistance {
     pub model_to_patient_mean: f64,
     /// Fraction of the model points (inside the scanned region) that face the patient's skin.
     pub model_coverage: f64,
-    /// The patient's skin under the placed model (within 25 mm, facing it) to the model's skin.
+    /// The patient's skin under the placed model (within 25 mm, facing it, not more than 2 mm
+    /// behind its skin) to the model's skin.
     pub patient_to_model_p95: f64,
     pub patient_to_model_mean: f64,
     pub patient_points: usize,
@@ -239,6 +248,30 @@ fn mean(values: &[f64]) -> f64 {
     values.iter().sum::<f64>() / values.len().max(1) as f64
 }
 
+/// The patient's sample points under the model placed by `transform`: within [`REACH_MM`] of its
+/// skin, facing it, at most [`BEHIND_MM`] behind it; each with its closest model skin point
+/// (model frame) and the patient point.
+fn under_model<'s>(
+    face: &'s ModelFace,
+    patient: &'s PatientSkin,
+    transform: &Similarity,
+) -> impl ParallelIterator<Item = (Hit, Vec3)> + 's {
+    let back = transform.inverse();
+    let reach = REACH_MM / transform.scale;
+    let behind = BEHIND_MM / transform.scale;
+    let (lo, hi) = face.bounds;
+    patient.sample.par_iter().filter_map(move |p| {
+        let q = back.apply(*p);
+        if (0..3).any(|a| q[a] < lo[a] - reach || q[a] > hi[a] + reach) {
+            return None;
+        }
+        let hit = face.index.closest(q);
+        let depth = dot(sub(q, hit.point), face.index.normal(hit.triangle));
+        (hit.distance <= reach && depth >= -behind && faces(&face.index, q, &hit))
+            .then_some((hit, *p))
+    })
+}
+
 /// The two-way face distance of the model placed by `transform` (model to patient frame).
 pub fn two_way(face: &ModelFace, patient: &PatientSkin, transform: &Similarity) -> TwoWayDistance {
     let to_patient: Vec<(f64, bool)> = face
@@ -260,19 +293,8 @@ pub fn two_way(face: &ModelFace, patient: &PatientSkin, transform: &Similarity) 
         .filter(|p| in_region(patient.region, *p))
         .map(|p| patient.index.closest(p).distance)
         .collect();
-    let back = transform.inverse();
-    let reach = REACH_MM / transform.scale;
-    let (lo, hi) = face.bounds;
-    let mut under: Vec<f64> = patient
-        .sample
-        .par_iter()
-        .map(|p| back.apply(*p))
-        .filter(|q| (0..3).all(|a| q[a] >= lo[a] - reach && q[a] <= hi[a] + reach))
-        .filter_map(|q| {
-            let hit = face.index.closest(q);
-            (hit.distance <= reach && faces(&face.index, q, &hit))
-                .then_some(hit.distance * transform.scale)
-        })
+    let mut under: Vec<f64> = under_model(face, patient, transform)
+        .map(|(hit, _)| hit.distance * transform.scale)
         .collect();
     let model_to_patient_mean = mean(&facing);
     let patient_to_model_mean = mean(&under);
@@ -313,20 +335,8 @@ fn two_way_pairs(
             faces(patient.index, p, &hit).then_some((hit.distance, *m, hit.point))
         })
         .collect();
-    let back = transform.inverse();
-    let reach = REACH_MM / transform.scale;
-    let mut reverse: Vec<(f64, Vec3, Vec3)> = patient
-        .sample
-        .par_iter()
-        .filter_map(|p| {
-            let q = back.apply(*p);
-            let hit = face.index.closest(q);
-            (hit.distance <= reach && faces(&face.index, q, &hit)).then_some((
-                hit.distance,
-                hit.point,
-                *p,
-            ))
-        })
+    let mut reverse: Vec<(f64, Vec3, Vec3)> = under_model(face, patient, transform)
+        .map(|(hit, p)| (hit.distance, hit.point, p))
         .collect();
     let mut source = Vec::new();
     let mut target = Vec::new();
@@ -511,13 +521,8 @@ pub fn fit_and_score(
     )
 }
 
-/// `transform` turned by `rotation` about the placed model's centre and shifted by `shift`.
-fn perturbed(
-    face: &ModelFace,
-    transform: &Similarity,
-    rotation: &Matrix3<f64>,
-    shift: Vec3,
-) -> Similarity {
+/// `transform` turned by `rotation` about the placed model's centre.
+fn perturbed(face: &ModelFace, transform: &Similarity, rotation: &Matrix3<f64>) -> Similarity {
     let centre = transform.apply(face_centre(face));
     let r = rotation * to_matrix(&transform.rotation);
     let turned = Similarity {
@@ -526,7 +531,7 @@ fn perturbed(
         translation: [0.0; 3],
     };
     Similarity {
-        translation: add(sub(centre, turned.apply(face_centre(face))), shift),
+        translation: sub(centre, turned.apply(face_centre(face))),
         ..turned
     }
 }
@@ -537,8 +542,8 @@ fn face_centre(face: &ModelFace) -> Vec3 {
 }
 
 /// The perturbed starts around a start: itself and turned by ±[`PERTURB_DEG`] about each axis
-/// (about the placed model's centre); with `shifts`, also shifted by ±[`SHIFT_MM`] along each.
-fn perturbations(face: &ModelFace, transform: &Similarity, shifts: bool) -> Vec<Similarity> {
+/// (about the placed model's centre; ICP finds the shift).
+fn perturbations(face: &ModelFace, transform: &Similarity) -> Vec<Similarity> {
     let mut starts = vec![*transform];
     for axis in [Vector3::x(), Vector3::y(), Vector3::z()] {
         for sign in [-1.0, 1.0] {
@@ -546,14 +551,28 @@ fn perturbations(face: &ModelFace, transform: &Similarity, shifts: bool) -> Vec<
                 &Unit::new_normalize(axis),
                 sign * PERTURB_DEG.to_radians(),
             );
-            starts.push(perturbed(face, transform, r.matrix(), [0.0; 3]));
-            if shifts {
-                let shift = (axis * sign * SHIFT_MM).into();
-                starts.push(perturbed(face, transform, &Matrix3::identity(), shift));
-            }
+            starts.push(perturbed(face, transform, r.matrix()));
         }
     }
     starts
+}
+
+/// `rotation` and, for a volume's multi-start, turned by ±[`PERTURB_DEG`] and twice that about
+/// each axis of the patient frame (a head nodding, turning or tilting in the scanner).
+fn turned_about_axes(rotation: &Matrix3<f64>) -> Vec<Matrix3<f64>> {
+    let mut out = vec![*rotation];
+    for axis in [Vector3::x(), Vector3::y(), Vector3::z()] {
+        for deg in [
+            -2.0 * PERTURB_DEG,
+            -PERTURB_DEG,
+            PERTURB_DEG,
+            2.0 * PERTURB_DEG,
+        ] {
+            let r = Rotation3::from_axis_angle(&Unit::new_normalize(axis), deg.to_radians());
+            out.push(r.matrix() * rotation);
+        }
+    }
+    out
 }
 
 /// Scores every start (in parallel); failed ones (no model point inside the region) drop out.
@@ -599,10 +618,9 @@ fn refine(
     face: &ModelFace,
     patient: &PatientSkin,
     leader: &Candidate,
-    shifts: bool,
 ) -> crate::Result<Vec<Candidate>> {
-    let starts = perturbations(face, &leader.outcome.transform, shifts);
-    run_all(face, patient, &starts, &face.points, REFINE_ITERATIONS)
+    let starts = perturbations(face, &leader.outcome.transform);
+    run_all(face, patient, &starts, &face.screen, REFINE_ITERATIONS)
 }
 
 /// The chosen start with the search's figures: the best of `chosen` after a longer ICP (so that
@@ -679,7 +697,7 @@ pub fn surface_start(face: &ModelFace, patient: &PatientSkin) -> crate::Result<I
     let mut tried = screened.len();
     let mut refined = Vec::new();
     for leader in distinct_leaders(screened.clone(), REFINED_ORIENTATIONS) {
-        let group = refine(face, patient, &leader, false)?;
+        let group = refine(face, patient, &leader)?;
         tried += group.len();
         refined.extend(group);
     }
@@ -696,20 +714,12 @@ pub fn volume_start(
 ) -> crate::Result<IcpOutcome> {
     let clock = Instant::now();
     let d = to_matrix(&declared);
-    let base = run_all(
-        face,
-        patient,
-        &[nose_on_front(face, patient, &d)],
-        &face.points,
-        REFINE_ITERATIONS,
-    )?;
-    let mut tried = base.len();
-    let mut chosen = base.clone();
-    for leader in &base {
-        let group = refine(face, patient, leader, true)?;
-        tried += group.len();
-        chosen.extend(group);
-    }
+    let starts: Vec<Similarity> = turned_about_axes(&d)
+        .iter()
+        .map(|r| nose_on_front(face, patient, r))
+        .collect();
+    let chosen = run_all(face, patient, &starts, &face.screen, REFINE_ITERATIONS)?;
+    let mut tried = chosen.len();
     let others: Vec<Matrix3<f64>> = cube_rotations()
         .into_iter()
         .map(|c| c * d)
@@ -719,7 +729,7 @@ pub fn volume_start(
         .iter()
         .map(|r| nose_on_front(face, patient, r))
         .collect();
-    let screened = run_all(face, patient, &starts, &face.screen, SCREEN_ITERATIONS)?;
+    let screened = run_all(face, patient, &starts, &face.screen, RUNNER_UP_ITERATIONS)?;
     tried += screened.len();
     conclude(face, patient, chosen, screened, Some(&d), tried, clock)
 }
