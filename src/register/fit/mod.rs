@@ -1,16 +1,16 @@
 //! The patient fit, end to end: a global start (landmark similarity + thin-plate spline when both
-//! sides have at least 4 common named landmarks; else, for a volume's data in its patient frame,
-//! the model's anatomical axes + nose tip + trimmed ICP with scaling; else principal axes +
-//! trimmed ICP), the elastic surface registration of the skin nodes (matched only inside the
-//! scanned region), the bone pairing of each column along its own direction when a bone surface
-//! is given (`bone.rs`; the columns that miss from their neighbours' depth, continued over the
-//! openings; the columns of the nodes held like bone but not on bone, over the orbits and the
-//! nasal cartilage, placed at their neighbours' depth without a pairing, and those on the deep
-//! fascia over the jaw muscles placed on the CT's fat-to-muscle interface, `fascia.rs`), the
-//! column extension to the inner nodes (harmonic where a node is on no column)
-//! (`place_by_surfaces`) — or, with [`FitMethod::Image`], the registration of the model's
-//! reference volume to the CT in their place (`place_by_image`, `image_fit.rs`) — then the
-//! repair of bad elements and the quality report. Units: mm.
+//! sides have at least 4 common named landmarks; else the orientation search of
+//! [`super::orientation`]: for a volume's data, around the orientation its patient frame gives; for
+//! a surface in an unknown frame, over the cube group and principal axes), the elastic surface
+//! registration of the skin nodes (matched only inside the scanned region), the bone pairing of
+//! each column along its own direction when a bone surface is given (`bone.rs`; the columns that
+//! miss from their neighbours' depth, continued over the openings; the columns of the nodes held
+//! like bone but not on bone, over the orbits and the nasal cartilage, placed at their neighbours'
+//! depth without a pairing, and those on the deep fascia over the jaw muscles placed on the CT's
+//! fat-to-muscle interface, `fascia.rs`), the column extension to the inner nodes (harmonic where a
+//! node is on no column) (`place_by_surfaces`) — or, with [`FitMethod::Image`], the registration of
+//! the model's reference volume to the CT in their place (`place_by_image`, `image_fit.rs`) — then
+//! the repair of bad elements and the quality report. Units: mm.
 
 use std::time::Instant;
 
