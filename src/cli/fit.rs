@@ -15,7 +15,7 @@ use crate::register::fit::{fit_with_progress, FitMethod, FitModel, FitParams, Pa
 use crate::register::image_fit::ImageFitParams;
 use crate::register::qa::{write_atomic, write_vtu};
 
-/// Fit the generic model to a patient: landmark TPS (or principal axes + ICP), elastic skin (and
+/// Fit the generic model to a patient: landmark TPS (or an orientation search + ICP), elastic skin (and
 /// CT bone) registration, inner nodes along their columns, element repair, quality report (mm).
 /// `--json` prints the report: `status` (`ok`, `doubtful`, `failed`) and `status_reasons`,
 /// `patient_skin_to_model.distance_mm` {mean, p95, max} (the patient's skin to the model over

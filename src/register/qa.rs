@@ -68,7 +68,7 @@ pub struct QaReport {
     /// face's mid-plane and the nose at the fitted nose tip.
     pub anatomy_checks: super::fit::checks::AnatomyChecks,
     /// "landmarks_tps", "anatomical_axes_icp" (a volume's data, in its patient frame) or
-    /// "principal_axes_icp".
+    /// "orientation_search_icp" (a surface in an unknown frame).
     pub start: String,
     /// "surface" (elastic skin registration and bone pairing) or "image" (the model's
     /// reference volume registered to the CT).
