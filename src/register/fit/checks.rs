@@ -265,6 +265,16 @@ pub fn assess(report: &QaReport) -> (FitStatus, Vec<String>) {
             ),
             "times the generic head's size off 1",
         );
+        if let Some(search) = start.search.as_ref().filter(|s| !s.orientation_certain) {
+            verdict.doubt(format!(
+                "the face's orientation is not certain without landmarks (its two-way face distance p95 {:.1} mm; the best other orientation {}): fit with landmarks",
+                search.two_way_face_mm.p95,
+                match (&search.runner_up_two_way_face_mm, search.runner_up_angle_deg) {
+                    (Some(r), Some(angle)) => format!("{angle:.0} degrees away, {:.1} mm", r.p95),
+                    _ => "none".into(),
+                }
+            ));
+        }
     }
     if let Some(reverse) = &report.patient_skin_to_model {
         reverse_checks(&mut verdict, &reverse.distance_mm);
