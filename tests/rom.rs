@@ -1047,7 +1047,11 @@ fn budget_spent_is_reported() {
         StopReason::BudgetSpent
     );
     assert_eq!(outcome.rom.header.validation.training_solves, 13);
-    assert_eq!(outcome.fresh_solves, 13);
+    assert_eq!(
+        outcome.fresh_solves,
+        13 + config.validation.samples,
+        "the budget and the validation inputs"
+    );
 }
 
 #[test]
@@ -1160,8 +1164,14 @@ fn sweep_training_picks_few_states_with_slopes_and_resumes_without_solving_again
     );
     source.fail_after = None;
     let trained = run_sweep(&config, &surface, &store, &mut source).unwrap();
+    let states = config.sweep_values().len();
     assert_eq!(
-        source.states, 26,
+        states,
+        26 + config.validation.samples,
+        "grid and validation"
+    );
+    assert_eq!(
+        source.states, states,
         "each state solved once over the two runs"
     );
     let outcome = &trained.outcome;
@@ -1208,10 +1218,10 @@ fn sweep_training_picks_few_states_with_slopes_and_resumes_without_solving_again
             .unwrap()
             .assigned;
     }
-    assert_eq!(assigned, 26);
+    assert_eq!(assigned, states);
     let merged_dir = temp_dir("sweep-merged");
     let merged = SnapshotStore::open(&merged_dir, &inputs, &provenance()).unwrap();
-    assert_eq!(merge_stores(&merged, &shards).unwrap(), 26);
+    assert_eq!(merge_stores(&merged, &shards).unwrap(), states);
     let from_shards = run_sweep(&config, &surface, &merged, &mut source).unwrap();
     assert_eq!(from_shards.outcome.fresh_solves, 0);
     assert_eq!(
@@ -1262,7 +1272,7 @@ fn sweep_training_exchanges_states_once_its_budget_is_spent() {
     let history: Vec<(usize, f64)> = outcome
         .history
         .iter()
-        .map(|h| (h.training_points, h.max_error_mm))
+        .map(|h| (h.training_points, h.held_out_max_error_mm))
         .collect();
     let greedy_end = history.iter().position(|h| h.0 == 4).unwrap();
     let exchanges = history.len() - 1 - greedy_end;
@@ -1278,9 +1288,14 @@ fn sweep_training_exchanges_states_once_its_budget_is_spent() {
     assert_eq!(outcome.held_out_points.len(), 22);
     let v = &outcome.rom.header.validation;
     assert_eq!(v.stop_reason, StopReason::BudgetSpent);
-    assert_eq!(v.max_error_mm, history[history.len() - 1].1);
-    // The error the file states is the one at the final held-out states.
-    let measured = error_at(&outcome.rom, &surface, &outcome.held_out_points);
+    assert_eq!(v.held_out_max_error_mm, Some(history[history.len() - 1].1));
+    assert_eq!(
+        v.max_error_mm,
+        outcome.history[outcome.history.len() - 1].max_error_mm
+    );
+    // The error the file states is the one at the validation inputs.
+    assert_eq!(v.samples as usize, outcome.validation_points.len());
+    let measured = error_at(&outcome.rom, &surface, &outcome.validation_points);
     assert!(
         (measured - v.max_error_mm).abs() <= 1e-3 * v.max_error_mm + 1e-6,
         "{measured} mm measured, {} mm stated",
@@ -1315,12 +1330,10 @@ fn shards_merged_give_the_same_rom_as_one_machine() {
         assigned += report.assigned;
         shard_dirs.push(dir);
     }
-    assert_eq!(assigned, config.max_solves);
+    let solves = config.max_solves + config.validation.samples;
+    assert_eq!(assigned, solves, "the plan and the validation inputs");
     let merged = SnapshotStore::open(&root.join("merged"), &config.inputs, &provenance()).unwrap();
-    assert_eq!(
-        merge_stores(&merged, &shard_dirs).unwrap(),
-        config.max_solves
-    );
+    assert_eq!(merge_stores(&merged, &shard_dirs).unwrap(), solves);
     let from_shards = train_from_store(&config, &surface, &provenance(), &merged).unwrap();
     assert_eq!(
         encode(&from_shards.rom).unwrap(),

@@ -196,10 +196,7 @@ function refreshReadouts() {
   $('asymmetry').textContent = a
     ? `${Math.abs(a.magnitude_difference_mm).toFixed(2)} mm (${a.magnitude_difference_mm >= 0 ? 'left' : 'right'} moves more); mirrored difference ${a.mirrored_difference_mm.toFixed(2)} mm`
     : 'this ROM names no lip commissures (cheilion_left / cheilion_right)';
-  const v = summary.validation;
-  $('validation').textContent = v.held_out_samples > 0
-    ? `max ${v.max_error_mm.toPrecision(3)} mm, p95 ${v.p95_error_mm.toPrecision(3)} mm over ${v.held_out_samples} held-out solves (tolerance ${summary.tolerance_mm} mm)`
-    : `not validated against full solves (${v.stop_reason.replaceAll('_', ' ')}); tolerance ${summary.tolerance_mm} mm`;
+  $('validation').textContent = validationText(summary.validation, summary.tolerance_mm);
   $('timing').textContent = `${summary.last_compute_ms.toFixed(2)} ms (${summary.vertices} vertices, ${summary.modes} modes)`;
   $('clamped').textContent = summary.clamped
     .map((c) => `${c.name}: ${formatValue(c.requested)} is outside the trained range, ${formatValue(c.used)} used`)
@@ -501,3 +498,16 @@ window.facetwin = {
   option: (name, on) => app.set_option(name, on),
   view: (name) => app.reset_view(name),
 };
+
+/// What the ROM file states of its error, and what the figure rests on: random inputs the
+/// training never chose from (files that say so), else the training plan's held-out points.
+function validationText(v, tolerance) {
+  const figures = `max error ${v.max_error_mm.toPrecision(3)} mm, p95 ${v.p95_error_mm.toPrecision(3)} mm`;
+  if (v.kind === 'latin_hypercube' && v.samples > 0) {
+    return `${figures} on ${v.samples} random inputs (seed ${v.seed}; tolerance ${tolerance} mm)`;
+  }
+  if (v.held_out_samples > 0) {
+    return `${figures} on ${v.held_out_samples} held-out solves the training chose among, not random inputs (tolerance ${tolerance} mm)`;
+  }
+  return `not validated against full solves (${v.stop_reason.replaceAll('_', ' ')}); tolerance ${tolerance} mm`;
+}

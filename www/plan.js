@@ -664,15 +664,17 @@ function showJob(job) {
   window.facetwinPlan.seen.push({ id: job.id, state: job.state, progress: job.progress, message: job.message });
 }
 
-/// A training's figures: solves so far, the held-out error against the tolerance; when done, the
-/// ROM in the consultation view.
+/// A training's figures: solves so far, the error on the random validation inputs (which the
+/// training stops on) against the tolerance; when done, the ROM in the consultation view.
 function showTraining(job) {
   const d = job.details ?? {};
   const r = job.result;
   const error = r?.max_error_mm ?? d.max_error_mm;
+  const samples = r?.validation?.samples;
+  const basis = samples ? `${samples} random inputs` : 'the random validation inputs';
   const solves = r ? `${r.solves_total} full solves (${r.solves_now} now)` : `${d.solves ?? 0} of at most ${d.budget ?? '?'} full solves`;
   $('#training').textContent = `training: ${solves}`
-    + (error !== undefined && error !== null ? `; held-out max error ${error.toPrecision(3)} mm (tolerance ${r?.tolerance_mm ?? d.tolerance_mm} mm)` : '')
+    + (error !== undefined && error !== null ? `; held-out max error ${error.toPrecision(3)} mm on ${basis} (tolerance ${r?.tolerance_mm ?? d.tolerance_mm} mm)` : '')
     + (r ? `; ${r.modes} modes, ${r.stop_reason.replaceAll('_', ' ')}` : '');
   if (job.state === 'done' && job.id !== state.consultedJob) {
     state.consultedJob = job.id;

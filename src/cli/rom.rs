@@ -171,8 +171,10 @@ fn info(path: &Path, json: bool) -> Result<()> {
     );
     let v = &h.validation;
     println!(
-        "training: {} solves, stop: {:?}; on {} held-out samples max error {:.4} mm, p95 {:.4} mm (tolerance {} mm)",
-        v.training_solves, v.stop_reason, v.held_out_samples, v.max_error_mm, v.p95_error_mm, h.tolerance_mm
+        "training: {} solves, stop: {:?}; {}",
+        v.training_solves,
+        v.stop_reason,
+        validation_summary(v, h.tolerance_mm)
     );
     println!(
         "provenance: model {}, scenario {}, facetwin {}, created {}",
@@ -182,6 +184,26 @@ fn info(path: &Path, json: bool) -> Result<()> {
         h.provenance.created_utc
     );
     Ok(())
+}
+
+/// What a ROM's stated errors are and what they rest on, as one line of text.
+fn validation_summary(v: &crate::rom::ValidationReport, tolerance_mm: f64) -> String {
+    use crate::rom::format::ValidationKind;
+    match v.kind {
+        ValidationKind::LatinHypercube => format!(
+            "max error {:.5} mm, p95 {:.5} mm over every skin node on {} random inputs (Latin hypercube, seed {}; tolerance {tolerance_mm} mm); {:.5} mm on the {} held-out points training chose from",
+            v.max_error_mm,
+            v.p95_error_mm,
+            v.samples,
+            v.seed.map_or_else(|| "?".into(), |s| s.to_string()),
+            v.held_out_max_error_mm.unwrap_or(f64::NAN),
+            v.held_out_samples
+        ),
+        ValidationKind::PlanHeldOut => format!(
+            "max error {:.5} mm, p95 {:.5} mm over every skin node on {} held-out points of the training plan (chosen among by the training, not random inputs; tolerance {tolerance_mm} mm)",
+            v.max_error_mm, v.p95_error_mm, v.held_out_samples
+        ),
+    }
 }
 
 /// Input values from `--set NAME=VALUE` (the defaults for the rest).

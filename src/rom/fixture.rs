@@ -5,7 +5,7 @@
 
 use super::format::{
     InputSpec, InterpolationData, InterpolationKind, ModeEncoding, ModesInfo, Provenance, RomFile,
-    RomHeader, Skin, StopReason, ValidationReport,
+    RomHeader, Skin, ValidationReport,
 };
 use super::quantize::{assemble, RomParts};
 
@@ -62,13 +62,7 @@ pub fn synthetic(vertices: usize, inputs: usize) -> RomFile {
     let header = RomHeader {
         inputs: specs,
         tolerance_mm: 0.01,
-        validation: ValidationReport {
-            max_error_mm: 0.0,
-            p95_error_mm: 0.0,
-            held_out_samples: 0,
-            training_solves: 0,
-            stop_reason: StopReason::NotTrained,
-        },
+        validation: ValidationReport::not_trained(),
         provenance: Provenance {
             model: "synthetic half-ellipsoid fixture".into(),
             scenario: "synthetic shapes (not mechanics)".into(),

@@ -42,7 +42,8 @@ pub struct ShardReport {
     pub reused: usize,
 }
 
-/// Solves this shard's part of the whole plan (`config.max_solves` points) into `store`.
+/// Solves this shard's part of the whole plan (`config.max_solves` points and the validation
+/// inputs) into `store`.
 /// With `config.slopes`, each point's derivatives too: which points the greedy loop will train
 /// on is not known before the merge.
 pub fn solve_shard<F: SnapshotSource>(
@@ -52,9 +53,13 @@ pub fn solve_shard<F: SnapshotSource>(
     mut source: F,
 ) -> Result<ShardReport> {
     config.check()?;
+    // The plan's points (with their derivatives), then the validation inputs (values only).
     let points = plan(&config.inputs, config.max_solves);
-    let mine: Vec<&Vec<f64>> = points
+    let validation = config.validation.points(&config.inputs);
+    let mine: Vec<(&Vec<f64>, bool)> = points
         .iter()
+        .map(|p| (p, config.slopes))
+        .chain(validation.iter().map(|p| (p, false)))
         .enumerate()
         .filter(|(i, _)| i % shard.count == shard.index - 1)
         .map(|(_, p)| p)
@@ -65,7 +70,7 @@ pub fn solve_shard<F: SnapshotSource>(
         solved: 0,
         reused: 0,
     };
-    for x in mine {
+    for (x, slopes) in mine {
         if store.load(x)?.is_some() {
             report.reused += 1;
         } else {
@@ -73,7 +78,7 @@ pub fn solve_shard<F: SnapshotSource>(
             store.save(x, &values)?;
             report.solved += 1;
         }
-        if config.slopes && store.load_slope(x)?.is_none() {
+        if slopes && store.load_slope(x)?.is_none() {
             let slopes = required_slopes(&mut source, x)?;
             store.save_slope(x, &slopes)?;
         }

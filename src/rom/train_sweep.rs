@@ -2,23 +2,24 @@
 //!
 //! A sweep over a uniform grid of the input's range solves every state for about the cost of a
 //! few separate solves (each state starts from the extrapolation of the last ones), so the
-//! whole grid is solved first and the greedy loop only *chooses* among the states: the ends
-//! first, then the held-out state with the largest error over all skin nodes, until the
-//! tolerance is met or `max_training` states are used; the others are the held-out validation
-//! set. With slopes (Hermite), the derivative `du/dx` of each chosen state comes from one load
+//! whole grid is solved first, in the same sweep as the random validation inputs
+//! ([`RandomValidation`]), and the greedy loop only *chooses* among the grid's states: the ends
+//! first, then the held-out grid state with the largest error over all skin nodes, until the
+//! error over the validation inputs is within the tolerance or `max_training` states are used.
+//! The greedy choice never sees the validation inputs; the file states their errors. With
+//! slopes (Hermite), the derivative `du/dx` of each chosen state comes from one load
 //! sensitivity solve of the full model (`fem::sensitivity`), lazily, only for the states chosen.
 //!
 //! Every state and every derivative goes to the [`SnapshotStore`] as soon as it is known, so a
 //! stopped training resumes without solving them again; `--shard I/N` solves one contiguous
-//! slice of the grid ([`sweep_shard`]).
+//! slice of the sweep's states ([`sweep_shard`]).
 
-use super::format::{
-    InputSpec, InterpolationKind, Provenance, RomFile, StopReason, ValidationReport,
-};
+use super::format::{InputSpec, InterpolationKind, Provenance, RomFile, StopReason};
 use super::pod::{pod_with_directions, Truncation};
 use super::train::{
-    errors_at, interpolation_candidates, percentile, progress, record_step, rom_from_basis,
-    GreedyStep, HeldOutErrors, Shard, ShardReport, SnapshotStore, SurfaceInfo, TrainOutcome,
+    errors_at, interpolation_candidates, progress, record_step, rom_from_basis, GreedyStep,
+    HeldOutErrors, RandomValidation, Shard, ShardReport, SnapshotStore, StatedValidation,
+    SurfaceInfo, TrainOutcome, ValidationSolves,
 };
 use crate::{Error, Result};
 
@@ -44,13 +45,18 @@ pub struct SweepConfig {
     pub points: usize,
     /// Most states used for training (the others are held out).
     pub max_training: usize,
+    /// Target max displacement error per node over the random validation inputs, mm.
     pub tolerance_mm: f64,
     /// Compare the Hermite kinds (with slopes) as well as the value-only splines.
     pub slopes: bool,
+    /// The random validation inputs (solved in the same sweep as the grid) the training stops
+    /// on and the file states.
+    pub validation: RandomValidation,
 }
 
 impl SweepConfig {
-    /// The set-up: 26 states, at most 7 for training, 0.01 mm, with slopes.
+    /// The set-up: 26 states, at most 7 for training, 0.01 mm, with slopes; the
+    /// validation set of [`RandomValidation::new`].
     pub fn new(input: InputSpec) -> Self {
         SweepConfig {
             input,
@@ -58,6 +64,7 @@ impl SweepConfig {
             max_training: 7,
             tolerance_mm: 0.01,
             slopes: true,
+            validation: RandomValidation::new(1),
         }
     }
 
@@ -70,7 +77,30 @@ impl SweepConfig {
             .collect()
     }
 
+    /// The validation inputs (input units), in the order drawn.
+    pub fn validation_values(&self) -> Vec<f64> {
+        self.validation
+            .points(std::slice::from_ref(&self.input))
+            .into_iter()
+            .map(|p| p[0])
+            .collect()
+    }
+
+    /// Every state the sweep solves, increasing: the grid and the validation inputs.
+    pub fn sweep_values(&self) -> Vec<f64> {
+        let mut values = self.grid();
+        values.extend(self.validation_values());
+        values.sort_by(f64::total_cmp);
+        values.dedup();
+        values
+    }
+
     fn check(&self) -> Result<()> {
+        if self.validation.samples == 0 {
+            return Err(Error::Invalid(
+                "training needs at least one random validation input to measure its error: give --validation-samples 1 or more".into(),
+            ));
+        }
         if self.points < 3 || self.max_training < 2 || self.max_training >= self.points {
             return Err(Error::Invalid(format!(
                 "a sweep of {} states with at most {} for training: give at least 3 states and between 2 and states - 1 training states",
@@ -81,9 +111,10 @@ impl SweepConfig {
     }
 }
 
-/// Solves the grid states the store lacks, by continuation over each run of missing states.
+/// Solves the states `values[i]` (`i` in `indices`, increasing) the store lacks, by continuation
+/// over each run of missing states.
 fn solve_missing(
-    grid: &[f64],
+    values: &[f64],
     indices: &[usize],
     store: &SnapshotStore,
     source: &mut dyn SweepSource,
@@ -91,7 +122,7 @@ fn solve_missing(
 ) -> Result<usize> {
     let mut missing = Vec::new();
     for &i in indices {
-        if store.load(&[grid[i]])?.is_none() {
+        if store.load(&[values[i]])?.is_none() {
             missing.push(i);
         } else {
             bar.inc(1);
@@ -100,9 +131,9 @@ fn solve_missing(
     // Contiguous runs: each is one sweep (a resumed run continues where it stopped).
     let mut solved = 0;
     for run in missing.chunk_by(|a, b| b == &(a + 1)) {
-        let values: Vec<f64> = run.iter().map(|&i| grid[i]).collect();
-        source.sweep(&values, &mut |k, state| {
-            store.save(&[values[k]], &state)?;
+        let run_values: Vec<f64> = run.iter().map(|&i| values[i]).collect();
+        source.sweep(&run_values, &mut |k, state| {
+            store.save(&[run_values[k]], &state)?;
             solved += 1;
             bar.inc(1);
             Ok(())
@@ -111,7 +142,8 @@ fn solve_missing(
     Ok(solved)
 }
 
-/// Solves this shard's contiguous slice of the grid into `store`.
+/// Solves this shard's contiguous slice of the sweep's states (grid and validation inputs) into
+/// `store`.
 pub fn sweep_shard(
     config: &SweepConfig,
     store: &SnapshotStore,
@@ -119,7 +151,7 @@ pub fn sweep_shard(
     source: &mut dyn SweepSource,
 ) -> Result<ShardReport> {
     config.check()?;
-    let grid = config.grid();
+    let grid = config.sweep_values();
     let n = grid.len();
     let from = n * (shard.index - 1) / shard.count;
     let to = n * shard.index / shard.count;
@@ -174,7 +206,10 @@ impl States<'_> {
 #[derive(Clone, Debug, PartialEq)]
 pub struct SweepStep {
     pub interpolation: InterpolationKind,
+    /// Largest error over the random validation inputs, mm.
     pub max_error_mm: f64,
+    /// Largest error over the held-out grid states, mm (what the kind was chosen on).
+    pub held_out_max_error_mm: f64,
     /// Where the held-out error was largest (the next training state, unless the loop stops).
     pub worst_input: f64,
 }
@@ -206,9 +241,22 @@ pub fn train_sweep(
     } else {
         0
     };
-    let bar = progress(n + extra, "sweep states and derivatives");
-    let solved = solve_missing(&grid, &(0..n).collect::<Vec<_>>(), store, source, &bar)?;
-    let values = load_states(&grid, store, 3 * surface.skin.vertex_count())?;
+    let all = config.sweep_values();
+    let bar = progress(all.len() + extra, "sweep states and derivatives");
+    let solved = solve_missing(
+        &all,
+        &(0..all.len()).collect::<Vec<_>>(),
+        store,
+        source,
+        &bar,
+    )?;
+    let expected = 3 * surface.skin.vertex_count();
+    let values = load_states(&grid, store, expected)?;
+    let validation_values = config.validation_values();
+    let validation = ValidationSolves {
+        exact: load_states(&validation_values, store, expected)?,
+        points: validation_values.iter().map(|&x| vec![x]).collect(),
+    };
     let mut states = States {
         grid,
         values,
@@ -227,34 +275,43 @@ pub fn train_sweep(
             }
         }
         let held_out = complement(n, &training);
-        let (rom, errors, _) =
-            best_rom(config, surface, provenance, &states, &training, &held_out)?;
-        let (worst, max_error) =
-            record_step(&errors.per_point, training.len(), &rom, &bar, &mut history);
+        let candidate = best_rom(config, surface, provenance, &states, &training, &held_out)?;
+        let checked = validation.errors(&candidate.0)?;
+        let (worst, held_out_max) = record_step(
+            &candidate.1.per_point,
+            &checked.per_point,
+            training.len(),
+            &candidate.0,
+            &bar,
+            &mut history,
+        );
+        let max_error = max_of(&checked.per_point);
         on_step(&history[history.len() - 1]);
         steps.push(SweepStep {
-            interpolation: rom.header.interpolation,
+            interpolation: candidate.0.header.interpolation,
             max_error_mm: max_error,
+            held_out_max_error_mm: held_out_max,
             worst_input: states.grid[held_out[worst]],
         });
         let met = max_error <= config.tolerance_mm;
         if met || training.len() >= config.max_training {
             let before = history.len();
-            let (rom, errors, max_error) = if met {
-                (rom, errors, max_error)
+            let (candidate, checked) = if met {
+                (candidate, checked)
             } else {
                 let mut run = Exchange {
                     config,
                     surface,
                     provenance,
+                    validation: &validation,
                     bar: &bar,
                     history: &mut history,
                     steps: &mut steps,
                 };
-                run.exchange(&mut states, source, &mut training, (rom, errors, max_error))?
+                run.exchange(&mut states, source, &mut training, candidate, checked)?
             };
             let held_out = complement(n, &training);
-            let stop_reason = if max_error <= config.tolerance_mm {
+            let stop_reason = if max_of(&checked.per_point) <= config.tolerance_mm {
                 StopReason::ToleranceMet
             } else {
                 StopReason::BudgetSpent
@@ -263,13 +320,24 @@ pub fn train_sweep(
                 on_step(step);
             }
             bar.finish_and_clear();
-            let rom = with_validation(rom, errors, max_error, held_out.len(), n, stop_reason)?;
+            let mut rom = candidate.0;
+            rom.header.validation = StatedValidation {
+                checked,
+                set: config.validation,
+                held_out_max_error_mm: candidate.2,
+                held_out_samples: held_out.len(),
+                training_solves: n,
+                stop_reason,
+            }
+            .report();
+            rom.validate()?;
             let point = |&i: &usize| vec![states.grid[i]];
             return Ok(SweepOutcome {
                 outcome: TrainOutcome {
                     rom,
                     training_points: training.iter().map(point).collect(),
                     held_out_points: held_out.iter().map(point).collect(),
+                    validation_points: validation.points,
                     history,
                     fresh_solves: solved,
                 },
@@ -287,20 +355,22 @@ fn complement(n: usize, training: &[usize]) -> Vec<usize> {
     (0..n).filter(|i| !training.contains(i)).collect()
 }
 
-/// Exchange rounds after the greedy loop spent its training budget above the tolerance.
+/// Exchange rounds after the greedy loop spent its training budget with the validation inputs'
+/// error above the tolerance, until it is within.
 ///
 /// Greedy selection never takes a state back: on the cheek thread its 7th state (1.6 N, next to
 /// three others) bought only 0.0123 -> 0.0114 mm while 4.0 and 15.2 N, in the two longest
 /// intervals, stayed worst. Each round tries every swap of one interior training state for the
 /// worst held-out one (Fedorov's exchange of optimal design; one new derivative solve per round)
-/// and keeps the best swap when it lowers the maximum held-out error. The training count stays
-/// the same, and so does the held-out count.
+/// and keeps the best swap when it lowers the maximum held-out error (the validation inputs
+/// decide only when to stop). The training count stays the same, and so does the held-out count.
 const MAX_EXCHANGES: usize = 4;
 
 struct Exchange<'a> {
     config: &'a SweepConfig,
     surface: &'a SurfaceInfo,
     provenance: &'a Provenance,
+    validation: &'a ValidationSolves,
     bar: &'a indicatif::ProgressBar,
     history: &'a mut Vec<GreedyStep>,
     steps: &'a mut Vec<SweepStep>,
@@ -316,10 +386,11 @@ impl Exchange<'_> {
         source: &mut dyn SweepSource,
         training: &mut Vec<usize>,
         mut current: Candidate,
-    ) -> Result<Candidate> {
+        mut checked: HeldOutErrors,
+    ) -> Result<(Candidate, HeldOutErrors)> {
         let n = states.grid.len();
         for _ in 0..MAX_EXCHANGES {
-            if current.2 <= self.config.tolerance_mm {
+            if max_of(&checked.per_point) <= self.config.tolerance_mm {
                 break;
             }
             let held_out = complement(n, training);
@@ -335,9 +406,11 @@ impl Exchange<'_> {
             };
             *training = swapped;
             current = candidate;
+            checked = self.validation.errors(&current.0)?;
             let held_out = complement(n, training);
-            let (worst, max_error) = record_step(
+            let (worst, held_out_max) = record_step(
                 &current.1.per_point,
+                &checked.per_point,
                 training.len(),
                 &current.0,
                 self.bar,
@@ -345,11 +418,12 @@ impl Exchange<'_> {
             );
             self.steps.push(SweepStep {
                 interpolation: current.0.header.interpolation,
-                max_error_mm: max_error,
+                max_error_mm: max_of(&checked.per_point),
+                held_out_max_error_mm: held_out_max,
                 worst_input: states.grid[held_out[worst]],
             });
         }
-        Ok(current)
+        Ok((current, checked))
     }
 
     /// The swap of one interior training state for `added` with the lowest maximum held-out
@@ -412,24 +486,9 @@ fn load_states(grid: &[f64], store: &SnapshotStore, expected: usize) -> Result<V
         .collect()
 }
 
-/// The ROM with its held-out figures in the header: what the file says of its accuracy.
-fn with_validation(
-    mut rom: RomFile,
-    errors: HeldOutErrors,
-    max_error_mm: f64,
-    held_out: usize,
-    solves: usize,
-    stop_reason: StopReason,
-) -> Result<RomFile> {
-    rom.header.validation = ValidationReport {
-        max_error_mm,
-        p95_error_mm: percentile(errors.per_node, 0.95),
-        held_out_samples: held_out as u32,
-        training_solves: solves as u32,
-        stop_reason,
-    };
-    rom.validate()?;
-    Ok(rom)
+/// The largest of `values` (0 for none).
+fn max_of(values: &[f64]) -> f64 {
+    values.iter().fold(0.0f64, |a, &b| a.max(b))
 }
 
 fn check_state(x: f64, state: &[f64], expected: usize) -> Result<()> {

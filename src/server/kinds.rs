@@ -119,6 +119,8 @@ impl TrainRequest<'_> {
             tolerance: self.tolerance,
             budget: self.budget,
             held_out: self.held_out,
+            validation_samples: None,
+            validation_seed: None,
             // The jobs' progress counts separate solves against the budget: the plan trainer.
             sweep_points: None,
             max_training: None,
@@ -253,7 +255,7 @@ pub fn train(
         started: Some(Box::new(|config| {
             {
                 let mut p = progress.lock().unwrap_or_else(|e| e.into_inner());
-                p.budget = config.max_solves;
+                p.budget = config.max_solves + config.validation.samples;
                 p.tolerance_mm = config.tolerance_mm;
             }
             report("");
@@ -305,8 +307,9 @@ fn training_summary(trained: &TrainedRom, work: &Path, case_dir: &Path) -> serde
         "stop_reason": v.stop_reason, "tolerance_mm": trained.config.tolerance_mm,
         "budget": trained.config.max_solves,
         "training_points": outcome.training_points, "held_out_points": outcome.held_out_points,
-        "max_error_mm": v.max_error_mm, "p95_error_mm": v.p95_error_mm,
-        "modes": outcome.rom.mode_count(), "solves_total": v.training_solves,
+        "max_error_mm": v.max_error_mm, "p95_error_mm": v.p95_error_mm, "validation": v,
+        "modes": outcome.rom.mode_count(),
+        "solves_total": v.training_solves as usize + outcome.validation_points.len(),
         "solves_now": outcome.fresh_solves,
         "mean_solve_seconds": if solves.is_empty() { 0.0 } else { solves.iter().sum::<f64>() / solves.len() as f64 },
         "inputs": outcome.rom.header.inputs, "history": history,

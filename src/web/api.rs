@@ -245,6 +245,10 @@ impl FaceTwin {
                 "held_out_samples": header.validation.held_out_samples,
                 "training_solves": header.validation.training_solves,
                 "stop_reason": header.validation.stop_reason,
+                "kind": header.validation.kind,
+                "samples": header.validation.samples,
+                "seed": header.validation.seed,
+                "held_out_max_error_mm": header.validation.held_out_max_error_mm,
             },
             "quantization_bound_mm": header.modes.quantization_bound_mm,
             "provenance": {

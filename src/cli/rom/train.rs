@@ -34,18 +34,27 @@ pub struct TrainSetup {
     /// Other scenario numbers fixed for the whole training, NAME=VALUE (repeatable).
     #[arg(long = "set", value_name = "NAME=VALUE")]
     pub set: Vec<String>,
-    /// Target: the largest displacement error over every skin node on the held-out solves, mm.
-    /// Default: the scenario's `rom.tolerance`, else 0.01 mm.
+    /// Target: the largest displacement error over every skin node on the random validation
+    /// inputs, mm. Default: the scenario's `rom.tolerance`, else 0.01 mm.
     #[arg(long, value_name = "MM")]
     pub tolerance: Option<f64>,
-    /// Most full solves, training and held-out together. Default: the scenario's `rom.budget`,
-    /// else 40 for one input, 60 per input for more.
+    /// Most full solves, training and held-out together (the validation inputs' solves come on
+    /// top). Default: the scenario's `rom.budget`, else 40 for one input, 60 per input for more.
     #[arg(long, value_name = "SOLVES")]
     pub budget: Option<usize>,
-    /// Held-out validation solves (kept at this number; each one moved into training is
-    /// replaced by a new one). Default: 8 for one input, 10 per input for more.
+    /// Held-out solves the next training point is chosen from (kept at this number; each one
+    /// moved into training is replaced by a new one). Default: 8 for one input, 10 per input
+    /// for more.
     #[arg(long, value_name = "SOLVES")]
     pub held_out: Option<usize>,
+    /// Random validation inputs (a Latin hypercube over the input ranges, one full solve each)
+    /// that the training stops on and the ROM file states its error on; the choice of training
+    /// points never sees them. Default: 30 for one input, 10 per input for more.
+    #[arg(long, value_name = "SOLVES")]
+    pub validation_samples: Option<usize>,
+    /// Seed of the random validation inputs (recorded in the file). Default 1.
+    #[arg(long, value_name = "SEED")]
+    pub validation_seed: Option<u64>,
     /// One input: the states of the continuation sweep over a uniform grid of its range, both
     /// ends included (all solved, the ones not chosen for training are held out). Default 26,
     /// or the budget when that is smaller.
@@ -75,8 +84,10 @@ impl TrainSetup {
 }
 
 /// Train a ROM from full FE solves of a scenario: greedy selection of the next training input
-/// where the held-out error is largest, until the tolerance is met or the budget spent. Every
-/// finished solve is kept in the work directory, so a stopped run resumes where it was.
+/// where the held-out error is largest, until the error on random validation inputs (which the
+/// selection never sees) is within the tolerance or the budget is spent; the file states that
+/// error and the number of inputs it rests on. Every finished solve is kept in the work
+/// directory, so a stopped run resumes where it was.
 #[derive(Args, Debug)]
 pub struct TrainArgs {
     #[command(flatten)]
@@ -150,6 +161,12 @@ fn prepare(setup: &TrainSetup) -> Result<Prepared> {
     if let Some(h) = setup.held_out {
         config.held_out = h;
     }
+    if let Some(samples) = setup.validation_samples {
+        config.validation.samples = samples;
+    }
+    if let Some(seed) = setup.validation_seed {
+        config.validation.seed = seed;
+    }
     // Derivatives (Hermite RBFs) come from load sensitivities: thread forces only. One input
     // (`--plan`) compares splines, which take none; its sweep trainer has its own Hermite cubic.
     config.slopes =
@@ -181,6 +198,7 @@ fn sweep_config(
 ) -> Result<SweepConfig> {
     let mut sweep = SweepConfig::new(config.inputs[0].clone());
     sweep.tolerance_mm = config.tolerance_mm;
+    sweep.validation = config.validation;
     sweep.slopes = !setup.no_slopes;
     sweep.points = match (setup.sweep_points, budget) {
         (Some(points), Some(b)) if b < points => {
@@ -535,7 +553,7 @@ fn slope_summary(trained: &TrainedRom) -> serde_json::Value {
     let steps: Vec<_> = trained
         .sweep_steps
         .iter()
-        .map(|s| serde_json::json!({"interpolation": s.interpolation, "max_error_mm": s.max_error_mm, "worst_input": s.worst_input}))
+        .map(|s| serde_json::json!({"interpolation": s.interpolation, "max_error_mm": s.max_error_mm, "held_out_max_error_mm": s.held_out_max_error_mm, "worst_input": s.worst_input}))
         .collect();
     serde_json::json!({
         "sweep_steps": steps,
@@ -589,15 +607,19 @@ fn report_training(
         let history: Vec<_> = outcome
             .history
             .iter()
-            .map(|s| serde_json::json!({"training_points": s.training_points, "modes": s.modes, "max_error_mm": s.max_error_mm}))
+            .map(|s| serde_json::json!({"training_points": s.training_points, "modes": s.modes, "max_error_mm": s.max_error_mm, "held_out_max_error_mm": s.held_out_max_error_mm}))
             .collect();
         let mut report = serde_json::json!({
                 "out": out.display().to_string(), "work": work.display().to_string(),
                 "file_size_bytes": size, "stop_reason": v.stop_reason,
                 "tolerance_mm": config.tolerance_mm, "budget": config.max_solves,
                 "training_points": outcome.training_points, "held_out_points": outcome.held_out_points,
+                "validation_points": outcome.validation_points, "validation": v,
                 "max_error_mm": v.max_error_mm, "p95_error_mm": v.p95_error_mm,
-                "modes": outcome.rom.mode_count(), "solves_total": v.training_solves,
+                "modes": outcome.rom.mode_count(),
+                "solves_total": v.training_solves as usize + outcome.validation_points.len(),
+                "training_solves": v.training_solves,
+                "validation_solves": outcome.validation_points.len(),
                 "solves_now": outcome.fresh_solves, "mean_solve_seconds": mean_solve,
                 "seconds": seconds, "history": history,
         });
@@ -618,16 +640,18 @@ fn report_training(
         outcome.rom.mode_count()
     );
     println!(
-        "  {} training solves + {} held-out = {} full solves ({} now, {:.1} s each on average; the rest from {})",
+        "  {} training solves + {} held-out + {} random validation inputs = {} full solves ({} now, {:.1} s each on average; the rest from {})",
         outcome.training_points.len(),
         outcome.held_out_points.len(),
-        v.training_solves,
+        outcome.validation_points.len(),
+        v.training_solves as usize + outcome.validation_points.len(),
         outcome.fresh_solves,
         mean_solve,
         work.display()
     );
     println!(
-        "  held-out max error {:.5} mm, p95 {:.5} mm over every skin node (tolerance {} mm); {:.1} s in all",
-        v.max_error_mm, v.p95_error_mm, config.tolerance_mm, seconds
+        "  {}; {:.1} s in all",
+        super::validation_summary(v, config.tolerance_mm),
+        seconds
     );
 }

@@ -8,7 +8,7 @@ use clap::Args;
 
 use crate::cli::scenario::parse_sets;
 use crate::rom::fe_source::ScenarioSnapshots;
-use crate::rom::train::{percentile, SnapshotStore};
+use crate::rom::train::{percentile, SnapshotStore, XorShift};
 use crate::rom::{Evaluator, InputSpec};
 use crate::scenario::Case;
 use crate::{Error, Result};
@@ -64,7 +64,7 @@ pub fn run_validate(args: &ValidateArgs) -> Result<()> {
     }
     let mut evaluator = Evaluator::new(&rom)
         .map_err(|e| Error::Invalid(format!("{}: {e}", args.file.display())))?;
-    let mut random = XorShift(args.seed.max(1));
+    let mut random = XorShift::new(args.seed);
     let drawn: Vec<Vec<f64>> = (0..args.samples)
         .map(|_| {
             inputs
@@ -137,6 +137,7 @@ pub fn run_validate(args: &ValidateArgs) -> Result<()> {
     bar.finish_and_clear();
     let max = max_of(&samples);
     let p95 = percentile(per_node, 0.95);
+    let stated = &rom.header.validation;
     let fresh = source.solve_seconds.len();
     let mean_solve = source.solve_seconds.iter().sum::<f64>() / (fresh.max(1)) as f64;
     if args.json {
@@ -149,6 +150,9 @@ pub fn run_validate(args: &ValidateArgs) -> Result<()> {
             serde_json::json!({
                 "file": args.file.display().to_string(), "samples": args.samples, "seed": args.seed,
                 "max_error_mm": max, "p95_error_mm": p95, "tolerance_mm": rom.header.tolerance_mm,
+                "stated_max_error_mm": stated.max_error_mm,
+                "stated_validation": stated,
+                "ratio_to_stated": max / stated.max_error_mm,
                 "mean_solve_seconds": mean_solve, "fresh_solves": fresh,
                 "seconds": clock.elapsed().as_secs_f64(),
                 "per_sample": list,
@@ -166,6 +170,12 @@ pub fn run_validate(args: &ValidateArgs) -> Result<()> {
         rom.header.tolerance_mm,
         mean_solve,
         clock.elapsed().as_secs_f64()
+    );
+    println!(
+        "the ROM states max error {:.5} mm ({}): these inputs give {:.2} times that",
+        stated.max_error_mm,
+        stated_basis(stated),
+        max / stated.max_error_mm
     );
     Ok(())
 }
@@ -199,20 +209,25 @@ fn solving_order(drawn: &[Vec<f64>], inputs: &[InputSpec]) -> Vec<Vec<f64>> {
     order
 }
 
-fn max_of(samples: &[(Vec<f64>, f64)]) -> f64 {
-    samples.iter().map(|s| s.1).fold(0.0, f64::max)
+/// What a ROM's stated error rests on, in words.
+fn stated_basis(v: &crate::rom::ValidationReport) -> String {
+    match v.kind {
+        crate::rom::format::ValidationKind::LatinHypercube => format!(
+            "on {} random inputs drawn in its training, seed {}",
+            v.samples,
+            v.seed.unwrap_or_default()
+        ),
+        crate::rom::format::ValidationKind::PlanHeldOut => {
+            format!(
+                "on {} held-out points of its training plan",
+                v.held_out_samples
+            )
+        }
+    }
 }
 
-/// xorshift64*: seeded, so a validation can be repeated on the same inputs.
-struct XorShift(u64);
-
-impl XorShift {
-    fn uniform(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
-    }
+fn max_of(samples: &[(Vec<f64>, f64)]) -> f64 {
+    samples.iter().map(|s| s.1).fold(0.0, f64::max)
 }
 
 #[cfg(test)]

@@ -113,17 +113,83 @@ pub enum StopReason {
 }
 
 /// How well the ROM reproduces full-order solves it was not built from.
+///
+/// A trained ROM (`kind` [`ValidationKind::LatinHypercube`]) states its errors on a seeded
+/// random set of inputs (`samples` of them, a Latin hypercube over the input ranges drawn from
+/// `seed`) that the greedy choice of training points never sees: the training stops on them
+/// and the file states them. Files without `kind` state them on the held-out points of the
+/// training plan, which the greedy loop chose among ([`ValidationKind::PlanHeldOut`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ValidationReport {
-    /// Largest displacement error (Euclidean, per node) over all held-out samples and skin nodes, mm.
+    /// Largest displacement error (Euclidean, per node) over all validation samples and skin
+    /// nodes, mm: the ROM's stated error. The largest of `samples` random inputs: a fresh input
+    /// exceeds it with a probability of about 1 / (samples + 1).
     pub max_error_mm: f64,
-    /// 95th percentile of the per-node errors pooled over all held-out samples, mm.
+    /// 95th percentile of the per-node errors pooled over all validation samples, mm.
     pub p95_error_mm: f64,
-    /// Number of held-out samples the errors are measured on.
+    /// Held-out points of the training plan the greedy loop chose the next training point from
+    /// (with `kind` plan_held_out, also the points the errors above are measured on).
     pub held_out_samples: u32,
-    /// Full-order solves used in training (training and held-out together).
+    /// Full-order solves used in training (training and held-out together; the random
+    /// validation set's solves are counted in `samples`).
     pub training_solves: u32,
     pub stop_reason: StopReason,
+    /// Which inputs the errors above are measured on. Default (files without it): the
+    /// training plan's held-out points.
+    #[serde(default, skip_serializing_if = "ValidationKind::is_plan_held_out")]
+    pub kind: ValidationKind,
+    /// Random validation inputs the errors above rest on (0 with `kind` plan_held_out).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub samples: u32,
+    /// Seed of the random validation inputs (the same seed, inputs and count give the same
+    /// inputs); none with `kind` plan_held_out.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+    /// Largest error on the plan's held-out points at the end of training, mm: what steered the
+    /// greedy choice, not an estimate of the error elsewhere (biased low: the worst held-out
+    /// points were moved into training). None with `kind` plan_held_out (it is `max_error_mm`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub held_out_max_error_mm: Option<f64>,
+}
+
+impl ValidationReport {
+    /// The report of a ROM not trained by the greedy loop (a synthetic fixture, say): no
+    /// errors measured.
+    pub fn not_trained() -> Self {
+        ValidationReport {
+            max_error_mm: 0.0,
+            p95_error_mm: 0.0,
+            held_out_samples: 0,
+            training_solves: 0,
+            stop_reason: StopReason::NotTrained,
+            kind: ValidationKind::PlanHeldOut,
+            samples: 0,
+            seed: None,
+            held_out_max_error_mm: None,
+        }
+    }
+}
+
+fn is_zero(n: &u32) -> bool {
+    *n == 0
+}
+
+/// The inputs a [`ValidationReport`] measures its errors on.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ValidationKind {
+    /// The held-out points of the training plan (the greedy loop chose among them).
+    #[default]
+    PlanHeldOut,
+    /// A seeded Latin hypercube over the input ranges (uniform in each input's range, one
+    /// sample in each of `samples` equal slices of every input), independent of the training.
+    LatinHypercube,
+}
+
+impl ValidationKind {
+    fn is_plan_held_out(&self) -> bool {
+        *self == ValidationKind::PlanHeldOut
+    }
 }
 
 /// Where the ROM comes from.

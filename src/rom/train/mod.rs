@@ -10,13 +10,18 @@
 //!    middle for one input; the corners and the centre of the box for two or three, the centre
 //!    and the face centres beyond), then points on and near the faces and a low-discrepancy
 //!    sequence (van der Corput / Halton, thread forces crowded towards 0 N; [`super::plan`]).
-//! 2. The first `held_out` points of the sequence are solved and held out for validation.
-//! 3. Build the ROM from the training points (POD + interpolation + quantization: exactly the
-//!    file that would be written), evaluate it at the held-out points, take the error at every
-//!    skin node.
-//! 4. Stop if the max error is below the tolerance (`ToleranceMet`) or the budget of solves is
-//!    spent (`BudgetSpent`); otherwise move the held-out point with the largest error into the
-//!    training set, solve the next point of the sequence as a new held-out point, repeat.
+//! 2. The first `held_out` points of the sequence are solved and held out: the greedy loop
+//!    chooses the next training point among them.
+//! 3. A random validation set ([`RandomValidation`], a seeded Latin hypercube over the input
+//!    ranges) is solved once; the greedy loop never chooses from it.
+//! 4. Build the ROM from the training points (POD + interpolation + quantization: exactly the
+//!    file that would be written), evaluate it at the held-out points and at the validation
+//!    inputs, take the error at every skin node.
+//! 5. Stop if the max error over the validation inputs is below the tolerance (`ToleranceMet`)
+//!    or the budget of solves is spent (`BudgetSpent`); otherwise move the held-out point with
+//!    the largest error into the training set, solve the next point of the sequence as a new
+//!    held-out point, repeat. The file states the validation inputs' errors: the held-out points
+//!    are biased low (their worst are moved into training), the validation inputs are not.
 //!
 //! Every snapshot can be kept in a [`SnapshotStore`] (one file per point, written atomically):
 //! a restarted run reuses them and does only the solves that are missing. Because the plan is
@@ -27,7 +32,7 @@
 use super::eval::Evaluator;
 use super::format::{
     InputSpec, InterpolationData, InterpolationKind, ModeEncoding, ModesInfo, Provenance, RomFile,
-    RomHeader, Skin, StopReason, ValidationReport,
+    RomHeader, Skin, StopReason, ValidationKind, ValidationReport,
 };
 use super::plan::{initial_points, plan};
 use super::pod::{Pod, Truncation};
@@ -37,7 +42,10 @@ pub use super::store::{merge_stores, SnapshotStore};
 use crate::{Error, Result};
 
 mod bases;
+mod validation;
 use bases::Bases;
+pub(crate) use validation::ValidationSolves;
+pub use validation::{RandomValidation, XorShift, DEFAULT_VALIDATION_SEED};
 
 /// Where the trainer's full-order data come from. Any `FnMut(&[f64]) -> Result<Vec<f64>>` is a
 /// source of values only.
@@ -71,9 +79,10 @@ pub struct SurfaceInfo {
 #[derive(Clone, Debug)]
 pub struct TrainConfig {
     pub inputs: Vec<InputSpec>,
-    /// Target max displacement error per node over the held-out samples, mm.
+    /// Target max displacement error per node over the random validation inputs, mm.
     pub tolerance_mm: f64,
-    /// Budget of full-order solves (training and held-out together).
+    /// Budget of full-order solves (training and held-out together; the validation set's
+    /// solves come on top).
     pub max_solves: usize,
     /// Number of held-out points (kept constant: each one moved to training is replaced).
     pub held_out: usize,
@@ -83,11 +92,13 @@ pub struct TrainConfig {
     /// Compare the Hermite RBFs (values and gradients) as well: the source's
     /// [`SnapshotSource::slopes`] are fetched at every training point.
     pub slopes: bool,
+    /// The random validation set the training stops on and the file states.
+    pub validation: RandomValidation,
 }
 
 impl TrainConfig {
     /// Defaults: 0.01 mm, 8 held-out points and 40 solves for one input; for d inputs
-    /// 10 d held-out points and 60 d solves.
+    /// 10 d held-out points and 60 d solves; the validation set of [`RandomValidation::new`].
     pub fn new(inputs: Vec<InputSpec>) -> Self {
         let d = inputs.len().max(1);
         let (held_out, max_solves) = if d == 1 { (8, 40) } else { (10 * d, 60 * d) };
@@ -98,6 +109,7 @@ impl TrainConfig {
             held_out,
             truncation: None,
             slopes: false,
+            validation: RandomValidation::new(d),
         }
     }
 
@@ -119,7 +131,13 @@ impl TrainConfig {
         }
         if self.held_out == 0 {
             return Err(Error::Invalid(
-                "training needs at least one held-out point to measure its error".into(),
+                "training needs at least one held-out point to choose the next training point from"
+                    .into(),
+            ));
+        }
+        if self.validation.samples == 0 {
+            return Err(Error::Invalid(
+                "training needs at least one random validation input to measure its error: give --validation-samples 1 or more".into(),
             ));
         }
         Ok(())
@@ -131,7 +149,11 @@ impl TrainConfig {
 pub struct GreedyStep {
     pub training_points: usize,
     pub modes: usize,
+    /// Largest error over the random validation inputs and skin nodes, mm (what the stopping
+    /// rule compares with the tolerance).
     pub max_error_mm: f64,
+    /// Largest error over the held-out points the next training point is chosen from, mm.
+    pub held_out_max_error_mm: f64,
 }
 
 /// The trained ROM and how it was reached.
@@ -140,6 +162,8 @@ pub struct TrainOutcome {
     pub rom: RomFile,
     pub training_points: Vec<Vec<f64>>,
     pub held_out_points: Vec<Vec<f64>>,
+    /// The random validation inputs the stated errors are measured on.
+    pub validation_points: Vec<Vec<f64>>,
     pub history: Vec<GreedyStep>,
     /// Solves done by this call (not taken from the store).
     pub fresh_solves: usize,
@@ -161,29 +185,61 @@ pub(crate) fn push_node_errors(evaluated: &[f32], exact: &[f64], per_node: &mut 
 }
 
 /// One greedy step's bookkeeping, shared by both trainers: the held-out point with the largest
-/// max-over-skin error (its index among `per_point` and the error, mm), shown on the progress bar
-/// and appended to `history`.
+/// max-over-skin error (its index among `held_out` and the error, mm) and the largest error over
+/// the validation inputs (`checked`, mm), shown on the progress bar and appended to `history`.
 pub(crate) fn record_step(
-    per_point: &[f64],
+    held_out: &[f64],
+    checked: &[f64],
     training_points: usize,
     rom: &RomFile,
     bar: &indicatif::ProgressBar,
     history: &mut Vec<GreedyStep>,
 ) -> (usize, f64) {
-    let (worst, max_error) =
-        per_point.iter().enumerate().fold(
+    let (worst, held_out_max) =
+        held_out.iter().enumerate().fold(
             (0, 0.0f64),
             |best, (i, &e)| if e > best.1 { (i, e) } else { best },
         );
+    let max_error = checked.iter().fold(0.0f64, |a, &b| a.max(b));
     bar.set_message(format!(
-        "{training_points} training, held-out max error {max_error:.5} mm"
+        "{training_points} training, max error {max_error:.5} mm on {} random inputs ({held_out_max:.5} mm held out)",
+        checked.len()
     ));
     history.push(GreedyStep {
         training_points,
         modes: rom.mode_count(),
         max_error_mm: max_error,
+        held_out_max_error_mm: held_out_max,
     });
-    (worst, max_error)
+    (worst, held_out_max)
+}
+
+/// What the file states of a trained ROM's accuracy: its errors on the validation inputs
+/// (`checked`), with the set's size and seed, and the held-out figures that steered training.
+pub(crate) struct StatedValidation {
+    pub(crate) checked: HeldOutErrors,
+    pub(crate) set: RandomValidation,
+    pub(crate) held_out_max_error_mm: f64,
+    pub(crate) held_out_samples: usize,
+    pub(crate) training_solves: usize,
+    pub(crate) stop_reason: StopReason,
+}
+
+impl StatedValidation {
+    pub(crate) fn report(self) -> ValidationReport {
+        let max_error_mm = self.checked.per_point.iter().fold(0.0f64, |a, &b| a.max(b));
+        ValidationReport {
+            max_error_mm,
+            p95_error_mm: percentile(self.checked.per_node, 0.95),
+            held_out_samples: self.held_out_samples as u32,
+            training_solves: self.training_solves as u32,
+            stop_reason: self.stop_reason,
+            kind: ValidationKind::LatinHypercube,
+            samples: self.checked.per_point.len() as u32,
+            seed: Some(self.set.seed),
+            held_out_max_error_mm: Some(self.held_out_max_error_mm),
+        }
+    }
 }
 
 pub(crate) fn progress(total: usize, what: &str) -> indicatif::ProgressBar {
@@ -225,7 +281,11 @@ where
     S: FnMut(&GreedyStep),
 {
     config.check()?;
-    let points = plan(&config.inputs, config.max_solves);
+    // The plan's points, then the validation inputs (indices from `planned` on).
+    let mut points = plan(&config.inputs, config.max_solves);
+    let planned = points.len();
+    let validation_points = config.validation.points(&config.inputs);
+    points.extend(validation_points.iter().cloned());
     let mut snapshots = Snapshots {
         points: &points,
         values: vec![None; points.len()],
@@ -234,13 +294,17 @@ where
         source: solve,
         fresh: 0,
         expected_len: 3 * surface.skin.vertex_count(),
-        bar: progress(config.max_solves, "full-order solves"),
+        bar: progress(points.len(), "full-order solves"),
     };
     let initial = initial_points(&config.inputs).len();
     let mut training: Vec<usize> = (0..initial).collect();
     let mut held_out: Vec<usize> = (initial..initial + config.held_out).collect();
     let mut next = initial + config.held_out;
     let mut history = Vec::new();
+    for &i in training.iter().chain(&held_out) {
+        snapshots.fetch(i)?;
+    }
+    let validation = snapshots.validation_solves(planned)?;
     loop {
         for &i in training.iter().chain(&held_out) {
             snapshots.fetch(i)?;
@@ -267,17 +331,20 @@ where
         };
         let rom = build_rom(config, surface, provenance, &bases, kind)?;
         let errors = held_out_errors(&rom, &points, &held_out, &snapshots)?;
-        let (worst, max_error) = record_step(
+        let checked = validation.errors(&rom)?;
+        let (worst, held_out_max) = record_step(
             &errors.per_point,
+            &checked.per_point,
             training.len(),
             &rom,
             &snapshots.bar,
             &mut history,
         );
         on_step(&history[history.len() - 1]);
+        let max_error = history[history.len() - 1].max_error_mm;
         let stop = if max_error <= config.tolerance_mm {
             Some(StopReason::ToleranceMet)
-        } else if next >= points.len() {
+        } else if next >= planned {
             Some(StopReason::BudgetSpent)
         } else {
             None
@@ -285,18 +352,21 @@ where
         if let Some(stop_reason) = stop {
             snapshots.bar.finish_and_clear();
             let mut rom = rom;
-            rom.header.validation = ValidationReport {
-                max_error_mm: max_error,
-                p95_error_mm: percentile(errors.per_node, 0.95),
-                held_out_samples: held_out.len() as u32,
-                training_solves: (training.len() + held_out.len()) as u32,
+            rom.header.validation = StatedValidation {
+                checked,
+                set: config.validation,
+                held_out_max_error_mm: held_out_max,
+                held_out_samples: held_out.len(),
+                training_solves: training.len() + held_out.len(),
                 stop_reason,
-            };
+            }
+            .report();
             rom.validate()?;
             return Ok(TrainOutcome {
                 rom,
                 training_points: training.iter().map(|&i| points[i].clone()).collect(),
                 held_out_points: held_out.iter().map(|&i| points[i].clone()).collect(),
+                validation_points,
                 history,
                 fresh_solves: snapshots.fresh,
             });
@@ -415,6 +485,19 @@ impl<F: SnapshotSource> Snapshots<'_, F> {
     fn get(&self, i: usize) -> &[f64] {
         self.values[i].as_deref().unwrap_or(&[])
     }
+
+    /// The validation inputs (points `from..`) solved, each from the store or the source.
+    fn validation_solves(&mut self, from: usize) -> Result<ValidationSolves> {
+        for i in from..self.points.len() {
+            self.fetch(i)?;
+        }
+        Ok(ValidationSolves {
+            points: self.points[from..].to_vec(),
+            exact: (from..self.points.len())
+                .map(|i| self.get(i).to_vec())
+                .collect(),
+        })
+    }
 }
 
 /// The source's derivatives at `x`, which the Hermite interpolants cannot do without.
@@ -443,16 +526,6 @@ fn check_field(x: &[f64], what: &str, values: &[f64], blocks: usize, n: usize) -
         )));
     }
     Ok(())
-}
-
-pub(crate) fn validation_placeholder() -> ValidationReport {
-    ValidationReport {
-        max_error_mm: 0.0,
-        p95_error_mm: 0.0,
-        held_out_samples: 0,
-        training_solves: 0,
-        stop_reason: StopReason::NotTrained,
-    }
 }
 
 /// The interpolations the trainer compares on its held-out solves at every greedy step: for one
@@ -512,7 +585,7 @@ pub(super) fn rom_from_basis(
     let header = RomHeader {
         inputs,
         tolerance_mm,
-        validation: validation_placeholder(),
+        validation: ValidationReport::not_trained(),
         provenance: provenance.clone(),
         regions: surface.regions.clone(),
         landmarks: surface.landmarks.clone(),
