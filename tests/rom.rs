@@ -2170,3 +2170,165 @@ fn steepest_uv_per_mm(scan: &facetwin::mesh::TriSurface) -> f64 {
     }
     steepest
 }
+
+// ---------------------------------------------------------------------------------------------
+// The stated error against fresh random inputs
+
+/// The fixture's family with every input bent by a steep warp, `ln(1 + s / 0.02) /
+/// ln(1 + 1 / 0.02)` of the input scaled to 0..1: most of the response in the first 2 % of the
+/// range, as a thread takes up its pull in its first newton, so the error of a ROM is far from
+/// uniform over the box.
+struct SteepFamily {
+    skin: facetwin::rom::Skin,
+    inputs: Vec<InputSpec>,
+}
+
+impl SteepFamily {
+    fn at(&self, x: &[f64]) -> Vec<f64> {
+        let bent: Vec<f64> = x
+            .iter()
+            .zip(&self.inputs)
+            .map(|(v, s)| {
+                let unit = ((v - s.min) / (s.max - s.min)).clamp(0.0, 1.0);
+                let warped = (unit / 0.02).ln_1p() / (1.0f64 / 0.02).ln_1p();
+                s.min + warped * (s.max - s.min)
+            })
+            .collect();
+        fixture::exact_displacement(&self.skin, &bent)
+    }
+
+    /// The largest error of `rom` over every skin node at `count` inputs drawn uniformly from
+    /// the box with `seed` (as `facetwin rom validate` draws them).
+    fn fresh_max_error(&self, rom: &RomFile, count: usize, seed: u64) -> f64 {
+        let mut random = facetwin::rom::train::XorShift::new(seed);
+        let mut evaluator = Evaluator::new(rom).unwrap();
+        let mut out = vec![0.0f32; 3 * rom.vertex_count()];
+        let mut worst = 0.0f64;
+        for _ in 0..count {
+            let x: Vec<f64> = self
+                .inputs
+                .iter()
+                .map(|s| s.min + random.uniform() * (s.max - s.min))
+                .collect();
+            evaluator.evaluate(&x, &mut out).unwrap();
+            for (a, b) in out.chunks_exact(3).zip(self.at(&x).chunks_exact(3)) {
+                let e: f64 = (0..3).map(|c| (f64::from(a[c]) - b[c]).powi(2)).sum();
+                worst = worst.max(e.sqrt());
+            }
+        }
+        worst
+    }
+}
+
+impl SnapshotSource for &SteepFamily {
+    fn solve(&mut self, x: &[f64]) -> facetwin::Result<Vec<f64>> {
+        Ok(self.at(x))
+    }
+}
+
+impl SweepSource for &SteepFamily {
+    fn sweep(
+        &mut self,
+        values: &[f64],
+        on_state: &mut dyn FnMut(usize, Vec<f64>) -> facetwin::Result<()>,
+    ) -> facetwin::Result<()> {
+        for (i, &x) in values.iter().enumerate() {
+            on_state(i, self.at(&[x]))?;
+        }
+        Ok(())
+    }
+
+    fn slope(&mut self, x: f64) -> facetwin::Result<Vec<f64>> {
+        let h = 1e-6 * (self.inputs[0].max - self.inputs[0].min);
+        let (above, below) = (
+            self.at(&[x + h]),
+            self.at(&[(x - h).max(self.inputs[0].min)]),
+        );
+        let step = x + h - (x - h).max(self.inputs[0].min);
+        Ok(above
+            .iter()
+            .zip(&below)
+            .map(|(a, b)| (a - b) / step)
+            .collect())
+    }
+}
+
+/// `count` thread forces over the fixture's ranges (the fixture's family, inputs renamed).
+fn thread_forces(count: usize) -> Vec<InputSpec> {
+    specs(count)
+        .into_iter()
+        .enumerate()
+        .map(|(k, spec)| InputSpec {
+            name: format!("thread{}.force", k + 1),
+            ..spec
+        })
+        .collect()
+}
+
+/// The stated error of a trained ROM against the max over 50 fresh uniform inputs of each of
+/// three seeds other than the training's: (stated, held-out figure, fresh maxima).
+fn stated_and_fresh(family: &SteepFamily, rom: &RomFile) -> (f64, f64, Vec<f64>) {
+    let v = &rom.header.validation;
+    assert_eq!(
+        v.kind,
+        facetwin::rom::format::ValidationKind::LatinHypercube
+    );
+    assert_eq!(v.samples, 50, "the default validation set");
+    assert_eq!(v.seed, Some(1));
+    let fresh = [7, 8, 9]
+        .map(|seed| family.fresh_max_error(rom, 50, seed))
+        .to_vec();
+    (v.max_error_mm, v.held_out_max_error_mm.unwrap(), fresh)
+}
+
+#[test]
+fn the_stated_error_holds_on_fresh_random_inputs_of_another_seed() {
+    let surface = surface(150);
+    let mut checked = Vec::new();
+    // One input, the sweep trainer (the default of `rom train` for one input), and three, the
+    // plan trainer; both with a tolerance out of reach (the error the budget leaves is stated).
+    let family = SteepFamily {
+        skin: surface.skin.clone(),
+        inputs: thread_forces(1),
+    };
+    let mut config = SweepConfig::new(family.inputs[0].clone());
+    config.tolerance_mm = 1e-5;
+    let dir = temp_dir("stated-one");
+    let store = SnapshotStore::open(&dir, &family.inputs, &provenance()).unwrap();
+    let one = train_sweep(
+        &config,
+        &surface,
+        &provenance(),
+        &store,
+        &mut &family,
+        |_| {},
+    )
+    .unwrap()
+    .outcome;
+    checked.push(("one input", stated_and_fresh(&family, &one.rom)));
+    std::fs::remove_dir_all(&dir).unwrap();
+    let family = SteepFamily {
+        skin: surface.skin.clone(),
+        inputs: thread_forces(3),
+    };
+    let mut config = TrainConfig::new(family.inputs.clone());
+    config.tolerance_mm = 1e-5;
+    config.max_solves = 60;
+    let three = train(&config, &surface, &provenance(), None, &family).unwrap();
+    checked.push(("three inputs", stated_and_fresh(&family, &three.rom)));
+    for (what, (stated, held_out, fresh)) in &checked {
+        eprintln!("{what}: stated {stated} mm, held out {held_out} mm, fresh {fresh:?}");
+        for f in fresh {
+            assert!(
+                *f <= 1.5 * stated,
+                "{what}: {f} mm on 50 fresh inputs, 1.5 times the stated {stated} mm exceeded"
+            );
+        }
+    }
+    // The held-out points' figure (what the files stated before) is exceeded far more.
+    let worst_over_held_out = checked
+        .iter()
+        .flat_map(|(_, (_, held_out, fresh))| fresh.iter().map(move |f| f / held_out))
+        .fold(0.0, f64::max);
+    assert!(worst_over_held_out > 3.0, "{worst_over_held_out}");
+}

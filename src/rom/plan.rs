@@ -92,6 +92,13 @@ fn mixture_quantile(q: f64, c: f64) -> f64 {
     0.5 * (low + high)
 }
 
+/// The warp scale of an input's random validation coordinates (`train::RandomValidation`): a
+/// thread force gets [`FORCE_PLAN_WARP`] whatever the number of inputs (its response is
+/// steepest near 0 N, so the largest errors are there), other inputs none.
+pub(crate) fn validation_warp(input: &InputSpec) -> Option<f64> {
+    input.name.ends_with(".force").then_some(FORCE_PLAN_WARP)
+}
+
 /// The warp scale of each input's Halton coordinates: thread forces of a plan of two or more
 /// inputs get [`FORCE_PLAN_WARP`], other inputs none.
 fn warp_for(inputs: &[InputSpec]) -> Vec<Option<f64>> {
@@ -101,8 +108,8 @@ fn warp_for(inputs: &[InputSpec]) -> Vec<Option<f64>> {
         .collect()
 }
 
-/// A Halton coordinate `h` (uniform in 0..1) placed by `warp`.
-fn warped(h: f64, warp: Option<f64>) -> f64 {
+/// A coordinate `h` (uniform in 0..1) placed by `warp`.
+pub(crate) fn warped(h: f64, warp: Option<f64>) -> f64 {
     warp.map_or(h, |c| mixture_quantile(h, c))
 }
 

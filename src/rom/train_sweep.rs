@@ -64,7 +64,7 @@ impl SweepConfig {
             max_training: 7,
             tolerance_mm: 0.01,
             slopes: true,
-            validation: RandomValidation::new(1),
+            validation: RandomValidation::new(),
         }
     }
 

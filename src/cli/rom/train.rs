@@ -47,9 +47,9 @@ pub struct TrainSetup {
     /// for more.
     #[arg(long, value_name = "SOLVES")]
     pub held_out: Option<usize>,
-    /// Random validation inputs (a Latin hypercube over the input ranges, one full solve each)
-    /// that the training stops on and the ROM file states its error on; the choice of training
-    /// points never sees them. Default: 30 for one input, 10 per input for more.
+    /// Random validation inputs (a Latin hypercube over the input ranges, thread forces crowded
+    /// towards 0 N; one full solve each) that the training stops on and the ROM file states its
+    /// error on; the choice of training points never sees them. Default 50.
     #[arg(long, value_name = "SOLVES")]
     pub validation_samples: Option<usize>,
     /// Seed of the random validation inputs (recorded in the file). Default 1.

@@ -45,7 +45,9 @@ mod bases;
 mod validation;
 use bases::Bases;
 pub(crate) use validation::ValidationSolves;
-pub use validation::{RandomValidation, XorShift, DEFAULT_VALIDATION_SEED};
+pub use validation::{
+    RandomValidation, XorShift, DEFAULT_VALIDATION_SAMPLES, DEFAULT_VALIDATION_SEED,
+};
 
 /// Where the trainer's full-order data come from. Any `FnMut(&[f64]) -> Result<Vec<f64>>` is a
 /// source of values only.
@@ -109,7 +111,7 @@ impl TrainConfig {
             held_out,
             truncation: None,
             slopes: false,
-            validation: RandomValidation::new(d),
+            validation: RandomValidation::new(),
         }
     }
 

@@ -1,10 +1,19 @@
 //! The independent random validation set of a training: seeded Latin hypercube inputs that the
 //! greedy choice of training points never sees. The training stops on their errors and the file
 //! states them, so the stated error is one measured on inputs the training did not choose.
+//!
+//! The stated figure is the largest error over the set: an estimate of the largest error over the
+//! whole input box, which fresh random inputs should not exceed by much. A thread's response is
+//! steepest near 0 N, where the tissue takes up the pull, and a ROM's error is largest there, in
+//! a small part of the box; inputs drawn uniformly meet that part rarely, so their max varied
+//! by a factor of several between seeds. A thread force's coordinate is therefore drawn from the
+//! plan's mixture density ([`crate::rom::plan::FORCE_PLAN_WARP`]: 2.6 times the uniform density
+//! at 0 N, 0.69 times at the top), other inputs uniformly.
 
 use super::super::format::InputSpec;
 use super::{push_node_errors, HeldOutErrors};
 use crate::rom::eval::Evaluator;
+use crate::rom::plan::{validation_warp, warped};
 use crate::rom::RomFile;
 use crate::Result;
 
@@ -17,29 +26,37 @@ pub struct RandomValidation {
     pub seed: u64,
 }
 
+/// Size of the validation set unless one is given. Why 50: the max over 30 inputs, uniform ones
+/// especially, was often exceeded by more than half by the max of 50 fresh uniform inputs on
+/// steep responses (`rom validate`'s check; tests/rom.rs measures it); each input costs one
+/// full solve (a sweep state for one input).
+pub const DEFAULT_VALIDATION_SAMPLES: usize = 50;
+
 /// Seed of the validation set unless one is given. Any fixed number: `rom validate` draws its
 /// inputs uniformly from its own seed, and the hypercube mixes its seed first (`mix`), so even
 /// the same number gives other inputs there.
 pub const DEFAULT_VALIDATION_SEED: u64 = 1;
 
+impl Default for RandomValidation {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 impl RandomValidation {
-    /// Defaults: 30 inputs for one input, 10 per input for more (30 for three threads). Why:
-    /// a fresh input exceeds the max of `n` random ones with probability about 1 / (n + 1),
-    /// and each costs one full solve.
-    pub fn new(input_count: usize) -> Self {
+    /// Defaults: [`DEFAULT_VALIDATION_SAMPLES`] inputs and [`DEFAULT_VALIDATION_SEED`].
+    pub fn new() -> Self {
         RandomValidation {
-            samples: if input_count <= 1 {
-                30
-            } else {
-                10 * input_count
-            },
+            samples: DEFAULT_VALIDATION_SAMPLES,
             seed: DEFAULT_VALIDATION_SEED,
         }
     }
 
-    /// The inputs (input units): a Latin hypercube over the inputs' ranges, one sample in each
-    /// of `samples` equal slices of every input's range, uniform within its slice, the slices
-    /// paired at random between inputs.
+    /// The inputs (input units): a Latin hypercube, one sample in each of `samples` slices of
+    /// equal probability of every input, placed at random within its slice, the slices paired at
+    /// random between inputs. A thread force's slices are those of the mixture density of
+    /// [`crate::rom::plan::FORCE_PLAN_WARP`] (narrower near 0 N), other inputs' are equal parts
+    /// of their range.
     pub fn points(&self, inputs: &[InputSpec]) -> Vec<Vec<f64>> {
         let n = self.samples;
         let mut random = XorShift::new(mix(self.seed));
@@ -50,7 +67,8 @@ impl RandomValidation {
                     .iter()
                     .zip(&slices)
                     .map(|(spec, slice)| {
-                        let unit = (slice[i] as f64 + random.uniform()) / n as f64;
+                        let quantile = (slice[i] as f64 + random.uniform()) / n as f64;
+                        let unit = warped(quantile, validation_warp(spec));
                         spec.min + unit * (spec.max - spec.min)
                     })
                     .collect()
@@ -128,8 +146,8 @@ mod tests {
             .iter()
             .enumerate()
             .map(|(k, &(min, max))| InputSpec {
-                name: format!("thread{}.force", k + 1),
-                unit: "N".into(),
+                name: format!("muscles.muscle{}", k + 1),
+                unit: "1".into(),
                 min,
                 max,
                 default: 0.0,
@@ -161,5 +179,34 @@ mod tests {
         );
         let other = RandomValidation { seed: 6, ..set };
         assert_ne!(points, other.points(&inputs), "another seed, other inputs");
+    }
+
+    #[test]
+    fn thread_forces_are_drawn_crowded_towards_zero() {
+        let force = InputSpec {
+            name: "thread1.force".into(),
+            unit: "N".into(),
+            min: 0.0,
+            max: 20.0,
+            default: 0.0,
+        };
+        let set = RandomValidation {
+            samples: 400,
+            seed: 3,
+        };
+        let points = set.points(std::slice::from_ref(&force));
+        let below = |newtons: f64| points.iter().filter(|p| p[0] < newtons).count() as f64 / 400.0;
+        // The mixture (u + ln(1 + u / 0.1) / ln 11) / 2 of the plan: 0.16 below 0.4 N (u = 0.02,
+        // uniform 0.02), 0.55 below 4 N (u = 0.2), 0.95 below 18 N.
+        let c = crate::rom::plan::FORCE_PLAN_WARP;
+        for (newtons, tolerance) in [(0.4, 0.01), (4.0, 0.01), (18.0, 0.01)] {
+            let u: f64 = newtons / 20.0;
+            let expected = 0.5 * (u + (u / c).ln_1p() / (1.0 / c).ln_1p());
+            let fraction = below(newtons);
+            assert!(
+                (fraction - expected).abs() <= tolerance,
+                "below {newtons} N: {fraction}, the mixture gives {expected}"
+            );
+        }
     }
 }
