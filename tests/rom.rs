@@ -202,6 +202,32 @@ fn header_floats_survive_exactly() {
     }
 }
 
+#[test]
+fn the_validation_set_is_recorded_and_older_headers_read_as_plan_held_out() {
+    use facetwin::rom::format::ValidationKind;
+    let mut rom = fixture_rom();
+    // A header without the validation set's fields (as files written before them): the
+    // errors are those of the plan's held-out points, and the bytes do not carry the new keys.
+    let older = encode(&rom).unwrap();
+    let text = String::from_utf8_lossy(&older);
+    assert!(!text.contains("\"kind\"") && !text.contains("\"samples\""));
+    let back = decode(&older).unwrap();
+    assert_eq!(back.header.validation.kind, ValidationKind::PlanHeldOut);
+    assert_eq!(
+        (back.header.validation.samples, back.header.validation.seed),
+        (0, None)
+    );
+    // A trained header keeps its set: kind, count, seed and the held-out figure.
+    let v = &mut rom.header.validation;
+    v.kind = ValidationKind::LatinHypercube;
+    v.samples = 50;
+    v.seed = Some(u64::MAX - 1);
+    v.held_out_max_error_mm = Some(0.0077);
+    v.max_error_mm = 0.058;
+    let back = decode(&encode(&rom).unwrap()).unwrap();
+    assert_eq!(back.header.validation, rom.header.validation);
+}
+
 /// Smooth modes for a skin: products of sines of the rest positions.
 fn smooth_modes(rom: &RomFile, count: usize) -> Vec<f64> {
     let mut modes = Vec::new();
