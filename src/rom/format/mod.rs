@@ -181,8 +181,9 @@ pub enum ValidationKind {
     /// The held-out points of the training plan (the greedy loop chose among them).
     #[default]
     PlanHeldOut,
-    /// A seeded Latin hypercube over the input ranges (uniform in each input's range, one
-    /// sample in each of `samples` equal slices of every input), independent of the training.
+    /// A seeded Latin hypercube over the input ranges (one sample in each of `samples` slices
+    /// of equal probability of every input; a thread force's density crowded towards 0 N as
+    /// the training plan's, other inputs uniform), independent of the training's choices.
     LatinHypercube,
 }
 

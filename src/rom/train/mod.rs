@@ -13,7 +13,8 @@
 //! 2. The first `held_out` points of the sequence are solved and held out: the greedy loop
 //!    chooses the next training point among them.
 //! 3. A random validation set ([`RandomValidation`], a seeded Latin hypercube over the input
-//!    ranges) is solved once; the greedy loop never chooses from it.
+//!    ranges, thread forces crowded towards 0 N) is solved once; the greedy loop never chooses
+//!    from it.
 //! 4. Build the ROM from the training points (POD + interpolation + quantization: exactly the
 //!    file that would be written), evaluate it at the held-out points and at the validation
 //!    inputs, take the error at every skin node.

@@ -11,8 +11,7 @@
 //! at 0 N, 0.69 times at the top), other inputs uniformly.
 
 use super::super::format::InputSpec;
-use super::{push_node_errors, HeldOutErrors};
-use crate::rom::eval::Evaluator;
+use super::{errors_at, HeldOutErrors};
 use crate::rom::plan::{validation_warp, warped};
 use crate::rom::RomFile;
 use crate::Result;
@@ -122,18 +121,8 @@ pub(crate) struct ValidationSolves {
 impl ValidationSolves {
     /// A ROM's errors on the validation inputs.
     pub(crate) fn errors(&self, rom: &RomFile) -> Result<HeldOutErrors> {
-        let mut evaluator = Evaluator::new(rom)?;
-        let mut out = vec![0.0f32; 3 * rom.vertex_count()];
-        let mut per_point = Vec::with_capacity(self.points.len());
-        let mut per_node = Vec::with_capacity(self.points.len() * rom.vertex_count());
-        for (x, exact) in self.points.iter().zip(&self.exact) {
-            evaluator.evaluate(x, &mut out)?;
-            per_point.push(push_node_errors(&out, exact, &mut per_node));
-        }
-        Ok(HeldOutErrors {
-            per_point,
-            per_node,
-        })
+        let all: Vec<usize> = (0..self.points.len()).collect();
+        errors_at(rom, &all, |i| &self.points[i], |i| &self.exact[i])
     }
 }
 
