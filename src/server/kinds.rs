@@ -255,7 +255,7 @@ pub fn train(
         started: Some(Box::new(|config| {
             {
                 let mut p = progress.lock().unwrap_or_else(|e| e.into_inner());
-                p.budget = config.max_solves + config.validation.samples;
+                p.budget = config.max_solves;
                 p.tolerance_mm = config.tolerance_mm;
             }
             report("");
