@@ -139,7 +139,11 @@ pub fn run_validate(args: &ValidateArgs) -> Result<()> {
     let p95 = percentile(per_node, 0.95);
     let stated = &rom.header.validation;
     let fresh = source.solve_seconds.len();
-    let mean_solve = source.solve_seconds.iter().sum::<f64>() / (fresh.max(1)) as f64;
+    let mean_solve = if fresh == 0 {
+        0.0
+    } else {
+        source.solve_seconds.iter().sum::<f64>() / fresh as f64
+    };
     if args.json {
         let list: Vec<_> = samples
             .iter()
