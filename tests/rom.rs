@@ -202,6 +202,32 @@ fn header_floats_survive_exactly() {
     }
 }
 
+#[test]
+fn the_validation_set_is_recorded_and_older_headers_read_as_plan_held_out() {
+    use facetwin::rom::format::ValidationKind;
+    let mut rom = fixture_rom();
+    // A header without the validation set's fields (as files written before them): the
+    // errors are those of the plan's held-out points, and the bytes do not carry the new keys.
+    let older = encode(&rom).unwrap();
+    let text = String::from_utf8_lossy(&older);
+    assert!(!text.contains("\"kind\"") && !text.contains("\"samples\""));
+    let back = decode(&older).unwrap();
+    assert_eq!(back.header.validation.kind, ValidationKind::PlanHeldOut);
+    assert_eq!(
+        (back.header.validation.samples, back.header.validation.seed),
+        (0, None)
+    );
+    // A trained header keeps its set: kind, count, seed and the held-out figure.
+    let v = &mut rom.header.validation;
+    v.kind = ValidationKind::LatinHypercube;
+    v.samples = 50;
+    v.seed = Some(u64::MAX - 1);
+    v.held_out_max_error_mm = Some(0.0077);
+    v.max_error_mm = 0.058;
+    let back = decode(&encode(&rom).unwrap()).unwrap();
+    assert_eq!(back.header.validation, rom.header.validation);
+}
+
 /// Smooth modes for a skin: products of sines of the rest positions.
 fn smooth_modes(rom: &RomFile, count: usize) -> Vec<f64> {
     let mut modes = Vec::new();
@@ -1047,7 +1073,11 @@ fn budget_spent_is_reported() {
         StopReason::BudgetSpent
     );
     assert_eq!(outcome.rom.header.validation.training_solves, 13);
-    assert_eq!(outcome.fresh_solves, 13);
+    assert_eq!(
+        outcome.fresh_solves,
+        13 + config.validation.samples,
+        "the budget and the validation inputs"
+    );
 }
 
 #[test]
@@ -1160,8 +1190,14 @@ fn sweep_training_picks_few_states_with_slopes_and_resumes_without_solving_again
     );
     source.fail_after = None;
     let trained = run_sweep(&config, &surface, &store, &mut source).unwrap();
+    let states = config.sweep_values().len();
     assert_eq!(
-        source.states, 26,
+        states,
+        26 + config.validation.samples,
+        "grid and validation"
+    );
+    assert_eq!(
+        source.states, states,
         "each state solved once over the two runs"
     );
     let outcome = &trained.outcome;
@@ -1208,10 +1244,10 @@ fn sweep_training_picks_few_states_with_slopes_and_resumes_without_solving_again
             .unwrap()
             .assigned;
     }
-    assert_eq!(assigned, 26);
+    assert_eq!(assigned, states);
     let merged_dir = temp_dir("sweep-merged");
     let merged = SnapshotStore::open(&merged_dir, &inputs, &provenance()).unwrap();
-    assert_eq!(merge_stores(&merged, &shards).unwrap(), 26);
+    assert_eq!(merge_stores(&merged, &shards).unwrap(), states);
     let from_shards = run_sweep(&config, &surface, &merged, &mut source).unwrap();
     assert_eq!(from_shards.outcome.fresh_solves, 0);
     assert_eq!(
@@ -1262,7 +1298,7 @@ fn sweep_training_exchanges_states_once_its_budget_is_spent() {
     let history: Vec<(usize, f64)> = outcome
         .history
         .iter()
-        .map(|h| (h.training_points, h.max_error_mm))
+        .map(|h| (h.training_points, h.held_out_max_error_mm))
         .collect();
     let greedy_end = history.iter().position(|h| h.0 == 4).unwrap();
     let exchanges = history.len() - 1 - greedy_end;
@@ -1278,9 +1314,14 @@ fn sweep_training_exchanges_states_once_its_budget_is_spent() {
     assert_eq!(outcome.held_out_points.len(), 22);
     let v = &outcome.rom.header.validation;
     assert_eq!(v.stop_reason, StopReason::BudgetSpent);
-    assert_eq!(v.max_error_mm, history[history.len() - 1].1);
-    // The error the file states is the one at the final held-out states.
-    let measured = error_at(&outcome.rom, &surface, &outcome.held_out_points);
+    assert_eq!(v.held_out_max_error_mm, Some(history[history.len() - 1].1));
+    assert_eq!(
+        v.max_error_mm,
+        outcome.history[outcome.history.len() - 1].max_error_mm
+    );
+    // The error the file states is the one at the validation inputs.
+    assert_eq!(v.samples as usize, outcome.validation_points.len());
+    let measured = error_at(&outcome.rom, &surface, &outcome.validation_points);
     assert!(
         (measured - v.max_error_mm).abs() <= 1e-3 * v.max_error_mm + 1e-6,
         "{measured} mm measured, {} mm stated",
@@ -1315,12 +1356,10 @@ fn shards_merged_give_the_same_rom_as_one_machine() {
         assigned += report.assigned;
         shard_dirs.push(dir);
     }
-    assert_eq!(assigned, config.max_solves);
+    let solves = config.max_solves + config.validation.samples;
+    assert_eq!(assigned, solves, "the plan and the validation inputs");
     let merged = SnapshotStore::open(&root.join("merged"), &config.inputs, &provenance()).unwrap();
-    assert_eq!(
-        merge_stores(&merged, &shard_dirs).unwrap(),
-        config.max_solves
-    );
+    assert_eq!(merge_stores(&merged, &shard_dirs).unwrap(), solves);
     let from_shards = train_from_store(&config, &surface, &provenance(), &merged).unwrap();
     assert_eq!(
         encode(&from_shards.rom).unwrap(),
@@ -2149,4 +2188,166 @@ fn steepest_uv_per_mm(scan: &facetwin::mesh::TriSurface) -> f64 {
         }
     }
     steepest
+}
+
+// ---------------------------------------------------------------------------------------------
+// The stated error against fresh random inputs
+
+/// The fixture's family with every input bent by a steep warp, `ln(1 + s / 0.02) /
+/// ln(1 + 1 / 0.02)` of the input scaled to 0..1: most of the response in the first 2 % of the
+/// range, as a thread takes up its pull in its first newton, so the error of a ROM is far from
+/// uniform over the box.
+struct SteepFamily {
+    skin: facetwin::rom::Skin,
+    inputs: Vec<InputSpec>,
+}
+
+impl SteepFamily {
+    fn at(&self, x: &[f64]) -> Vec<f64> {
+        let bent: Vec<f64> = x
+            .iter()
+            .zip(&self.inputs)
+            .map(|(v, s)| {
+                let unit = ((v - s.min) / (s.max - s.min)).clamp(0.0, 1.0);
+                let warped = (unit / 0.02).ln_1p() / (1.0f64 / 0.02).ln_1p();
+                s.min + warped * (s.max - s.min)
+            })
+            .collect();
+        fixture::exact_displacement(&self.skin, &bent)
+    }
+
+    /// The largest error of `rom` over every skin node at `count` inputs drawn uniformly from
+    /// the box with `seed` (as `facetwin rom validate` draws them).
+    fn fresh_max_error(&self, rom: &RomFile, count: usize, seed: u64) -> f64 {
+        let mut random = facetwin::rom::train::XorShift::new(seed);
+        let mut evaluator = Evaluator::new(rom).unwrap();
+        let mut out = vec![0.0f32; 3 * rom.vertex_count()];
+        let mut worst = 0.0f64;
+        for _ in 0..count {
+            let x: Vec<f64> = self
+                .inputs
+                .iter()
+                .map(|s| s.min + random.uniform() * (s.max - s.min))
+                .collect();
+            evaluator.evaluate(&x, &mut out).unwrap();
+            for (a, b) in out.chunks_exact(3).zip(self.at(&x).chunks_exact(3)) {
+                let e: f64 = (0..3).map(|c| (f64::from(a[c]) - b[c]).powi(2)).sum();
+                worst = worst.max(e.sqrt());
+            }
+        }
+        worst
+    }
+}
+
+impl SnapshotSource for &SteepFamily {
+    fn solve(&mut self, x: &[f64]) -> facetwin::Result<Vec<f64>> {
+        Ok(self.at(x))
+    }
+}
+
+impl SweepSource for &SteepFamily {
+    fn sweep(
+        &mut self,
+        values: &[f64],
+        on_state: &mut dyn FnMut(usize, Vec<f64>) -> facetwin::Result<()>,
+    ) -> facetwin::Result<()> {
+        for (i, &x) in values.iter().enumerate() {
+            on_state(i, self.at(&[x]))?;
+        }
+        Ok(())
+    }
+
+    fn slope(&mut self, x: f64) -> facetwin::Result<Vec<f64>> {
+        let h = 1e-6 * (self.inputs[0].max - self.inputs[0].min);
+        let (above, below) = (
+            self.at(&[x + h]),
+            self.at(&[(x - h).max(self.inputs[0].min)]),
+        );
+        let step = x + h - (x - h).max(self.inputs[0].min);
+        Ok(above
+            .iter()
+            .zip(&below)
+            .map(|(a, b)| (a - b) / step)
+            .collect())
+    }
+}
+
+/// `count` thread forces over the fixture's ranges (the fixture's family, inputs renamed).
+fn thread_forces(count: usize) -> Vec<InputSpec> {
+    specs(count)
+        .into_iter()
+        .enumerate()
+        .map(|(k, spec)| InputSpec {
+            name: format!("thread{}.force", k + 1),
+            ..spec
+        })
+        .collect()
+}
+
+/// The stated error of a trained ROM against the max over 50 fresh uniform inputs of each of
+/// three seeds other than the training's: (stated, held-out figure, fresh maxima).
+fn stated_and_fresh(family: &SteepFamily, rom: &RomFile) -> (f64, f64, Vec<f64>) {
+    let v = &rom.header.validation;
+    assert_eq!(
+        v.kind,
+        facetwin::rom::format::ValidationKind::LatinHypercube
+    );
+    assert_eq!(v.samples, 50, "the default validation set");
+    assert_eq!(v.seed, Some(1));
+    let fresh = [7, 8, 9]
+        .map(|seed| family.fresh_max_error(rom, 50, seed))
+        .to_vec();
+    (v.max_error_mm, v.held_out_max_error_mm.unwrap(), fresh)
+}
+
+#[test]
+fn the_stated_error_holds_on_fresh_random_inputs_of_another_seed() {
+    let surface = surface(150);
+    let mut checked = Vec::new();
+    // One input, the sweep trainer (the default of `rom train` for one input), and three, the
+    // plan trainer; both with a tolerance out of reach (the error the budget leaves is stated).
+    let family = SteepFamily {
+        skin: surface.skin.clone(),
+        inputs: thread_forces(1),
+    };
+    let mut config = SweepConfig::new(family.inputs[0].clone());
+    config.tolerance_mm = 1e-5;
+    let dir = temp_dir("stated-one");
+    let store = SnapshotStore::open(&dir, &family.inputs, &provenance()).unwrap();
+    let one = train_sweep(
+        &config,
+        &surface,
+        &provenance(),
+        &store,
+        &mut &family,
+        |_| {},
+    )
+    .unwrap()
+    .outcome;
+    checked.push(("one input", stated_and_fresh(&family, &one.rom)));
+    std::fs::remove_dir_all(&dir).unwrap();
+    let family = SteepFamily {
+        skin: surface.skin.clone(),
+        inputs: thread_forces(3),
+    };
+    let mut config = TrainConfig::new(family.inputs.clone());
+    config.tolerance_mm = 1e-5;
+    config.max_solves = 60;
+    let three = train(&config, &surface, &provenance(), None, &family).unwrap();
+    checked.push(("three inputs", stated_and_fresh(&family, &three.rom)));
+    for (what, (stated, held_out, fresh)) in &checked {
+        eprintln!("{what}: stated {stated} mm, held out {held_out} mm, fresh {fresh:?}");
+        for f in fresh {
+            assert!(
+                *f <= 1.5 * stated,
+                "{what}: {f} mm on 50 fresh inputs, 1.5 times the stated {stated} mm exceeded"
+            );
+        }
+    }
+    // The held-out points' figure (what the files stated before) is exceeded far more.
+    let worst_over_held_out = checked
+        .iter()
+        .flat_map(|(_, (_, held_out, fresh))| fresh.iter().map(move |f| f / held_out))
+        .fold(0.0, f64::max);
+    assert!(worst_over_held_out > 3.0, "{worst_over_held_out}");
 }
