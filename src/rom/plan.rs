@@ -62,14 +62,11 @@ pub const FACE_POINTS_PER_FACE: usize = 3;
 /// The scale `c` (in the unit range) of the log warp `w(u) = ln(1 + u / c) / ln(1 + 1 / c)`: a
 /// thread force's Halton coordinates (two or more inputs) are drawn from the even mixture of
 /// the uniform densities in `u` and in `w`, whose distribution is `(u + w(u)) / 2`
-/// (`mixture_quantile`). Why: on three threads a jowl thread moves a node by 11 mm/N at 0 N
-/// and 5 mm/N at 0.6 N (the slope falls like `1 / (1 + F / 0.5 N)`, c = 0.1 of its 5 N range).
-/// With points uniform in `u` the worst of 50 random samples stayed at 0.17 mm at 0.21 N for
-/// every interpolation and up to 94 solves; with points uniform in `w` alone that sample came
-/// to 0.002 mm, but the worst moved to high forces on every thread (0.13 and 0.15 mm on two
-/// seeds, jowl thread at 4.4 to 4.8 N; BENCHMARKS.md, issue 5), where `w` leaves 0.38 times the
-/// uniform density. The mixture keeps 2.6 times the uniform density at 0 N and 0.69 times at the
-/// top. The trainer's log-warped RBFs work in coordinates like `w`.
+/// (`mixture_quantile`). Why: a thread's response is steepest at small forces (its slope falls
+/// like `1 / (1 + F / F0)` with `F0` about a tenth of the range), so points uniform in `u` leave
+/// the low forces bare, and points uniform in `w` alone leave the high forces bare (0.38 times
+/// the uniform density at the top). The mixture keeps 2.6 times the uniform density at 0 and
+/// 0.69 times at the top. The trainer's log-warped RBFs work in coordinates like `w`.
 pub const FORCE_PLAN_WARP: f64 = 0.1;
 
 /// The log warp `w(u)` of [`FORCE_PLAN_WARP`].
@@ -143,16 +140,15 @@ pub fn plan(inputs: &[InputSpec], count: usize) -> Vec<Vec<f64>> {
 }
 
 /// A plane just above each lower face (unit box), planned like a face: a thread's response is
-/// steepest in its first newton, where the tissue takes up the pull; with the faces alone the
-/// worst of 50 random samples still had one force at 0.2 to 0.4 N (BENCHMARKS.md, issue 5).
+/// steepest in its first newton, where the tissue takes up the pull, which the faces alone leave
+/// bare.
 const NEAR_LOWER_FACE: f64 = 0.025;
 
 /// Points on the faces of the unit box (one input at its minimum or maximum, the others from
 /// the Halton sequence of one dimension less, warped by `warp` as in [`plan`]), and on the planes
 /// [`NEAR_LOWER_FACE`] above the lower faces, [`FACE_POINTS_PER_FACE`] each, taken in turn; none
 /// for one input or more than three. Why: a thread's response is steepest near 0 N, and the
-/// interior Halton points leave the faces bare, so the interpolant was worst there (three threads, 68 solves: 0.51 mm at
-/// thread1 = 0.14 N, against 0.03 mm p95 over the box; BENCHMARKS.md, issue 5).
+/// interior Halton points leave the faces bare, where the interpolant is then worst.
 fn face_points(warp: &[Option<f64>]) -> Vec<Vec<f64>> {
     let d = warp.len();
     if !(2..=3).contains(&d) {

@@ -4,7 +4,7 @@
 //! face meeting down the midline); along a seam the same surface point has one UV in each chart.
 //! Each skin vertex takes the UV of its closest scan point, which lies in one chart. A ROM
 //! triangle whose corners land in different charts would interpolate between UVs of different
-//! islands, i.e. across whatever lies between them in the image (the dark zig-zag of issue 6).
+//! islands, i.e. across whatever lies between them in the image (a dark zig-zag on the face).
 //! Such a triangle gets all three corner UVs from one chart instead: the chart of its centroid's
 //! closest scan point (the side most of the triangle lies on), the corners on the other side
 //! continuing that chart's linear map from its scan triangle nearest to them. The corners then

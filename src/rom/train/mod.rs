@@ -535,9 +535,8 @@ fn check_field(x: &[f64], what: &str, values: &[f64], blocks: usize, n: usize) -
 /// input the plain cubic spline and the spline over log-warped inputs, from a mild warp to a
 /// strong one (scale 0.05 of the range is `ln(1 + F / 1 N)` over 0..20 N); for several the RBF
 /// over the inputs and over the inputs log-warped, from a mild warp to `ln(1 + F / 0.2 N)`, and
-/// `with_slopes` the Hermite RBFs over the same warps as well.
-/// On the default cheek thread over 0..20 N with 7 training solves the plain spline is off by
-/// 0.127 mm and `ln(1 + F / 1 N)` by 0.015 mm (BENCHMARKS.md, issue 5).
+/// `with_slopes` the Hermite RBFs over the same warps as well. Why the warps: a thread's response
+/// is steepest in its first newtons, where a spline uniform in the force is worst.
 pub(crate) fn interpolation_candidates(inputs: usize, with_slopes: bool) -> Vec<InterpolationKind> {
     const SCALES: [f64; 6] = [1.0, 0.3, 0.1, 0.05, 0.02, 0.01];
     if inputs != 1 {
