@@ -95,7 +95,8 @@ stage_done() {
 
 run_native_tests() {
   log "native tests (cargo test)"
-  cargo test --all-targets
+  # Every test binary runs even after a failure, so that one run shows every failing test.
+  cargo test --all-targets --no-fail-fast
 }
 
 run_browser_tests() {
