@@ -344,8 +344,13 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
     let step = placed(|p| matches!(p, Pairing::BelowStep { .. }));
     assert!(step.len() <= 20, "{pairing:?}");
     assert_eq!(step.len(), pairing.below_step + pairing.below_step_capped);
-    if let Some(step_distance) = r.bone_distance_below_step_mm.as_ref() {
-        assert!(step_distance.max <= 2.0, "{step_distance:?}");
+    // Those put on the bone are on it; those held short of it where the columns would cross
+    // (capped) are not, and count in the covered share above.
+    for (v, p) in &fitted.bone_pairings {
+        if matches!(p, Pairing::BelowStep { capped: false, .. }) {
+            let d = fitted.node_bone_distance[*v as usize];
+            assert!(d <= 2.0, "node {v} below a step is {d:.2} mm from the bone");
+        }
     }
     // Over air: over the nasal cavity or a paranasal sinus (the frontal sinus above the nasion,
     // the maxillary sinuses beside the nose), all within 70 mm of the nasion; and few.
