@@ -447,16 +447,7 @@ fn free_weight(problem: &Problem, held: &[bool]) -> [f64; 3] {
                 .iter()
                 .map(|&n| mesh.positions[n as usize])
                 .collect();
-            let signs = [
-                [-1.0, -1.0, -1.0],
-                [1.0, -1.0, -1.0],
-                [1.0, 1.0, -1.0],
-                [-1.0, 1.0, -1.0],
-                [-1.0, -1.0, 1.0],
-                [1.0, -1.0, 1.0],
-                [1.0, 1.0, 1.0],
-                [-1.0, 1.0, 1.0],
-            ];
+            let signs = facetwin::fem::element::quadrature::HEX_CORNERS;
             for q in signs {
                 let xi = q.map(|s| s * g);
                 let free_share: f64 = signs

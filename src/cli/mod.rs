@@ -45,7 +45,7 @@ pub enum Command {
     /// Export a model to another program's format (an Abaqus/CalculiX .inp deck).
     #[command(subcommand)]
     Export(export::ExportCommand),
-    /// Benchmarks against peer tools and the issues' targets (long, see BENCHMARKS.md): with no
+    /// Benchmarks against peer tools and the issues' targets (long): with no
     /// subcommand every native one, JSON reports in out/bench.
     Bench(bench::BenchArgs),
     /// Reduced order model files (.ftr): `rom info`, `rom eval`, `rom fixture`.

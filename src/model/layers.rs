@@ -46,7 +46,7 @@ pub const MIN_HYPODERMIS_FRACTION: f64 = 0.2;
 /// 3 mm grid: one trilinear hexahedron through it is too stiff in bending and shear between a
 /// thread's cones at mid-depth and the skin. An even count puts a node layer at mid-fat, the
 /// default depth of a thread; two is the smallest count whose thread response agrees with a
-/// four-layer model to about a percent (the through-thickness study in BENCHMARKS.md).
+/// four-layer model to about a percent in a through-thickness convergence study.
 pub const DEFAULT_HYPODERMIS_LAYERS: usize = 2;
 
 /// The tissue layer (index into [`LAYERS`]) of each layer of hexahedra, surface inwards, with

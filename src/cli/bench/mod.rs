@@ -1,4 +1,4 @@
-//! `facetwin bench`: the benchmarks behind BENCHMARKS.md, each figure beside its peer's from the
+//! `facetwin bench`: the project's benchmarks, each figure beside its peer's from the
 //! same run (another tool on the same input, or the target where no tool compares).
 //!
 //! `facetwin bench` (or `bench all`) runs every native benchmark one after the other and writes

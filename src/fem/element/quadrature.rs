@@ -17,7 +17,7 @@ pub struct QuadraturePoint {
 }
 
 /// The corner signs of the reference hexahedron, CalculiX order.
-const HEX_CORNERS: [[f64; 3]; 8] = [
+pub const HEX_CORNERS: [[f64; 3]; 8] = [
     [-1.0, -1.0, -1.0],
     [1.0, -1.0, -1.0],
     [1.0, 1.0, -1.0],
