@@ -260,13 +260,12 @@ fn a_start_90_degrees_off_scores_clearly_worse() {
 
 /// The CT's skin (-300 HU, the largest piece) and scanned region, without the cut planes' caps
 /// (the skin vertices outside the region dropped), so that it can be turned like a tilted head.
-fn ct_skin() -> (TriSurface, (facetwin::mesh::Vec3, facetwin::mesh::Vec3)) {
+fn ct_skin() -> (TriSurface, facetwin::mesh::ScannedRegion) {
     let volume =
         facetwin::imaging::read_nifti_volume(sample_data(facetwin::imaging::samples::CRANIUM_CT))
             .unwrap();
     let ct = facetwin::cli::fit::ct_patient_of(&volume).unwrap();
-    let (lo, hi) = ct.region;
-    let inside = |p: &facetwin::mesh::Vec3| (0..3).all(|a| p[a] >= lo[a] && p[a] <= hi[a]);
+    let inside = |p: &facetwin::mesh::Vec3| ct.region.contains(*p);
     let skin = TriSurface {
         positions: ct.skin.positions.clone(),
         triangles: ct
@@ -279,6 +278,13 @@ fn ct_skin() -> (TriSurface, (facetwin::mesh::Vec3, facetwin::mesh::Vec3)) {
         ..Default::default()
     };
     (skin, ct.region)
+}
+
+/// An axis-aligned region.
+fn box_region(
+    (lo, hi): (facetwin::mesh::Vec3, facetwin::mesh::Vec3),
+) -> facetwin::mesh::ScannedRegion {
+    facetwin::mesh::ScannedRegion::from_box(lo, hi)
 }
 
 /// The bounding box of a surface's vertices used by its triangles.
@@ -319,7 +325,8 @@ fn the_ct_start_follows_a_head_turned_20_degrees() {
         base.transform.scale
     );
     assert!(s.orientation_certain, "{s:?}");
-    let centre: Vector3<f64> = (Vector3::from(region.0) + Vector3::from(region.1)) / 2.0;
+    let (lo, hi) = used_bounds(&skin);
+    let centre: Vector3<f64> = (Vector3::from(lo) + Vector3::from(hi)) / 2.0;
     for (name, axis) in [
         ("nodding (about R-L)", Vector3::x()),
         ("turning (about S-I)", Vector3::z()),
@@ -333,7 +340,7 @@ fn the_ct_start_follows_a_head_turned_20_degrees() {
             translation: [t[0], t[1], t[2]],
         };
         let turned = moved(&skin, &by);
-        let (outcome, seconds) = start_of(&turned, used_bounds(&turned));
+        let (outcome, seconds) = start_of(&turned, box_region(used_bounds(&turned)));
         let (angle, scale) = error(&outcome.transform, &by.compose(&base.transform));
         let s = outcome.search.as_ref().unwrap();
         println!(

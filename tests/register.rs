@@ -220,8 +220,7 @@ fn fits_the_coarse_generic_model_to_the_james_scan() {
 /// or, where the CT shows no bone, over the skull's defect or over air, the nodes over the
 /// temporalis and the masseter (`fascia_held`) on the CT's fat-to-muscle interface, the CT's
 /// skin over the face within 1 mm of the model's at p95 and 2 mm at most (the reverse
-/// direction), and the lower face below the last slice reported as extrapolated. (With the CT halved and a resolution-0.5
-/// model, one skin node beside the nose ends 3.4 mm off: the coarse pair is not used here.)
+/// direction), and the lower face below the last slice reported as extrapolated.
 #[test]
 fn fits_the_generic_model_to_the_ct_without_landmarks() {
     use facetwin::register::bone::Pairing;
@@ -300,9 +299,8 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
         pairing.columns,
         "{pairing:?}"
     );
-    // The nodes on the bone end on it after the repair (0.35 mm at most on 2026-12-22 since the
-    // repair slides them along the bone; 1.15 mm before; 2.65 mm before the rays that slipped
-    // past a rim were paired again from their neighbours).
+    // The nodes on the bone end on it after the repair (the repair slides them along the bone;
+    // the rays that slipped past a rim are paired again from their neighbours).
     let paired = r.bone_distance_paired_mm.as_ref().unwrap();
     assert!(paired.p95 <= 0.1 && paired.max <= 1.0, "{paired:?}");
     // Some on a bony wall too thin for the +300 HU surface, in front of a cavity (8: the maxilla
@@ -315,7 +313,7 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
     assert!(pairing.slipped_past_a_rim > 0, "{pairing:?}");
     let over = r.bone_distance_over_openings_mm.as_ref().unwrap();
     assert_eq!(over.count, pairing.over_opening, "{over:?}");
-    // The defect (39 columns on 2026-12-22; the defect is about 30 by 35 mm): on the patient's
+    // The defect (about 30 by 35 mm): on the patient's
     // right (RAS x below the nasion's) and above the brows, as the CT shows it, and nowhere
     // else.
     let nasion = at("nasion");
@@ -376,16 +374,13 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
         pairing.paired + pairing.below_step_capped + pairing.over_opening,
         "{all:?}"
     );
-    // With the default for a CT, the image fit then the surface fit: nearly every covered node
-    // within 2 mm (99.86 to 100 % measured, as the start and the voxel size's rounding vary the
-    // image fit's path; the issue asks for the same share within 2 points on every variant).
-    assert_eq!(
-        r.method,
-        facetwin::register::fit::FitMethod::ImageThenSurface
-    );
+    // With the default, the surface fit: nearly every covered node within 2 mm, and nine in ten
+    // counting those where the CT shows no bone (the issue asks for the same share within 2
+    // points on every variant of the CT: tests/fit_corpus.rs).
+    assert_eq!(r.method, facetwin::register::fit::FitMethod::Surface);
     assert!(r.bone_within_2mm_percent.unwrap() >= 98.0, "{r:?}");
     assert!(
-        r.bone_within_2mm_percent_counting_no_bone_shown.unwrap() >= 92.0,
+        r.bone_within_2mm_percent_counting_no_bone_shown.unwrap() >= 90.0,
         "{r:?}"
     );
     // The nodes held over the orbits, over the nasal cartilage and on the deep fascia are not
@@ -418,10 +413,9 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
             assert!(distance.fascia.is_none(), "{distance:?}");
             continue;
         }
-        // Over the temporalis and the masseter: most columns find the fascia (758 of 862 on
-        // 2026-12-22), and after the repair their nodes have fat above and muscle below (85 %;
-        // the others a thin denser layer within 3 mm above), with the muscle between them and
-        // the bone (mean 6.6 mm to it).
+        // Over the temporalis and the masseter: most columns find the fascia, and after the
+        // repair their nodes have fat above and muscle below (the others a thin denser layer
+        // within 3 mm above), with the muscle between them and the bone.
         assert!(h.on_fascia * 100 >= h.columns * 80, "{h:?}");
         let check = distance.fascia.as_ref().unwrap();
         assert_eq!(check.nodes, h.on_fascia, "{check:?}");
@@ -439,8 +433,7 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
     let back = r.patient_skin_to_model.as_ref().unwrap();
     assert!(back.distance_mm.count > 50_000, "{back:?}");
     assert!(back.distance_mm.p95 <= 1.0, "{back:?}");
-    // Its largest too (0.95 mm on 2026-12-22; 5.47 mm before the model's nostrils were open,
-    // the CT's skin inside them under the model's closed nasal base): the issue's 2 mm both ways.
+    // Its largest too: the issue's 2 mm both ways.
     assert!(back.distance_mm.max <= 2.0, "{back:?}");
     assert!(r.skin_hausdorff_both_ways_mm <= 2.0, "{r:?}");
 }
@@ -500,29 +493,29 @@ fn ct_fit_places_held_nodes_at_their_neighbours_depth_on_a_synthetic_skull() {
     assert_eq!(r.jacobian_after_repair.non_positive, 0, "{r:?}");
 }
 
-/// The surface fit from the global start alone (`--method surface`) on the real CT: the skin
-/// on the CT's both ways, every element valid, 95 % of the covered bone-attached nodes within
-/// 2 mm of the bone (98.1 % on 2026-12-22, 90.8 % counting those where the CT shows no bone; the
-/// default for a CT, the image fit first, gives 100 %).
+/// The image fit then the surface fit from it (`--method image-then-surface`) on the real CT:
+/// the skin on the CT's both ways, every element valid, nearly every covered bone-attached node
+/// within 2 mm of the bone, and more of all of them than the surface fit alone puts there (the
+/// registered model's columns start nearer the bone).
 #[test]
-fn surface_fit_from_the_start_on_the_ct() {
+fn image_then_surface_fit_on_the_ct() {
     use facetwin::register::fit::{FitMethod, FitParams};
 
     let (_, _, fitted) = fit_default_model_to_the_ct(&FitParams {
-        method: FitMethod::Surface,
+        method: FitMethod::ImageThenSurface,
         ..FitParams::default()
     });
     let r = &fitted.report;
-    assert_eq!(r.method, FitMethod::Surface);
-    assert!(r.image_registration.is_none());
+    assert_eq!(r.method, FitMethod::ImageThenSurface);
+    assert!(r.image_registration.is_some());
     assert!(
         r.skin_distance_mm.p95 <= 1.0 && r.skin_distance_mm.max <= 2.0,
         "{r:?}"
     );
     assert!(r.skin_hausdorff_both_ways_mm <= 2.0, "{r:?}");
-    assert!(r.bone_within_2mm_percent.unwrap() >= 95.0, "{r:?}");
+    assert!(r.bone_within_2mm_percent.unwrap() >= 98.0, "{r:?}");
     assert!(
-        r.bone_within_2mm_percent_counting_no_bone_shown.unwrap() >= 88.0,
+        r.bone_within_2mm_percent_counting_no_bone_shown.unwrap() >= 92.0,
         "{r:?}"
     );
     assert_eq!(r.jacobian_after_repair.non_positive, 0, "{r:?}");
@@ -531,9 +524,9 @@ fn surface_fit_from_the_start_on_the_ct() {
 
 /// The image-based alternative (`--method image`) on the real CT with the default model, no
 /// landmarks: the model's reference volume registered to the CT (Mattes mutual information,
-/// 16 mm grid) must bring the skin closer than the global start left it (p95 3.6 mm there on
-/// 2026-12-22, 1.5 mm after) within the issue's 2 mm at p95 and for 95 % of the skin nodes,
-/// put most bone-attached nodes within 2 mm of the bone (83 % measured) and leave every element
+/// 16 mm grid) must bring the skin closer than the global start left it, within the issue's
+/// 2 mm at p95 and for 95 % of the skin nodes, put most bone-attached nodes within 2 mm of the
+/// bone and leave every element
 /// valid; the report says which method ran. (On a synthetic sphere the registration is
 /// ill-posed, sliding along the sphere costs nothing, so the real CT is the test.)
 #[test]
@@ -738,8 +731,13 @@ fn ct_fit_pairs_the_bone_along_the_columns_on_a_synthetic_skull() {
     assert!(raw[1] * 50 > raw[0] && raw[2] * 100 < raw[0], "{raw:?}");
     let (_, kept) = triangle_components(&ct.bone);
     assert_eq!(kept, raw[..2], "{kept:?}");
-    assert_eq!(ct.region.0, [-68.0, -18.0, -68.0]);
-    assert_eq!(ct.region.1, [68.0, 68.0, 68.0]);
+    // The voxel centres 2 mm inside: x -68..68, y -18..68, z -68..68.
+    for corner in [[-68.0, -18.0, -68.0], [68.0, 68.0, 68.0]] {
+        assert!(ct.region.contains(corner), "{corner:?}");
+    }
+    for beyond in [[-68.1, 0.0, 0.0], [0.0, -18.1, 0.0], [0.0, 0.0, 68.1]] {
+        assert!(!ct.region.contains(beyond), "{beyond:?}");
+    }
     let (mesh, skin, bone) = layered_cap();
     let bone_index = SurfaceIndex::new(&ct.bone).unwrap();
     for &v in bone

@@ -9,7 +9,7 @@ use crate::imaging::components::{largest_component, subset, triangle_components}
 use crate::imaging::surface_io::check_head_extent;
 use crate::imaging::{extract_isosurface, read_landmarks, read_nifti_volume, read_scan, Units};
 use crate::mesh::vec3::bounds;
-use crate::mesh::{FaceModel, ImageVolume, Landmarks, TriSurface, Vec3};
+use crate::mesh::{FaceModel, ImageVolume, Landmarks, ScannedRegion, TriSurface, Vec3};
 use crate::register::fit::checks::FitStatus;
 use crate::register::fit::{fit_with_progress, FitMethod, FitModel, FitParams, Patient};
 use crate::register::image_fit::ImageFitParams;
@@ -52,9 +52,9 @@ pub struct FitArgs {
     /// `image` (with --ct only): the model voxelised into CT-like values (HU per layer, bone
     /// behind its bone surface) and registered to the CT as an image (cubic B-spline, 16 mm
     /// final grid, 3 levels, Mattes mutual information); every node moves by the field.
-    /// `image-then-surface` (with --ct only): the image fit, then the surface fit from it (the
-    /// most accurate on a CT). `auto` (default): `image-then-surface` with --ct, `surface` with
-    /// --skin.
+    /// `image-then-surface` (with --ct only): the image fit, then the surface fit from it (more
+    /// bone-attached nodes on the bone, but the image fit's optimiser makes it depend on small
+    /// changes of the input). `auto` (default): `surface`.
     #[arg(long, value_enum, default_value_t = Method::Auto)]
     pub method: Method,
     /// Final B-spline control point spacing of `--method image` (mm).
@@ -87,7 +87,7 @@ struct PatientData {
     skin: TriSurface,
     bone: Option<TriSurface>,
     ct: Option<ImageVolume>,
-    region: Option<(Vec3, Vec3)>,
+    region: Option<ScannedRegion>,
 }
 
 fn patient_data(args: &FitArgs) -> crate::Result<PatientData> {
@@ -116,7 +116,7 @@ fn patient_data(args: &FitArgs) -> crate::Result<PatientData> {
 pub struct CtPatient {
     pub skin: TriSurface,
     pub bone: TriSurface,
-    pub region: (Vec3, Vec3),
+    pub region: ScannedRegion,
     pub volume: ImageVolume,
 }
 
@@ -132,13 +132,8 @@ pub fn ct_patient_in(path: &std::path::Path, units: Option<Units>) -> crate::Res
     if let Some(units) = units {
         volume = volume.with_length_unit(units.to_mm());
     }
-    let (lo, hi) = scanned_region(&volume);
-    check_head_extent(
-        path,
-        "volume",
-        [0, 1, 2].map(|a| hi[a] - lo[a] + 4.0),
-        units,
-    )?;
+    let (lo, hi) = voxel_centre_bounds(&volume);
+    check_head_extent(path, "volume", [0, 1, 2].map(|a| hi[a] - lo[a]), units)?;
     ct_patient_of(&volume).map_err(|e| crate::Error::Invalid(format!("{}: {e}", path.display())))
 }
 
@@ -163,12 +158,17 @@ pub fn ct_patient_of(volume: &ImageVolume) -> crate::Result<CtPatient> {
     })
 }
 
-/// The box a volume scanned (RAS mm): the bounding box of its voxel centres, 2 mm inside so that
-/// the cut planes (the iso-surface's caps, half a voxel outside the last slice) do not count as
-/// skin. Taken from the volume, not from the skin's bounds: those would also trim 2 mm off
-/// where the skin closes inside the field of view (the nose tip, the vertex), leaving the most
-/// anterior skin unmeasured. For an oblique affine the box is that of the rotated grid.
-pub fn scanned_region(volume: &ImageVolume) -> (Vec3, Vec3) {
+/// The region a volume scanned: its grid of voxel centres, 2 mm inside (an oriented box for an
+/// oblique or turned grid), so that the cut planes (the iso-surface's caps, half a voxel outside
+/// the last slice) do not count as skin. Taken from the volume, not from the skin's bounds:
+/// those would also trim 2 mm off where the skin closes inside the field of view (the nose
+/// tip, the vertex), leaving the most anterior skin unmeasured.
+pub fn scanned_region(volume: &ImageVolume) -> ScannedRegion {
+    ScannedRegion::of_volume(volume, 2.0)
+}
+
+/// The axis-aligned box (RAS mm) around a volume's voxel centres.
+fn voxel_centre_bounds(volume: &ImageVolume) -> (Vec3, Vec3) {
     let last = volume.dims.map(|d| d.saturating_sub(1) as f64);
     let corners: Vec<Vec3> = (0..8)
         .map(|c| {
@@ -176,8 +176,7 @@ pub fn scanned_region(volume: &ImageVolume) -> (Vec3, Vec3) {
             volume.voxel_to_world(ijk)
         })
         .collect();
-    let (lo, hi) = bounds(&corners);
-    (lo.map(|v| v + 2.0), hi.map(|v| v - 2.0))
+    bounds(&corners)
 }
 
 /// The connected pieces of `surface` with at least `fraction` of the largest one's triangles.

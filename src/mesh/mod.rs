@@ -6,11 +6,13 @@
 //! numbers (of an `.inp` file, say) kept so that outputs speak the user's numbering.
 
 mod image;
+mod region;
 mod surface;
 pub mod vec3;
 mod volume;
 
 pub use image::{ImageVolume, VoxelData};
+pub use region::ScannedRegion;
 pub use surface::{Landmarks, Texture, TriSurface};
 pub use volume::{Element, ElementKind, VolumeMesh};
 

@@ -30,7 +30,7 @@ use std::time::Instant;
 use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
 use rayon::prelude::*;
 
-use crate::mesh::{TriSurface, Vec3, VolumeMesh};
+use crate::mesh::{ScannedRegion, TriSurface, Vec3, VolumeMesh};
 
 use super::align::{
     fit_similarity, from_matrix, icp, principal_axes, to_matrix, IcpOutcome, Similarity,
@@ -199,7 +199,7 @@ pub struct PatientSkin<'a> {
     pub positions: &'a [Vec3],
     pub index: &'a SurfaceIndex,
     /// The box the data covers (a volume's scanned region); `None` for a surface.
-    pub region: Option<(Vec3, Vec3)>,
+    pub region: Option<ScannedRegion>,
     /// About [`PATIENT_POINTS`] skin vertices inside the region, for the reverse distance.
     sample: Vec<Vec3>,
 }
@@ -208,7 +208,7 @@ impl<'a> PatientSkin<'a> {
     pub fn new(
         positions: &'a [Vec3],
         index: &'a SurfaceIndex,
-        region: Option<(Vec3, Vec3)>,
+        region: Option<ScannedRegion>,
     ) -> Self {
         let inside: Vec<Vec3> = positions
             .iter()
@@ -225,8 +225,8 @@ impl<'a> PatientSkin<'a> {
     }
 }
 
-fn in_region(region: Option<(Vec3, Vec3)>, p: Vec3) -> bool {
-    region.is_none_or(|(lo, hi)| (0..3).all(|a| p[a] >= lo[a] && p[a] <= hi[a]))
+fn in_region(region: Option<ScannedRegion>, p: Vec3) -> bool {
+    region.is_none_or(|r| r.contains(p))
 }
 
 /// Whether `p` faces the surface at its closest point `hit` (not past the surface's edge).

@@ -255,7 +255,7 @@ pub fn patient_skin_to_model(
     triangles: &[[u32; 3]],
     outward: &[Vec3],
     patient: &SurfaceIndex,
-    region: Option<(Vec3, Vec3)>,
+    region: Option<crate::mesh::ScannedRegion>,
 ) -> ReverseSkinDistance {
     let Ok(model) = SurfaceIndex::new(&crate::mesh::TriSurface {
         positions: positions.to_vec(),
@@ -265,10 +265,7 @@ pub fn patient_skin_to_model(
         return ReverseSkinDistance::default();
     };
     let border = border_triangles(triangles);
-    let in_region = |p: &Vec3| match region {
-        None => true,
-        Some((lo, hi)) => (0..3).all(|a| p[a] >= lo[a] && p[a] <= hi[a]),
-    };
+    let in_region = |p: &Vec3| region.is_none_or(|r| r.contains(*p));
     let normals = super::closest::vertex_normals(patient.positions(), patient.triangles());
     let measured: Vec<Reverse> = (0..patient.positions().len())
         .into_par_iter()
@@ -623,7 +620,10 @@ mod tests {
             &model.triangles,
             &outward,
             &index,
-            Some(([-10.0; 3], [5.0, 20.0, 10.0])),
+            Some(crate::mesh::ScannedRegion::from_box(
+                [-10.0; 3],
+                [5.0, 20.0, 10.0],
+            )),
         );
         assert!(
             half.vertices_in_region < r.vertices_in_region / 2 + 21 + 18,

@@ -375,7 +375,7 @@ pub struct PatientBone<'a> {
     /// placed at their neighbours' depth like the other held sets.
     pub ct: Option<&'a ImageVolume>,
     /// The scanned region (RAS mm), where a ray leaving it stops looking.
-    pub region: Option<(Vec3, Vec3)>,
+    pub region: Option<crate::mesh::ScannedRegion>,
 }
 
 /// The index of `fascia_held` in [`HELD_NOT_BONE_SETS`].
@@ -578,7 +578,7 @@ fn pair_one(
         let ratio = t / c.depth;
         return (at(t), Pairing::AlongColumn { ratio, clamped });
     }
-    if let Some(exit) = patient.region.map(|r| ray_exit(c.origin, c.direction, r)) {
+    if let Some(exit) = patient.region.map(|r| r.ray_exit(c.origin, c.direction)) {
         if exit < reach {
             return (None, Pairing::LeftScan);
         }
@@ -594,22 +594,6 @@ fn pair_one(
         return (at(t), Pairing::OnThinWall { ratio: t / c.depth });
     }
     (None, Pairing::NoBone)
-}
-
-/// Where a ray starting inside the box leaves it (its parameter; 0 when it starts outside).
-fn ray_exit(origin: Vec3, direction: Vec3, (lo, hi): (Vec3, Vec3)) -> f64 {
-    let mut exit = f64::INFINITY;
-    for a in 0..3 {
-        if origin[a] < lo[a] || origin[a] > hi[a] {
-            return 0.0;
-        }
-        if direction[a] > 0.0 {
-            exit = exit.min((hi[a] - origin[a]) / direction[a]);
-        } else if direction[a] < 0.0 {
-            exit = exit.min((lo[a] - origin[a]) / direction[a]);
-        }
-    }
-    exit
 }
 
 #[cfg(test)]

@@ -16,7 +16,7 @@ use std::time::Instant;
 
 use crate::mesh::face_model::HELD_NOT_BONE_SETS;
 use crate::mesh::ImageVolume;
-use crate::mesh::{Landmarks, TriSurface, Vec3, VolumeMesh};
+use crate::mesh::{Landmarks, ScannedRegion, TriSurface, Vec3, VolumeMesh};
 
 use super::align::{fit_similarity, IcpOutcome, MODEL_TO_RAS};
 use super::bone::{BonePairingParams, Pairing};
@@ -59,7 +59,7 @@ pub struct Patient<'a> {
     /// The box the data covers (a CT's scanned region, RAS mm); skin outside is extrapolated and
     /// left out of the distances. Given only for a volume's data, which are in the volume's
     /// patient frame (RAS), so the start may use the model's anatomical axes.
-    pub scanned_region: Option<(Vec3, Vec3)>,
+    pub scanned_region: Option<ScannedRegion>,
 }
 
 /// Fit settings.
@@ -81,8 +81,10 @@ pub struct FitParams {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum FitMethod {
-    /// [`FitMethod::ImageThenSurface`] when the CT itself is given, else
-    /// [`FitMethod::Surface`] (the report gives the one that ran).
+    /// [`FitMethod::Surface`], with a CT or a scan (the report gives the one that ran). The
+    /// surface fit is the default because it depends continuously on its input: the image fit's
+    /// optimiser stops on its iteration cap before it converges, so a change in the eighth digit
+    /// of the voxel size moves its nodes by millimetres.
     #[default]
     Auto,
     /// Elastic registration of the skin nodes to the patient's skin, the bone pairing along the
@@ -93,16 +95,16 @@ pub enum FitMethod {
     Image,
     /// The image fit as the start of the surface fit: the columns' directions and the depths
     /// over the openings come from the registered model, the skin and the bone from the
-    /// surfaces. The default for a CT: the registered model's columns are nearer the patient's
-    /// bone than the global start's, so more bone-attached nodes are paired with it.
+    /// surfaces. The registered model's columns are nearer the patient's bone than the global
+    /// start's, so more bone-attached nodes are paired with it; but it inherits the image fit's
+    /// dependence on the optimiser's path (see [`FitMethod::Auto`]).
     ImageThenSurface,
 }
 
 impl FitMethod {
-    /// The method that runs: [`FitMethod::Auto`] resolved by whether a CT is given.
-    pub fn resolve(self, has_ct: bool) -> FitMethod {
+    /// The method that runs: [`FitMethod::Auto`] resolved.
+    pub fn resolve(self) -> FitMethod {
         match self {
-            FitMethod::Auto if has_ct => FitMethod::ImageThenSurface,
             FitMethod::Auto => FitMethod::Surface,
             method => method,
         }
@@ -237,7 +239,7 @@ pub fn fit_with_progress(
         bone_flag: &bone_flag,
         held_set: &held_set,
     };
-    let method = params.method.resolve(patient.ct.is_some());
+    let method = params.method.resolve();
     let image = match method {
         FitMethod::Image | FitMethod::ImageThenSurface => Some(place_by_image(
             &mut mesh,
@@ -457,11 +459,8 @@ fn guessed_bone_nodes(node_count: usize, bone_pairings: &[(u32, Pairing)]) -> Ve
     guessed
 }
 
-fn inside(region: Option<(Vec3, Vec3)>, p: Vec3) -> bool {
-    match region {
-        None => true,
-        Some((lo, hi)) => (0..3).all(|a| p[a] >= lo[a] && p[a] <= hi[a]),
-    }
+fn inside(region: Option<ScannedRegion>, p: Vec3) -> bool {
+    region.is_none_or(|r| r.contains(p))
 }
 
 /// Landmark pairs present on both sides, by name.

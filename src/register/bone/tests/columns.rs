@@ -51,7 +51,10 @@ fn pairs_with_the_outer_wall_along_the_column() {
     let (_, pairing, report) = pair(
         &away,
         &PatientBone {
-            region: Some(([-50.0; 3], [40.0, 50.0, 50.0])),
+            region: Some(crate::mesh::ScannedRegion::from_box(
+                [-50.0; 3],
+                [40.0, 50.0, 50.0],
+            )),
             ..surface(&index)
         },
     );
