@@ -9,9 +9,8 @@
 //! scanned region within 2 mm of bone within 2 points of the untransformed share. A start put
 //! on the wrong place by wrong landmarks must be reported `failed`.
 //!
-//! The model's resolution is `FACETWIN_CORPUS_RESOLUTION` (default 0.7, a coarse model that
-//! keeps the test to minutes; BENCHMARKS.md quotes resolution 1 in release). Each variant prints
-//! one line of figures.
+//! The model's resolution is `FACETWIN_CORPUS_RESOLUTION` (default 1, the default model). Each
+//! variant prints one line of figures, and the reasons of a status other than `ok`.
 
 use std::sync::OnceLock;
 
@@ -34,7 +33,7 @@ fn resolution() -> f64 {
             v.parse()
                 .expect("FACETWIN_CORPUS_RESOLUTION must be a number")
         })
-        .unwrap_or(0.7)
+        .unwrap_or(1.0)
 }
 
 fn model() -> &'static FaceModel {
@@ -289,6 +288,7 @@ struct Figures {
     node_p95: f64,
     node_max: f64,
     status: FitStatus,
+    reasons: Vec<String>,
     valid: bool,
     seconds: f64,
 }
@@ -336,6 +336,7 @@ fn figures(fitted: &Fit, reference: &Fit, truth: &Similarity) -> Figures {
         node_p95: node[(0.95 * (node.len() - 1) as f64).round() as usize],
         node_max: node.last().copied().unwrap_or(0.0),
         status: r.status,
+        reasons: r.status_reasons.clone(),
         valid: r.jacobian_after_repair.non_positive == 0,
         seconds: r.seconds,
     }
@@ -372,7 +373,10 @@ fn check(name: &str, f: &Figures, reference_bone: Option<f64>) -> Vec<String> {
     miss(f.skin_p95 <= 1.5, format!("skin p95 {:.2} mm", f.skin_p95));
     miss(f.skin_max <= 3.0, format!("skin max {:.2} mm", f.skin_max));
     miss(f.valid, "an inverted element".into());
-    miss(f.status == FitStatus::Ok, format!("status {:?}", f.status));
+    miss(
+        f.status == FitStatus::Ok,
+        format!("status {:?}: {:?}", f.status, f.reasons),
+    );
     if let (Some(b), Some(r)) = (f.bone_share, reference_bone) {
         miss(
             (b - r).abs() <= 2.0,
@@ -591,7 +595,10 @@ fn landmarks_that_put_the_face_on_the_side_are_reported_failed() {
     };
     let fitted = fit_scan(scan(), Some(&wrong_landmarks));
     let r = &fitted.report;
-    println!("wrong landmarks: {:?} {:?}", r.status, r.status_reasons);
+    println!(
+        "wrong landmarks: {:?} {:?}; {:?}",
+        r.status, r.status_reasons, r.stage_seconds
+    );
     assert_eq!(r.status, FitStatus::Failed, "{:?}", r.status_reasons);
     assert!(!r.status_reasons.is_empty());
 }

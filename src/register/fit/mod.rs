@@ -24,7 +24,7 @@ use super::closest::SurfaceIndex;
 use super::image_fit::ImageFitParams;
 use super::orientation::{surface_start, volume_start, ModelFace, PatientSkin, StartSearch};
 use super::qa::{distances, summarize, within_percent, QaReport};
-use super::repair::{jacobian_stats, repair, RepairParams};
+use super::repair::{jacobian_stats, repair, RepairParams, RepairReport};
 use super::surface::{boundary_surface, ElasticParams};
 use super::tps::ThinPlateSpline;
 
@@ -150,6 +150,12 @@ fn flags(n: usize, nodes: &[u32]) -> crate::Result<Vec<bool>> {
     }
     Ok(f)
 }
+
+/// The largest share of elements below the quality threshold (%) that the repair takes on: a
+/// fit folds a few dozen elements of eighteen thousand where the skin or the bone bends
+/// sharply (0.25 % at most on the samples); one that folds more has put whole regions in the
+/// wrong place, and relaxing them would take minutes to report the same failure.
+const MAX_REPAIRABLE_PERCENT: usize = 1;
 
 /// Runs the fit; see the module documentation.
 pub fn fit(model: &FitModel, patient: &Patient, params: &FitParams) -> crate::Result<Fit> {
@@ -293,18 +299,31 @@ pub fn fit_with_progress(
         &skin_index,
         bone_fit.as_ref().map(|(index, _)| index),
     );
-    let repair_report = repair(
-        &mut mesh,
-        &RepairParams {
-            min_scaled_jacobian: threshold,
-            fixed: known.clone(),
-            sweeps: 20,
-            max_rings: 2,
-            release_fixed: true,
-            guessed,
-            surface_normals,
-        },
-    )?;
+    let repairable = before.below_threshold * 100 <= before.elements * MAX_REPAIRABLE_PERCENT;
+    let repair_report = if repairable {
+        repair(
+            &mut mesh,
+            &RepairParams {
+                min_scaled_jacobian: threshold,
+                fixed: known.clone(),
+                sweeps: 20,
+                max_rings: 2,
+                release_fixed: true,
+                guessed,
+                surface_normals,
+            },
+        )?
+    } else {
+        warnings.push(format!(
+            "{} of {} elements are below the scaled Jacobian {threshold} after the placement (more than {MAX_REPAIRABLE_PERCENT} %): a misfit of whole regions, which a local repair cannot mend; not repaired (give landmarks, or check the data's frame and units)",
+            before.below_threshold, before.elements
+        ));
+        RepairReport {
+            bad_elements_before: before.below_threshold,
+            bad_elements_after: before.below_threshold,
+            ..RepairReport::default()
+        }
+    };
     let after = jacobian_stats(&mesh, threshold);
     if after.below_threshold > 0 {
         warnings.push(format!(
