@@ -10,12 +10,14 @@ pub mod nifti;
 pub mod samples;
 pub mod smooth;
 pub mod surface_io;
+pub mod volume;
 
-pub use dicom::read_dicom_series;
+pub use dicom::{read_dicom, read_dicom_series};
 pub use landmarks_io::{read_landmarks, read_ljson, read_slicer_markups, write_slicer_markups};
 pub use marching_cubes::extract_isosurface;
 pub use nifti::{read_nifti, read_nifti_volume, write_nifti};
 pub use surface_io::{check_surface, read_scan, read_surface, write_surface, SurfaceReport, Units};
+pub use volume::{read_volume, read_volume_series};
 
 pub use crate::files::write_atomically as write_atomic;
 
