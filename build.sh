@@ -7,13 +7,14 @@
 #   ./build.sh bench   the benchmarks of BENCHMARKS.md (long; not part of test)
 #
 # Everything it needs it installs itself on a fresh Debian machine with rustup: the wasm32 target,
-# wasm-bindgen-cli and wasm-pack from crates.io, Chromium, ChromeDriver, CalculiX and elastix from
-# Debian. Set FACETWIN_NO_INSTALL=1 to skip installing (and fail where a tool is missing).
+# wasm-bindgen-cli and wasm-pack from crates.io, Chromium, ChromeDriver, CalculiX, elastix, DCMTK and GDCM from
+# Debian, numpy, nibabel and pydicom from PyPI. Set FACETWIN_NO_INSTALL=1 to skip installing (and fail where a tool is missing).
 set -euo pipefail
 cd "$(dirname "$0")"
 
 WASM_BINDGEN_VERSION=0.2.130
-APT_PACKAGES=(chromium chromium-driver calculix-ccx elastix)
+APT_PACKAGES=(chromium chromium-driver calculix-ccx elastix dcmtk libgdcm-tools python3-pip)
+PIP_PACKAGES=(numpy nibabel pydicom) # tests/dicom.rs writes DICOM series with them (module = name)
 
 export PATH="$HOME/.cargo/bin:$PATH"
 
@@ -52,10 +53,19 @@ ensure_apt_packages() {
   DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq "${missing[@]}"
 }
 
+have_pip_packages() { python3 -c "import $(IFS=,; echo "${PIP_PACKAGES[*]}")" 2>/dev/null; }
+
+ensure_pip_packages() {
+  have_pip_packages && return 0
+  log "installing Python packages: ${PIP_PACKAGES[*]}"
+  python3 -m pip install -q "${PIP_PACKAGES[@]}" || python3 -m pip install -q --break-system-packages "${PIP_PACKAGES[@]}"
+}
+
 install_all() {
   [[ "${FACETWIN_NO_INSTALL:-0}" == 1 ]] && return 0
   ensure_rust_target
   ensure_apt_packages
+  ensure_pip_packages
   ensure_wasm_tools
 }
 
@@ -80,9 +90,10 @@ fail() {
 check_test_tools() {
   local missing=()
   local tool
-  for tool in ccx elastix chromium chromedriver node npm wasm-pack wasm-bindgen; do
+  for tool in ccx elastix chromium chromedriver node npm wasm-pack wasm-bindgen gdcmconv dcmcjpeg dcmcrle dcmmkdir; do
     have "$tool" || missing+=("$tool")
   done
+  have_pip_packages || missing+=("python3 modules ${PIP_PACKAGES[*]} (pip install ${PIP_PACKAGES[*]})")
   ((${#missing[@]} == 0)) ||
     fail "missing for the tests: ${missing[*]} (./build.sh deps installs them: Debian ${APT_PACKAGES[*]}; wasm-pack and wasm-bindgen-cli from crates.io)"
 }

@@ -115,11 +115,20 @@ fn check_case(name: &str, series: Option<&str>) -> f64 {
             g.nifti.dims[2].div_ceil(every_k),
         ],
         matrix(&c["affine_ras"]),
-        facetwin::mesh::VoxelData::I16(vec![0; g.nifti.dims[0] * g.nifti.dims[1] * g.nifti.dims[2].div_ceil(every_k)]),
+        facetwin::mesh::VoxelData::I16(vec![
+            0;
+            g.nifti.dims[0]
+                * g.nifti.dims[1]
+                * g.nifti.dims[2].div_ceil(every_k)
+        ]),
     )
     .unwrap();
     let v = &read.volume;
-    assert_eq!(v.dims.iter().product::<usize>(), expected.dims.iter().product::<usize>(), "{name}: voxel count");
+    assert_eq!(
+        v.dims.iter().product::<usize>(),
+        expected.dims.iter().product::<usize>(),
+        "{name}: voxel count"
+    );
     let mut worst_mm = 0.0f64;
     for k in 0..v.dims[2] {
         for j in 0..v.dims[1] {
@@ -127,7 +136,10 @@ fn check_case(name: &str, series: Option<&str>) -> f64 {
                 let w = v.voxel_to_world([i as f64, j as f64, k as f64]);
                 let o = expected.world_to_voxel(w).map(|x| x.round());
                 let centre = expected.voxel_to_world(o);
-                let d = (0..3).map(|a| (w[a] - centre[a]).powi(2)).sum::<f64>().sqrt();
+                let d = (0..3)
+                    .map(|a| (w[a] - centre[a]).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
                 worst_mm = worst_mm.max(d);
                 let [oi, oj, ok] = o.map(|x| x as usize);
                 assert!(
@@ -153,7 +165,10 @@ fn check_case(name: &str, series: Option<&str>) -> f64 {
     );
     // DS strings of 6 decimals (mm) and 10 (direction cosines) over a 245 mm field: measured
     // up to 6e-6 mm.
-    assert!(worst_mm < 1e-4, "{name}: world positions off by {worst_mm} mm");
+    assert!(
+        worst_mm < 1e-4,
+        "{name}: world positions off by {worst_mm} mm"
+    );
     worst_mm
 }
 
@@ -175,7 +190,12 @@ fn nifti_reads_with_nibabels_affine() {
 
 #[test]
 fn uncompressed_series_from_pydicom_and_dcmtk() {
-    for name in ["explicit_le", "implicit_le", "dcmtk_implicit_le", "dcmtk_deflate"] {
+    for name in [
+        "explicit_le",
+        "implicit_le",
+        "dcmtk_implicit_le",
+        "dcmtk_deflate",
+    ] {
         check_case(name, None);
     }
 }
@@ -276,4 +296,63 @@ fn jpeg_ls_is_an_error_naming_the_file_and_the_conversion() {
         e.contains("slice_0001.dcm") && e.contains("JPEG-LS") && e.contains("gdcmconv --raw"),
         "{e}"
     );
+}
+
+/// `facetwin model fit --ct` on a JPEG-lossless DICOM series (DCMTK) gives the model it gives on
+/// the NIfTI: the same voxels in the same places make the same fit (surface method, the
+/// resolution-1 generic model).
+#[test]
+fn model_fit_from_dicom_equals_the_fit_from_nifti() {
+    let g = generated();
+    let work = g.dir.join("fit");
+    std::fs::create_dir_all(&work).unwrap();
+    let run = |args: &[&std::ffi::OsStr]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_facetwin"))
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "facetwin {args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    let generic = work.join("generic.json");
+    run(&[
+        "model".as_ref(),
+        "generic".as_ref(),
+        "--out".as_ref(),
+        generic.as_os_str(),
+    ]);
+    let ct = samples::require(samples::CRANIUM_CT).unwrap();
+    let dicom = PathBuf::from(case("dcmtk_jpeg_lossless")["path"].as_str().unwrap());
+    let mut fitted = Vec::new();
+    for (name, input) in [("nifti", ct.as_path()), ("dicom", dicom.as_path())] {
+        let out = work.join(format!("fit_{name}.json"));
+        run(&[
+            "model".as_ref(),
+            "fit".as_ref(),
+            "--model".as_ref(),
+            generic.as_os_str(),
+            "--ct".as_ref(),
+            input.as_os_str(),
+            "--method".as_ref(),
+            "surface".as_ref(),
+            "--out".as_ref(),
+            out.as_os_str(),
+        ]);
+        fitted.push(facetwin::mesh::FaceModel::load(&out).unwrap());
+    }
+    let (a, b) = (&fitted[0].mesh.positions, &fitted[1].mesh.positions);
+    assert_eq!(a.len(), b.len());
+    let worst = a
+        .iter()
+        .zip(b)
+        .map(|(p, q)| (0..3).map(|k| (p[k] - q[k]).abs()).fold(0.0, f64::max))
+        .fold(0.0, f64::max);
+    println!(
+        "fit from DICOM vs NIfTI: {} nodes, largest difference {worst:e} mm",
+        a.len()
+    );
+    assert!(worst <= 1e-6, "the fits differ by {worst} mm");
 }

@@ -244,7 +244,7 @@ fn dicom_compressed_syntax_is_named_in_the_error() {
     assert!(
         e.contains("slice_0001.dcm")
             && e.contains("1.2.840.10008.1.2.4")
-            && e.contains("uncompressed"),
+            && e.contains("gdcmconv --raw"),
         "{e}"
     );
 }

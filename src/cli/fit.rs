@@ -7,7 +7,7 @@ use clap::Args;
 
 use crate::imaging::components::{largest_component, subset, triangle_components};
 use crate::imaging::surface_io::check_head_extent;
-use crate::imaging::{extract_isosurface, read_landmarks, read_nifti_volume, read_scan, Units};
+use crate::imaging::{extract_isosurface, read_landmarks, read_scan, Units};
 use crate::mesh::vec3::bounds;
 use crate::mesh::{FaceModel, ImageVolume, Landmarks, TriSurface, Vec3};
 use crate::register::fit::checks::FitStatus;
@@ -30,9 +30,14 @@ pub struct FitArgs {
     /// The patient's skin surface (OBJ, STL or PLY; mm).
     #[arg(long, conflicts_with = "ct", required_unless_present = "ct")]
     pub skin: Option<PathBuf>,
-    /// The patient's CT (NIfTI, HU): skin at -300 HU and bone at +300 HU are extracted.
+    /// The patient's CT (HU): NIfTI, or a DICOM folder (read recursively), DICOMDIR or .zip.
+    /// Skin at -300 HU and bone at +300 HU are extracted.
     #[arg(long)]
     pub ct: Option<PathBuf>,
+    /// With a DICOM --ct holding several series: the SeriesInstanceUID to read (default: the
+    /// CT series with the most slices).
+    #[arg(long, requires = "ct")]
+    pub series: Option<String>,
     /// The patient's landmarks (Slicer .mrk.json or menpo .ljson, named ibug_01..ibug_68).
     #[arg(long)]
     pub landmarks: Option<PathBuf>,
@@ -102,7 +107,7 @@ fn patient_data(args: &FitArgs) -> crate::Result<PatientData> {
     let path = args.ct.as_ref().ok_or_else(|| {
         crate::Error::Invalid("give the patient as --skin SURFACE or --ct VOLUME".into())
     })?;
-    let ct = ct_patient_in(path, args.units)?;
+    let ct = ct_patient_in(path, args.units, args.series.as_deref())?;
     Ok(PatientData {
         skin: ct.skin,
         bone: Some(ct.bone),
@@ -120,15 +125,19 @@ pub struct CtPatient {
     pub volume: ImageVolume,
 }
 
-/// Reads a CT (NIfTI, HU): see [`ct_patient_of`].
+/// Reads a CT (HU; NIfTI, or a DICOM folder, DICOMDIR or .zip): see [`ct_patient_of`].
 pub fn ct_patient(path: &std::path::Path) -> crate::Result<CtPatient> {
-    ct_patient_in(path, None)
+    ct_patient_in(path, None, None)
 }
 
-/// [`ct_patient`] with the voxel sizes' unit given (`None`: the header's), checked to be a
-/// head's size.
-pub fn ct_patient_in(path: &std::path::Path, units: Option<Units>) -> crate::Result<CtPatient> {
-    let mut volume = read_nifti_volume(path)?;
+/// [`ct_patient`] with the voxel sizes' unit given (`None`: the header's) and, for DICOM, the
+/// SeriesInstanceUID (`None`: the CT with the most slices), checked to be a head's size.
+pub fn ct_patient_in(
+    path: &std::path::Path,
+    units: Option<Units>,
+    series: Option<&str>,
+) -> crate::Result<CtPatient> {
+    let mut volume = crate::imaging::read_volume_series(path, series)?;
     if let Some(units) = units {
         volume = volume.with_length_unit(units.to_mm());
     }

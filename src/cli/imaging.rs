@@ -18,7 +18,7 @@ pub enum SurfaceCommand {
     /// in RAS mm, keep the largest connected piece (drops the head-rest), optionally smooth and
     /// decimate, and write it (.stl, .obj or .ply by the extension).
     Extract {
-        /// A .nii / .nii.gz file or a folder of DICOM slices.
+        /// A CT: a .nii / .nii.gz file, or a DICOM folder (read recursively), DICOMDIR or .zip.
         #[arg(long)]
         input: PathBuf,
         /// Iso value in the image's units (CT in HU: skin about -300, bone about +300).
@@ -67,18 +67,6 @@ pub fn run(args: SurfaceArgs) -> crate::Result<()> {
     }
 }
 
-fn read_volume(input: &std::path::Path) -> crate::Result<crate::mesh::ImageVolume> {
-    if input.is_dir() {
-        let series = imaging::read_dicom_series(input)?;
-        for w in &series.warnings {
-            eprintln!("warning: {}: {w}", input.display());
-        }
-        Ok(series.volume)
-    } else {
-        imaging::read_nifti_volume(input)
-    }
-}
-
 fn extract(
     input: PathBuf,
     iso: f64,
@@ -89,7 +77,7 @@ fn extract(
     json: bool,
 ) -> crate::Result<()> {
     let t0 = std::time::Instant::now();
-    let volume = read_volume(&input)?;
+    let volume = imaging::read_volume(&input)?;
     let t_read = t0.elapsed().as_secs_f64();
     let mut surface = imaging::extract_isosurface(&volume, iso)?;
     let raw = (surface.positions.len(), surface.triangles.len());

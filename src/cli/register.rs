@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use clap::{Args, Subcommand, ValueEnum};
 
-use crate::imaging::{read_nifti_volume, write_nifti};
+use crate::imaging::{read_nifti_volume, read_volume, write_nifti};
 use crate::mesh::{ImageVolume, Vec3, VoxelData};
 use crate::register::bspline::{self, field_error, Image, Metric, Params};
 use crate::register::qa::sorted_quantile;
@@ -26,10 +26,10 @@ pub enum RegisterCommand {
 
 #[derive(Args, Debug)]
 pub struct ImageArgs {
-    /// The fixed (reference) image, NIfTI (.nii or .nii.gz).
+    /// The fixed (reference) image: NIfTI (.nii or .nii.gz), or a DICOM folder, DICOMDIR or .zip.
     #[arg(long)]
     pub fixed: PathBuf,
-    /// The moving image, NIfTI.
+    /// The moving image: NIfTI, or a DICOM folder, DICOMDIR or .zip.
     #[arg(long)]
     pub moving: PathBuf,
     /// Final control point spacing of the B-spline grid (mm).
@@ -167,8 +167,8 @@ fn choose_metric(choice: MetricChoice, fixed: &Image, moving: &Image) -> (Metric
 
 fn run_image(args: &ImageArgs) -> crate::Result<()> {
     let clock = Instant::now();
-    let fixed = to_image(&read_nifti_volume(&args.fixed)?, &args.fixed)?;
-    let moving = to_image(&read_nifti_volume(&args.moving)?, &args.moving)?;
+    let fixed = to_image(&read_volume(&args.fixed)?, &args.fixed)?;
+    let moving = to_image(&read_volume(&args.moving)?, &args.moving)?;
     let (metric, why) = choose_metric(args.metric, &fixed, &moving);
     let params = Params {
         grid_spacing: args.grid_spacing,
@@ -263,7 +263,7 @@ pub struct BenchPair {
 }
 
 pub fn bench_pair(ct: &Path, halvings: usize, amplitude: f64) -> crate::Result<BenchPair> {
-    let mut moving = to_image(&read_nifti_volume(ct)?, ct)?;
+    let mut moving = to_image(&read_volume(ct)?, ct)?;
     for _ in 0..halvings {
         moving = moving.downsample2();
     }

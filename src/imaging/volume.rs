@@ -31,7 +31,10 @@ pub fn read_volume_series(path: impl AsRef<Path>, series: Option<&str>) -> Resul
 /// Part 10 file (the NIfTI reader then says what it found).
 fn is_nifti(path: &Path) -> bool {
     let name = path.to_string_lossy().to_ascii_lowercase();
-    if [".nii", ".nii.gz", ".hdr", ".img"].iter().any(|e| name.ends_with(e)) {
+    if [".nii", ".nii.gz", ".hdr", ".img"]
+        .iter()
+        .any(|e| name.ends_with(e))
+    {
         return true;
     }
     if path.is_dir() {

@@ -11,7 +11,7 @@ use std::sync::{Arc, Mutex};
 
 use serde::{Deserialize, Serialize};
 
-use crate::imaging::read_nifti_volume;
+use crate::imaging::read_volume;
 use crate::mesh::ImageVolume;
 use crate::{Error, Result};
 
@@ -111,7 +111,7 @@ pub struct VolumeCache {
 }
 
 impl VolumeCache {
-    /// The volume at `path` (a NIfTI file), read unless it is the one already held.
+    /// The volume at `path` (NIfTI, or a DICOM zip, folder or file), read unless it is the one already held.
     pub fn get(&self, path: &Path) -> Result<Arc<ImageVolume>> {
         let mut last = self.last.lock().unwrap_or_else(|e| e.into_inner());
         if let Some((held, volume)) = last.as_ref() {
@@ -119,7 +119,7 @@ impl VolumeCache {
                 return Ok(Arc::clone(volume));
             }
         }
-        let volume = Arc::new(read_nifti_volume(path)?);
+        let volume = Arc::new(read_volume(path)?);
         *last = Some((path.to_path_buf(), Arc::clone(&volume)));
         Ok(volume)
     }

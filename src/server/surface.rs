@@ -62,8 +62,12 @@ pub fn skin_mesh(path: &Path) -> Result<SkinMesh> {
             "the model's skin".to_string(),
             axes,
         )
-    } else if name.ends_with(".nii") || name.ends_with(".nii.gz") {
-        let volume = crate::imaging::nifti::read_nifti_volume(path)?;
+    } else if [".nii", ".nii.gz", ".zip", ".dcm"]
+        .iter()
+        .any(|e| name.ends_with(e))
+        || path.is_dir()
+    {
+        let volume = crate::imaging::read_volume(path)?;
         let skin = largest_component(&extract_isosurface(&volume, SKIN_HU)?).0;
         if skin.triangles.is_empty() {
             return Err(Error::Invalid(format!(
@@ -78,7 +82,7 @@ pub fn skin_mesh(path: &Path) -> Result<SkinMesh> {
         (read_surface(path)?, "the scan".to_string(), None)
     } else {
         return Err(Error::Invalid(format!(
-            "{}: no surface in this file: choose a model (.json), a scan (.obj, .stl, .ply) or a CT (.nii, .nii.gz)",
+            "{}: no surface in this file: choose a model (.json), a scan (.obj, .stl, .ply) or a CT (.nii, .nii.gz, a DICOM .zip or folder)",
             path.display()
         )));
     };

@@ -8,7 +8,7 @@ use std::path::Path;
 /// The file types a case accepts, by name ending.
 pub const ACCEPTED: &[&str] = &[
     ".nii", ".nii.gz", ".dcm", ".obj", ".mtl", ".stl", ".ply", ".json", ".ljson", ".ftr", ".png",
-    ".jpg", ".jpeg",
+    ".jpg", ".jpeg", ".zip",
 ];
 
 const FTR_MAGIC: &[u8] = &[0x89, b'F', b'T', b'R', 0x0D, 0x0A, 0x1A, 0x0A];
@@ -33,6 +33,7 @@ pub fn check_type(name: &str, path: &Path, size: u64) -> Result<(), String> {
         ".nii" => is_nifti1(&head),
         ".nii.gz" => head.starts_with(&[0x1f, 0x8b]),
         ".dcm" => head.get(128..132) == Some(b"DICM"),
+        ".zip" => head.starts_with(b"PK\x03\x04"), // a zipped DICOM series, read as a CT
         ".obj" | ".mtl" => is_text(&head),
         ".stl" => head.starts_with(b"solid") && is_text(&head) || is_binary_stl(&head, size),
         ".ply" => head.starts_with(b"ply"),
@@ -126,5 +127,7 @@ mod tests {
         assert!(check("ct.nii", &nifti).is_ok());
         assert!(check("ct.nii", &[0u8; 352]).is_err());
         assert!(check("ct.nii.gz", &[0x1f, 0x8b, 8, 0]).is_ok());
+        assert!(check("ct_series.zip", b"PK\x03\x04\x14\0").is_ok());
+        assert!(check("ct_series.zip", b"MZ\0\0").is_err());
     }
 }

@@ -12,9 +12,13 @@ use crate::mesh::vec3::{cross, dot, norm, sub};
 use crate::mesh::{ImageVolume, Vec3, VoxelData};
 use crate::{Error, Result};
 
-/// Positions may stray from the uniform step by this much (mm) before the series is refused:
-/// scanners write positions rounded to 1e-3 mm or finer.
-const POSITION_TOLERANCE_MM: f64 = 1e-3;
+/// A position further than this fraction of the step from the uniform line refuses the series
+/// (a missing slice is off by half a step or more); real series jitter by about 1 %.
+const POSITION_ERROR_FRACTION: f64 = 0.05;
+
+/// A position further than this (mm) from the uniform line is reported in a warning: scanners
+/// write positions rounded to 1e-3 mm or finer.
+const POSITION_WARNING_MM: f64 = 1e-3;
 
 /// Orientations of one stack agree to this (direction cosines).
 const ORIENTATION_TOLERANCE: f64 = 1e-4;
@@ -77,7 +81,11 @@ pub fn assemble(
     let col_dir = [o[3], o[4], o[5]];
     let normal = cross(row_dir, col_dir);
     for f in &frames {
-        if f.orientation.iter().zip(&o).any(|(a, b)| (a - b).abs() > ORIENTATION_TOLERANCE) {
+        if f.orientation
+            .iter()
+            .zip(&o)
+            .any(|(a, b)| (a - b).abs() > ORIENTATION_TOLERANCE)
+        {
             return Err(Error::Invalid(format!(
                 "{}: ImageOrientationPatient {:?} differs from {:?} of {}: not one stack of slices; read it with --series, or split the series",
                 instances[f.instance].name, f.orientation, o, first.name
@@ -150,16 +158,26 @@ fn slice_step(
             )));
         }
     }
-    let tolerance = POSITION_TOLERANCE_MM.max(0.01 * step_mm);
+    let mut worst = (0.0, 0);
     for (k, f) in frames.iter().enumerate() {
         let expected: Vec3 = std::array::from_fn(|a| p0[a] + k as f64 * step[a]);
         let off = norm(sub(f.position, expected));
-        if off > tolerance {
+        if off > POSITION_ERROR_FRACTION * step_mm {
             return Err(Error::Invalid(format!(
                 "{}: ImagePositionPatient {:?} (LPS mm) is {off:.4} mm from where a uniform step of {step_mm:.4} mm puts slice {} of {n}: missing slices or uneven spacing; export the complete series, or resample it to a uniform spacing",
                 name(f), f.position, k + 1
             )));
         }
+        if off > worst.0 {
+            worst = (off, k);
+        }
+    }
+    if worst.0 > POSITION_WARNING_MM {
+        warnings.push(format!(
+            "slice positions stray from a uniform step of {step_mm:.4} mm by up to {:.4} mm ({}); the volume assumes the uniform step",
+            worst.0,
+            name(frames[worst.1])
+        ));
     }
     if let Some(t) = thickness {
         if (t - step_mm).abs() > 0.01 * step_mm {
@@ -194,7 +212,11 @@ fn pixel_spacing(
 
 /// The pixels in HU (stored value x slope + intercept), slice after slice in `frames`' order:
 /// int16 when every value is an integer in its range, else float32.
-fn decode_voxels(frames: &[&Frame], instances: &[Instance], sources: &[Source]) -> Result<VoxelData> {
+fn decode_voxels(
+    frames: &[&Frame],
+    instances: &[Instance],
+    sources: &[Source],
+) -> Result<VoxelData> {
     let per_slice = instances[0].rows * instances[0].columns;
     let mut values = vec![0.0f64; per_slice * frames.len()];
     let raw = ConvertOptions::new().with_modality_lut(ModalityLutOption::None);
@@ -214,7 +236,9 @@ fn decode_voxels(frames: &[&Frame], instances: &[Instance], sources: &[Source]) 
                 syntax_name(&info.transfer_syntax)
             ))
         };
-        let decoded = object.decode_pixel_data().map_err(|e| failed(e.to_string()))?;
+        let decoded = object
+            .decode_pixel_data()
+            .map_err(|e| failed(e.to_string()))?;
         for (k, f) in slot {
             let stored: Vec<f64> = decoded
                 .to_vec_frame_with_options(f.frame, &raw)

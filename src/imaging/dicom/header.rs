@@ -2,9 +2,9 @@
 //! into HU: single-frame (the attributes at the top level) and multi-frame enhanced images (the
 //! shared and per-frame functional groups, a per-frame value taking precedence).
 
-use dicom_object::Tag;
 use dicom_dictionary_std::tags;
 use dicom_object::InMemDicomObject;
+use dicom_object::Tag;
 
 use crate::mesh::Vec3;
 use crate::{Error, Result};
@@ -54,7 +54,8 @@ pub fn parse_instance(
     }
     let bad = |m: String| Error::Invalid(format!("{name}: {m}"));
     let rows = int(object, tags::ROWS).ok_or_else(|| bad("Rows is not a number".into()))?;
-    let columns = int(object, tags::COLUMNS).ok_or_else(|| bad("Columns is not a number".into()))?;
+    let columns =
+        int(object, tags::COLUMNS).ok_or_else(|| bad("Columns is not a number".into()))?;
     let frame_count = int(object, tags::NUMBER_OF_FRAMES).unwrap_or(1).max(1);
     let shared = first_item(object, tags::SHARED_FUNCTIONAL_GROUPS_SEQUENCE);
     let per_frame = object
@@ -100,10 +101,15 @@ pub fn parse_instance(
         rows,
         columns,
         samples_per_pixel: int(object, tags::SAMPLES_PER_PIXEL).unwrap_or(1) as u16,
-        slice_thickness: floats(object, tags::SLICE_THICKNESS).and_then(|v| v.first().copied())
+        slice_thickness: floats(object, tags::SLICE_THICKNESS)
+            .and_then(|v| v.first().copied())
             .or_else(|| {
-                nested(&[shared], tags::PIXEL_MEASURES_SEQUENCE, tags::SLICE_THICKNESS)
-                    .and_then(|v| v.first().copied())
+                nested(
+                    &[shared],
+                    tags::PIXEL_MEASURES_SEQUENCE,
+                    tags::SLICE_THICKNESS,
+                )
+                .and_then(|v| v.first().copied())
             }),
         frames,
     }))
@@ -121,20 +127,28 @@ struct FrameGeometry {
 impl FrameGeometry {
     /// The functional groups first (per-frame, then shared), the top level last.
     fn of(object: &InMemDicomObject, groups: &[Option<&InMemDicomObject>]) -> Self {
-        let pick = |sequence: Tag, tag: Tag| {
-            nested(groups, sequence, tag).or_else(|| floats(object, tag))
-        };
+        let pick =
+            |sequence: Tag, tag: Tag| nested(groups, sequence, tag).or_else(|| floats(object, tag));
         FrameGeometry {
             position: pick(tags::PLANE_POSITION_SEQUENCE, tags::IMAGE_POSITION_PATIENT)
                 .and_then(|v| v.try_into().ok()),
-            orientation: pick(tags::PLANE_ORIENTATION_SEQUENCE, tags::IMAGE_ORIENTATION_PATIENT)
-                .and_then(|v| v.try_into().ok()),
+            orientation: pick(
+                tags::PLANE_ORIENTATION_SEQUENCE,
+                tags::IMAGE_ORIENTATION_PATIENT,
+            )
+            .and_then(|v| v.try_into().ok()),
             pixel_spacing: pick(tags::PIXEL_MEASURES_SEQUENCE, tags::PIXEL_SPACING)
                 .and_then(|v| v.try_into().ok()),
-            slope: pick(tags::PIXEL_VALUE_TRANSFORMATION_SEQUENCE, tags::RESCALE_SLOPE)
-                .and_then(|v| v.first().copied()),
-            intercept: pick(tags::PIXEL_VALUE_TRANSFORMATION_SEQUENCE, tags::RESCALE_INTERCEPT)
-                .and_then(|v| v.first().copied()),
+            slope: pick(
+                tags::PIXEL_VALUE_TRANSFORMATION_SEQUENCE,
+                tags::RESCALE_SLOPE,
+            )
+            .and_then(|v| v.first().copied()),
+            intercept: pick(
+                tags::PIXEL_VALUE_TRANSFORMATION_SEQUENCE,
+                tags::RESCALE_INTERCEPT,
+            )
+            .and_then(|v| v.first().copied()),
         }
     }
 }
@@ -149,7 +163,10 @@ fn nested(groups: &[Option<&InMemDicomObject>], sequence: Tag, tag: Tag) -> Opti
 }
 
 fn first_item(object: &InMemDicomObject, sequence: Tag) -> Option<&InMemDicomObject> {
-    object.get(sequence).and_then(|e| e.items()).and_then(|items| items.first())
+    object
+        .get(sequence)
+        .and_then(|e| e.items())
+        .and_then(|items| items.first())
 }
 
 fn floats(object: &InMemDicomObject, tag: Tag) -> Option<Vec<f64>> {
@@ -160,12 +177,15 @@ fn floats(object: &InMemDicomObject, tag: Tag) -> Option<Vec<f64>> {
 }
 
 fn int(object: &InMemDicomObject, tag: Tag) -> Option<usize> {
-    object.get(tag).and_then(|e| e.to_int::<i64>().ok()).and_then(|v| usize::try_from(v).ok())
+    object
+        .get(tag)
+        .and_then(|e| e.to_int::<i64>().ok())
+        .and_then(|v| usize::try_from(v).ok())
 }
 
 fn text(object: &InMemDicomObject, tag: Tag) -> Option<String> {
-    object
-        .get(tag)
-        .and_then(|e| e.to_str().ok())
-        .map(|s| s.trim_matches(|c: char| c == '\0' || c.is_whitespace()).to_string())
+    object.get(tag).and_then(|e| e.to_str().ok()).map(|s| {
+        s.trim_matches(|c: char| c == '\0' || c.is_whitespace())
+            .to_string()
+    })
 }

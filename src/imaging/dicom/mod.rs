@@ -16,7 +16,8 @@
 //! ImagePositionPatient each slice's place; slices are sorted along the normal (row x column),
 //! so head-first and feet-first series give the same world positions. The slice step is taken
 //! from the positions, not SliceThickness, and every position must lie on one uniform step
-//! (1e-3 mm or 1 % of the step), else an error names the file. DICOM's patient frame is LPS
+//! (within 5 % of the step, so a missing slice is caught; a warning above 1e-3 mm), else an
+//! error names the file. DICOM's patient frame is LPS
 //! (x to the patient's left, y posterior); facetwin's volumes are RAS mm, so the affine's x and
 //! y rows are negated exactly: RAS = diag(-1, -1, 1) LPS.
 

@@ -36,10 +36,13 @@ impl Source {
 
     /// Parses the file; `header_only` stops before the pixel data.
     pub fn open(&self, header_only: bool) -> Result<DefaultDicomObject> {
-        let mut options = OpenFileOptions::new();
-        if header_only {
-            options = options.read_until(tags::PIXEL_DATA);
-        }
+        // Reading stops at the pixel data: what follows it (padding, a vendor's trailer) is not
+        // needed, and some real files carry megabytes of zeros there.
+        let options = if header_only {
+            OpenFileOptions::new().read_until(tags::PIXEL_DATA)
+        } else {
+            OpenFileOptions::new().read_to(tags::PIXEL_DATA)
+        };
         let parsed = match self {
             Source::File(p) => options.open_file(p),
             Source::Zipped { bytes, .. } => options
@@ -48,7 +51,7 @@ impl Source {
         };
         parsed.map_err(|e| {
             Error::Invalid(format!(
-                "{}: not a readable DICOM file ({e}); check that the file is complete, or leave it out of the folder",
+                "{}: not a readable DICOM file ({e}); check that the file is complete, convert an unknown transfer syntax with `gdcmconv --raw IN OUT` (GDCM), or leave the file out",
                 self.name()
             ))
         })
