@@ -71,10 +71,10 @@ fn check_peers() {
     let missing: Vec<&str> = TOOLS
         .into_iter()
         .filter(|t| {
-            Command::new("sh")
+            !Command::new("sh")
                 .args(["-c", &format!("command -v {t}")])
                 .output()
-                .map_or(true, |o| !o.status.success())
+                .is_ok_and(|o| o.status.success())
         })
         .collect();
     assert!(

@@ -12,10 +12,10 @@
 //! | `GET /api/jobs/ID` | a job's status |
 //! | `GET /api/jobs/ID/events` | its status as server-sent events (`event: status`) until it ends |
 //! | `POST /api/jobs/ID/cancel` | cancels it (202) |
-//! | `GET /api/volumes/PATH` | a NIfTI volume's grid: `{"dims", "spacing", "affine", "range"}` |
+//! | `GET /api/volumes/PATH` | a CT's grid (NIfTI, or a DICOM `.zip`, `.dcm` or folder): `{"dims", "spacing", "affine", "range"}` |
 //! | `GET /api/slices/PATH?plane=axial&index=N&window=400&level=40` | one plane, 8-bit grey, top row first; `x-slice-width`, `x-slice-height`, `x-slice-count` headers |
 //! | `GET /api/outline/MODEL?volume=CT&plane=axial&index=N` | the model's skin cut by that slice: `{"segments": [[u0, v0, u1, v1], ...]}` in slice pixels (v up) |
-//! | `GET /api/surface/PATH` | the 3D skin of a model (`.json`), scan (`.obj`, `.stl`, `.ply`) or CT (`.nii[.gz]`, -300 HU) in world mm: `{"source", "vertices", "positions", "triangles", "anterior", "superior"}` (`surface::SkinMesh`) |
+//! | `GET /api/surface/PATH` | the 3D skin of a model (`.json`), scan (`.obj`, `.stl`, `.ply`) or CT (`.nii[.gz]` or a DICOM `.zip`, -300 HU) in world mm: `{"source", "vertices", "positions", "triangles", "anterior", "superior"}` (`surface::SkinMesh`) |
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;

@@ -4,8 +4,9 @@
 //! * a face model (`.json`, the case's own or a fit's `fitted.json`): its skin, the outer
 //!   boundary faces over `skin_surface` (as the outline draws it), compacted to those vertices;
 //! * a scan (`.obj`, `.stl`, `.ply`): the surface as read;
-//! * a CT (`.nii`, `.nii.gz`): the skin at -300 HU, its largest piece (as the fit takes it),
-//!   clustered down to at most [`MAX_VERTICES`] so the page gets a few MB at most.
+//! * a CT (`.nii`, `.nii.gz`, or DICOM: a `.zip`, `.dcm` or folder): the skin at -300 HU, its
+//!   largest piece (as the fit takes it), clustered down to at most [`MAX_VERTICES`] so the page
+//!   gets a few MB at most.
 //!
 //! With it go the anatomical view directions when the file says them (the page's front view):
 //! from the model's eye and chin landmarks, else its frame's words; patient RAS for a CT.

@@ -36,26 +36,67 @@ impl Source {
 
     /// Parses the file; `header_only` stops before the pixel data.
     pub fn open(&self, header_only: bool) -> Result<DefaultDicomObject> {
-        // Reading stops at the pixel data: what follows it (padding, a vendor's trailer) is not
-        // needed, and some real files carry megabytes of zeros there.
-        let options = if header_only {
-            OpenFileOptions::new().read_until(tags::PIXEL_DATA)
-        } else {
-            OpenFileOptions::new().read_to(tags::PIXEL_DATA)
+        // Reading stops at the pixel data: what follows it is not needed.
+        let options = || {
+            if header_only {
+                OpenFileOptions::new().read_until(tags::PIXEL_DATA)
+            } else {
+                OpenFileOptions::new().read_to(tags::PIXEL_DATA)
+            }
         };
         let parsed = match self {
-            Source::File(p) => options.open_file(p),
-            Source::Zipped { bytes, .. } => options
+            Source::File(p) => options().open_file(p),
+            Source::Zipped { bytes, .. } => options()
                 .read_preamble(ReadPreamble::Always)
                 .from_reader(Cursor::new(bytes.as_slice())),
         };
-        parsed.map_err(|e| {
-            Error::Invalid(format!(
-                "{}: not a readable DICOM file ({e}); check that the file is complete, convert an unknown transfer syntax with `gdcmconv --raw IN OUT` (GDCM), or leave the file out",
-                self.name()
-            ))
-        })
+        let error = match parsed {
+            Ok(object) => return Ok(object),
+            Err(e) => e,
+        };
+        // Some real files carry padding after the pixel data (megabytes of zeros) that the
+        // parser takes for elements: read again without it.
+        if !header_only {
+            let bytes = match self {
+                Source::File(p) => std::fs::read(p).map_err(|e| Error::io(p, e))?,
+                Source::Zipped { bytes, .. } => bytes.as_ref().clone(),
+            };
+            if let Some(end) = end_of_pixel_data(&bytes) {
+                if let Ok(object) = options()
+                    .read_preamble(ReadPreamble::Always)
+                    .from_reader(Cursor::new(&bytes[..end]))
+                {
+                    return Ok(object);
+                }
+            }
+        }
+        Err(Error::Invalid(format!(
+            "{}: not a readable DICOM file ({error}); check that the file is complete, convert an unknown transfer syntax with `gdcmconv --raw IN OUT` (GDCM), or leave the file out",
+            self.name()
+        )))
     }
+}
+
+/// The end of the last Pixel Data element of defined length (little endian, explicit or
+/// implicit VR) that fits in the file, when data follow it.
+fn end_of_pixel_data(bytes: &[u8]) -> Option<usize> {
+    let tag = [0xE0, 0x7F, 0x10, 0x00];
+    let u32_at = |o: usize| {
+        bytes
+            .get(o..o + 4)
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize)
+    };
+    let ends = bytes.windows(4).enumerate().filter(|(_, w)| *w == tag);
+    let ends = ends.filter_map(|(at, _)| {
+        let explicit = matches!(bytes.get(at + 4..at + 6), Some(b"OW" | b"OB"));
+        let (len, start) = if explicit {
+            (u32_at(at + 8)?, at + 12)
+        } else {
+            (u32_at(at + 4)?, at + 8)
+        };
+        (len != 0xFFFF_FFFF && start + len < bytes.len()).then_some(start + len)
+    });
+    ends.max()
 }
 
 /// The DICOM files at `path`, and how many files were looked at.
