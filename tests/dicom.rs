@@ -30,7 +30,8 @@ fn generated() -> &'static Generated {
     GENERATED.get_or_init(|| {
         let ct = samples::require(samples::CRANIUM_CT).unwrap();
         check_peers();
-        let dir = std::env::temp_dir().join(format!("facetwin_dicom_{}", std::process::id()));
+        // One folder under target/, written anew by each run (about 300 MB).
+        let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("dicom_series");
         let _ = std::fs::remove_dir_all(&dir);
         let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/dicom/make_series.py");
         let out = Command::new("python3")
@@ -176,13 +177,11 @@ fn check_case(name: &str, series: Option<&str>) -> f64 {
 fn nifti_reads_with_nibabels_affine() {
     let g = generated();
     let nib = matrix(&g.expected["nibabel_affine"]);
-    for r in 0..4 {
-        for c in 0..4 {
+    for (r, (ours, theirs)) in g.nifti.affine.iter().zip(&nib).enumerate() {
+        for (c, (a, b)) in ours.iter().zip(theirs).enumerate() {
             assert!(
-                (g.nifti.affine[r][c] - nib[r][c]).abs() < 1e-9,
-                "affine [{r}][{c}]: facetwin {} nibabel {}",
-                g.nifti.affine[r][c],
-                nib[r][c]
+                (a - b).abs() < 1e-9,
+                "affine [{r}][{c}]: facetwin {a} nibabel {b}"
             );
         }
     }
