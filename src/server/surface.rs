@@ -4,8 +4,9 @@
 //! * a face model (`.json`, the case's own or a fit's `fitted.json`): its skin, the outer
 //!   boundary faces over `skin_surface` (as the outline draws it), compacted to those vertices;
 //! * a scan (`.obj`, `.stl`, `.ply`): the surface as read;
-//! * a CT (`.nii`, `.nii.gz`): the skin at -300 HU, its largest piece (as the fit takes it),
-//!   clustered down to at most [`MAX_VERTICES`] so the page gets a few MB at most.
+//! * a CT (`.nii`, `.nii.gz`, or DICOM: a `.zip`, `.dcm` or folder): the skin at -300 HU, its
+//!   largest piece (as the fit takes it), clustered down to at most [`MAX_VERTICES`] so the page
+//!   gets a few MB at most.
 //!
 //! With it go the anatomical view directions when the file says them (the page's front view):
 //! from the model's eye and chin landmarks, else its frame's words; patient RAS for a CT.
@@ -62,8 +63,12 @@ pub fn skin_mesh(path: &Path) -> Result<SkinMesh> {
             "the model's skin".to_string(),
             axes,
         )
-    } else if name.ends_with(".nii") || name.ends_with(".nii.gz") {
-        let volume = crate::imaging::nifti::read_nifti_volume(path)?;
+    } else if [".nii", ".nii.gz", ".zip", ".dcm"]
+        .iter()
+        .any(|e| name.ends_with(e))
+        || path.is_dir()
+    {
+        let volume = crate::imaging::read_volume(path)?;
         let skin = largest_component(&extract_isosurface(&volume, SKIN_HU)?).0;
         if skin.triangles.is_empty() {
             return Err(Error::Invalid(format!(
@@ -78,7 +83,7 @@ pub fn skin_mesh(path: &Path) -> Result<SkinMesh> {
         (read_surface(path)?, "the scan".to_string(), None)
     } else {
         return Err(Error::Invalid(format!(
-            "{}: no surface in this file: choose a model (.json), a scan (.obj, .stl, .ply) or a CT (.nii, .nii.gz)",
+            "{}: no surface in this file: choose a model (.json), a scan (.obj, .stl, .ply) or a CT (.nii, .nii.gz, a DICOM .zip or folder)",
             path.display()
         )));
     };
