@@ -4,6 +4,7 @@
 //! * [`tps`]: thin-plate spline warps from landmark pairs.
 //! * [`align`]: similarity fits, principal axes and trimmed ICP with scaling.
 //! * [`orientation`]: the start without landmarks: the face's orientation searched and scored.
+//! * [`landmarks`]: automatic facial landmarks on the patient's skin, each with a confidence.
 //! * [`surface`]: elastic surface registration and the harmonic extension to the inner nodes.
 //! * [`bone`]: bone-attached nodes paired with the bone along their own column (ray casts).
 //! * [`fascia`]: the deep fascia along a column, the CT's fat-to-muscle rise (`fascia_held`).
@@ -25,6 +26,7 @@ pub mod closest;
 pub mod fascia;
 pub mod fit;
 pub mod image_fit;
+pub mod landmarks;
 pub mod orientation;
 pub mod qa;
 pub mod reference;

@@ -1,0 +1,315 @@
+#![cfg(not(target_arch = "wasm32"))]
+//! Automatic facial landmarks on real skin: on the sample scan (menpo3d's james) without its
+//! landmarks they must lie within 3 mm (median) of the scan's own 68 iBUG landmarks (their
+//! counterparts, `IBUG_COUNTERPARTS`), and follow the scan when it is turned (up to 30 degrees),
+//! shifted and scaled (0.85 to 1.15). On the sample CT's skin, which has no given landmarks, they
+//! must be anatomically plausible. A coarse generic model (resolution 0.5) keeps it fast.
+
+use std::path::PathBuf;
+use std::sync::OnceLock;
+
+use facetwin::mesh::{FaceModel, Landmarks, TriSurface, Vec3};
+use facetwin::register::align::Similarity;
+use facetwin::register::closest::SurfaceIndex;
+use facetwin::register::landmarks::{detect, AutoLandmarks, ModelLandmarks, IBUG_COUNTERPARTS};
+use facetwin::register::orientation::{surface_start, volume_start, ModelFace, PatientSkin};
+use nalgebra::{Rotation3, Unit, Vector3};
+
+fn sample_data(file: &str) -> PathBuf {
+    facetwin::imaging::samples::require(file).unwrap()
+}
+
+fn model() -> &'static FaceModel {
+    static MODEL: OnceLock<FaceModel> = OnceLock::new();
+    MODEL.get_or_init(|| {
+        use facetwin::model::generic::{build, GenericOptions};
+        build(
+            &sample_data(facetwin::imaging::samples::MEDIAPIPE_OBJ),
+            &GenericOptions {
+                resolution: 0.5,
+                ..Default::default()
+            },
+        )
+        .unwrap()
+        .0
+    })
+}
+
+fn model_skin() -> &'static TriSurface {
+    static SKIN: OnceLock<TriSurface> = OnceLock::new();
+    SKIN.get_or_init(|| {
+        let m = model();
+        ModelLandmarks::skin_of(&m.mesh, m.mesh.node_set("skin_surface").unwrap())
+    })
+}
+
+fn face() -> &'static ModelFace {
+    static FACE: OnceLock<ModelFace> = OnceLock::new();
+    FACE.get_or_init(|| {
+        let m = model();
+        ModelFace::new(&m.mesh, m.mesh.node_set("skin_surface").unwrap()).unwrap()
+    })
+}
+
+fn scan() -> &'static TriSurface {
+    static SCAN: OnceLock<TriSurface> = OnceLock::new();
+    SCAN.get_or_init(|| {
+        facetwin::imaging::read_surface(sample_data(facetwin::imaging::samples::JAMES_OBJ)).unwrap()
+    })
+}
+
+/// The scan's given landmarks, as the counterparts of the automatic ones.
+fn given() -> Vec<(&'static str, Vec3)> {
+    let ibug: Landmarks =
+        facetwin::imaging::read_landmarks(sample_data(facetwin::imaging::samples::JAMES_LJSON))
+            .unwrap();
+    IBUG_COUNTERPARTS
+        .iter()
+        .map(|(name, points)| {
+            let mut p = [0.0; 3];
+            for q in points.iter() {
+                let q = ibug.get(q).unwrap_or_else(|| panic!("the scan has no {q}"));
+                for a in 0..3 {
+                    p[a] += q[a] / points.len() as f64;
+                }
+            }
+            (*name, p)
+        })
+        .collect()
+}
+
+/// The landmarks detected on a surface without landmarks, and the seconds of the start's search
+/// and of the detection.
+fn detect_on(surface: &TriSurface) -> (AutoLandmarks, f64, f64) {
+    let (auto, search, seconds, _) = detect_with_start(surface);
+    (auto, search, seconds)
+}
+
+fn detect_with_start(surface: &TriSurface) -> (AutoLandmarks, f64, f64, Similarity) {
+    let index = SurfaceIndex::new(surface).unwrap();
+    let patient = PatientSkin::new(&surface.positions, &index, None);
+    let clock = std::time::Instant::now();
+    let start = surface_start(face(), &patient).unwrap();
+    let search = clock.elapsed().as_secs_f64();
+    let model_landmarks = model().landmark_set();
+    let m = ModelLandmarks {
+        landmarks: &model_landmarks,
+        skin: model_skin(),
+    };
+    let auto = detect(&m, &index, None, &start.transform).unwrap();
+    let seconds = auto.seconds;
+    (auto, search, seconds, start.transform)
+}
+
+fn dist(a: Vec3, b: Vec3) -> f64 {
+    (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt()
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Per landmark: the distance of the automatic landmark to the given one (transformed by `by`),
+/// printed; returns the median over the landmarks with a counterpart.
+fn compare(auto: &AutoLandmarks, by: &Similarity, label: &str) -> f64 {
+    compare_with(auto, by, label, None)
+}
+
+/// As [`compare`], also printing the distance of the start's estimate (the model's landmark
+/// placed by the start) when `start` is given.
+fn compare_with(
+    auto: &AutoLandmarks,
+    by: &Similarity,
+    label: &str,
+    start: Option<&Similarity>,
+) -> f64 {
+    let model_landmarks = model().landmark_set();
+    let mut distances = Vec::new();
+    for (name, p) in given() {
+        let want = by.apply(p);
+        let got = auto
+            .landmarks
+            .get(name)
+            .unwrap_or_else(|| panic!("{label}: no automatic {name}"));
+        let d = dist(got.position_mm, want);
+        let prior = start
+            .map(|s| {
+                format!(
+                    ", start's estimate {:.2} mm",
+                    dist(s.apply(model_landmarks.get(name).unwrap()), want)
+                )
+            })
+            .unwrap_or_default();
+        println!(
+            "{label}: {name:<20} {d:6.2} mm  confidence {:.2}{prior}",
+            got.confidence
+        );
+        if std::env::var("FACETWIN_DEBUG_PROFILE").is_ok() {
+            let f = &auto.face_frame;
+            let r = |v: Vec3| v.map(|x| (x * 10.0).round() / 10.0);
+            println!(
+                "   local: got {:?} given {:?} start {:?}",
+                r(f.local(got.position_mm)),
+                r(f.local(want)),
+                start.map(|s| r(f.local(s.apply(model_landmarks.get(name).unwrap()))))
+            );
+        }
+        distances.push(d);
+    }
+    let m = median(distances);
+    println!(
+        "{label}: median {m:.2} mm over {} landmarks; confident {}",
+        given().len(),
+        auto.confident
+    );
+    m
+}
+
+#[test]
+fn the_automatic_landmarks_lie_within_3_mm_of_the_scans_own() {
+    let (auto, search, seconds, start) = detect_with_start(scan());
+    println!(
+        "search {search:.2} s, detection {seconds:.2} s, symmetry {:?}",
+        auto.symmetry
+    );
+    let median = compare_with(&auto, &Similarity::identity(), "as scanned", Some(&start));
+    assert!(median <= 3.0, "median {median:.2} mm");
+    assert!(auto.confident, "{auto:?}");
+}
+
+fn rows(m: &nalgebra::Matrix3<f64>) -> [[f64; 3]; 3] {
+    [0, 1, 2].map(|i| [m[(i, 0)], m[(i, 1)], m[(i, 2)]])
+}
+
+#[test]
+fn the_automatic_landmarks_follow_the_scan_turned_shifted_and_scaled() {
+    let (base, _, _) = detect_on(scan());
+    let cases = [
+        (
+            Vector3::new(1.0, 0.3, -0.2),
+            30.0,
+            [40.0, -25.0, 80.0],
+            0.85,
+        ),
+        (
+            Vector3::new(-0.2, 1.0, 0.4),
+            -25.0,
+            [-90.0, 10.0, 5.0],
+            1.15,
+        ),
+        (
+            Vector3::new(0.1, -0.3, 1.0),
+            20.0,
+            [15.0, 60.0, -30.0],
+            0.92,
+        ),
+        (Vector3::new(1.0, 1.0, 1.0), -30.0, [0.0, 0.0, 100.0], 1.07),
+    ];
+    for (i, (axis, deg, shift, scale)) in cases.into_iter().enumerate() {
+        let r = Rotation3::from_axis_angle(&Unit::new_normalize(axis), f64::to_radians(deg));
+        let by = Similarity {
+            rotation: rows(r.matrix()),
+            scale,
+            translation: shift,
+        };
+        let mut moved = scan().clone();
+        for p in &mut moved.positions {
+            *p = by.apply(*p);
+        }
+        let label = format!("case {i} ({deg} deg, scale {scale})");
+        let (auto, search, seconds) = detect_on(&moved);
+        println!("{label}: search {search:.2} s, detection {seconds:.2} s");
+        let to_given = compare(&auto, &by, &label);
+        assert!(to_given <= 3.0 * scale, "{label}: median {to_given:.2} mm");
+        let follow: Vec<f64> = base
+            .landmarks
+            .iter()
+            .map(|(name, l)| {
+                let got = auto.landmarks[name].position_mm;
+                dist(got, by.apply(l.position_mm)) / scale
+            })
+            .collect();
+        let worst = follow.iter().copied().fold(0.0, f64::max);
+        let m = median(follow);
+        println!("{label}: moved with the scan: median {m:.2} mm, worst {worst:.2} mm (scan mm)");
+        assert!(
+            m <= 3.0,
+            "{label}: the landmarks did not follow: median {m:.2} mm"
+        );
+    }
+}
+
+/// The CT's skin (-300 HU, the largest piece) and its scanned region.
+fn ct_skin() -> (TriSurface, (Vec3, Vec3)) {
+    let volume =
+        facetwin::imaging::read_nifti_volume(sample_data(facetwin::imaging::samples::CRANIUM_CT))
+            .unwrap();
+    let ct = facetwin::cli::fit::ct_patient_of(&volume).unwrap();
+    (ct.skin, ct.region)
+}
+
+#[test]
+fn the_automatic_landmarks_on_the_ct_skin_are_anatomically_plausible() {
+    use facetwin::register::align::MODEL_TO_RAS;
+    let (skin, region) = ct_skin();
+    let index = SurfaceIndex::new(&skin).unwrap();
+    let patient = PatientSkin::new(&skin.positions, &index, Some(region));
+    let start = volume_start(face(), &patient, MODEL_TO_RAS).unwrap();
+    let model_landmarks = model().landmark_set();
+    let m = ModelLandmarks {
+        landmarks: &model_landmarks,
+        skin: model_skin(),
+    };
+    let auto = detect(&m, &index, Some(region), &start.transform).unwrap();
+    println!("CT region {region:?}; detection {:.2} s", auto.seconds);
+    for (name, l) in &auto.landmarks {
+        println!(
+            "CT (RAS mm): {name:<20} [{:7.1}, {:7.1}, {:7.1}]  confidence {:.2}",
+            l.position_mm[0], l.position_mm[1], l.position_mm[2], l.confidence
+        );
+    }
+    let at = |name: &str| {
+        auto.landmarks
+            .get(name)
+            .unwrap_or_else(|| panic!("no automatic {name} on the CT"))
+            .position_mm
+    };
+    // RAS: x toward the subject's right, y anterior, z superior.
+    let (prn, sn, n) = (at("pronasale"), at("subnasale"), at("nasion"));
+    assert!(
+        prn[1] > sn[1] + 5.0,
+        "pronasale {prn:?} not anterior of subnasale {sn:?}"
+    );
+    assert!(
+        prn[1] > n[1] + 5.0,
+        "pronasale {prn:?} not anterior of nasion {n:?}"
+    );
+    assert!(
+        n[2] > prn[2] + 25.0 && sn[2] < prn[2],
+        "nasion {n:?}, pronasale {prn:?}, subnasale {sn:?} out of order"
+    );
+    let (er, el) = (at("endocanthion_right"), at("endocanthion_left"));
+    let inner = dist(er, el);
+    assert!(
+        (25.0..=40.0).contains(&inner),
+        "endocanthion distance {inner:.1} mm"
+    );
+    let (xr, xl) = (at("exocanthion_right"), at("exocanthion_left"));
+    let outer = dist(xr, xl);
+    assert!(
+        (75.0..=110.0).contains(&outer),
+        "exocanthion distance {outer:.1} mm"
+    );
+    let tilt = ((xl[2] - xr[2]) / outer).asin().to_degrees();
+    assert!(
+        tilt.abs() < 5.0,
+        "the eyes are not level: {tilt:.1} degrees"
+    );
+    println!("CT: endocanthions {inner:.1} mm apart, exocanthions {outer:.1} mm, eye line tilt {tilt:.1} deg");
+}
