@@ -11,7 +11,9 @@ use std::sync::OnceLock;
 use facetwin::mesh::{FaceModel, Landmarks, TriSurface, Vec3};
 use facetwin::register::align::Similarity;
 use facetwin::register::closest::SurfaceIndex;
-use facetwin::register::landmarks::{detect, AutoLandmarks, ModelLandmarks, IBUG_COUNTERPARTS};
+use facetwin::register::landmarks::{
+    detect, AutoLandmarks, ModelLandmarks, CONFIDENT, IBUG_COUNTERPARTS,
+};
 use facetwin::register::orientation::{surface_start, volume_start, ModelFace, PatientSkin};
 use nalgebra::{Rotation3, Unit, Vector3};
 
@@ -150,16 +152,6 @@ fn compare_with(
             "{label}: {name:<20} {d:6.2} mm  confidence {:.2}{prior}",
             got.confidence
         );
-        if std::env::var("FACETWIN_DEBUG_PROFILE").is_ok() {
-            let f = &auto.face_frame;
-            let r = |v: Vec3| v.map(|x| (x * 10.0).round() / 10.0);
-            println!(
-                "   local: got {:?} given {:?} start {:?}",
-                r(f.local(got.position_mm)),
-                r(f.local(want)),
-                start.map(|s| r(f.local(s.apply(model_landmarks.get(name).unwrap()))))
-            );
-        }
         distances.push(d);
     }
     let m = median(distances);
@@ -282,17 +274,28 @@ fn the_automatic_landmarks_on_the_ct_skin_are_anatomically_plausible() {
     };
     // RAS: x toward the subject's right, y anterior, z superior.
     let (prn, sn, n) = (at("pronasale"), at("subnasale"), at("nasion"));
+    for name in ["pronasale", "subnasale", "nasion"] {
+        let c = auto.landmarks[name].confidence;
+        assert!(c >= CONFIDENT, "{name}: confidence {c:.2} on the CT");
+    }
+    // The nose projects 8 to 35 mm in front of the subnasale and the nasion; the nasion lies 35
+    // to 60 mm above the nose tip, the subnasale 10 to 30 mm below it.
+    let projection = prn[1] - sn[1];
     assert!(
-        prn[1] > sn[1] + 5.0,
-        "pronasale {prn:?} not anterior of subnasale {sn:?}"
+        (8.0..=35.0).contains(&projection),
+        "pronasale {prn:?} vs subnasale {sn:?}: {projection:.1} mm"
     );
     assert!(
-        prn[1] > n[1] + 5.0,
-        "pronasale {prn:?} not anterior of nasion {n:?}"
+        (8.0..=40.0).contains(&(prn[1] - n[1])),
+        "pronasale {prn:?} vs nasion {n:?}"
     );
     assert!(
-        n[2] > prn[2] + 25.0 && sn[2] < prn[2],
-        "nasion {n:?}, pronasale {prn:?}, subnasale {sn:?} out of order"
+        (35.0..=60.0).contains(&(n[2] - prn[2])),
+        "nasion {n:?} vs pronasale {prn:?}"
+    );
+    assert!(
+        (10.0..=30.0).contains(&(prn[2] - sn[2])),
+        "subnasale {sn:?} vs pronasale {prn:?}"
     );
     let (er, el) = (at("endocanthion_right"), at("endocanthion_left"));
     let inner = dist(er, el);
@@ -312,4 +315,73 @@ fn the_automatic_landmarks_on_the_ct_skin_are_anatomically_plausible() {
         "the eyes are not level: {tilt:.1} degrees"
     );
     println!("CT: endocanthions {inner:.1} mm apart, exocanthions {outer:.1} mm, eye line tilt {tilt:.1} deg");
+}
+
+/// The automatic landmarks written as a Slicer `.mrk.json` and read back give the same points;
+/// the file follows Slicer's conventions: the schema, a point list ("Fiducial") whose
+/// `coordinateSystem` is stated (LPS: the RAS x and y negated), mm, every point defined, labelled
+/// and described with its confidence.
+#[test]
+fn the_automatic_landmarks_round_trip_through_a_slicer_markups_file() {
+    let (auto, _, _) = detect_on(scan());
+    let dir = std::env::temp_dir().join(format!("facetwin-landmarks-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("auto.mrk.json");
+    auto.write_markups(&path).unwrap();
+    let text = std::fs::read_to_string(&path).unwrap();
+    let json: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(
+        json["@schema"],
+        "https://raw.githubusercontent.com/slicer/slicer/master/Modules/Loadable/Markups/Resources/Schema/markups-schema-v1.0.3.json#"
+    );
+    let markup = &json["markups"][0];
+    assert_eq!(markup["type"], "Fiducial");
+    assert_eq!(markup["coordinateSystem"], "LPS");
+    assert_eq!(markup["coordinateUnits"], "mm");
+    let points = markup["controlPoints"].as_array().unwrap();
+    let written = auto.as_landmarks();
+    assert_eq!(points.len(), written.names.len());
+    for (point, (name, ras)) in points
+        .iter()
+        .zip(written.names.iter().zip(&written.positions))
+    {
+        assert_eq!(point["label"], name.as_str());
+        assert_eq!(point["positionStatus"], "defined");
+        let lps: Vec<f64> = point["position"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert_eq!(lps, vec![-ras[0], -ras[1], ras[2]], "{name}");
+        let confidence = auto.landmarks[name].confidence;
+        let description = point["description"].as_str().unwrap();
+        assert!(
+            description.contains(&format!("confidence {confidence:.2}")),
+            "{name}: {description}"
+        );
+    }
+    let back = facetwin::imaging::read_landmarks(&path).unwrap();
+    assert_eq!(back.names, written.names);
+    for (a, b) in back.positions.iter().zip(&written.positions) {
+        assert!(dist(*a, *b) < 1e-9, "{a:?} vs {b:?}");
+    }
+    // The same file stated in RAS reads to the same points.
+    let mut ras = json.clone();
+    ras["markups"][0]["coordinateSystem"] = "RAS".into();
+    for (point, p) in ras["markups"][0]["controlPoints"]
+        .as_array_mut()
+        .unwrap()
+        .iter_mut()
+        .zip(&written.positions)
+    {
+        point["position"] = serde_json::json!(p);
+    }
+    let back =
+        facetwin::imaging::landmarks_io::parse_slicer_markups(&ras.to_string(), "ras.mrk.json")
+            .unwrap();
+    for (a, b) in back.positions.iter().zip(&written.positions) {
+        assert!(dist(*a, *b) < 1e-9, "RAS file: {a:?} vs {b:?}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
 }

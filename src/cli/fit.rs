@@ -36,6 +36,11 @@ pub struct FitArgs {
     /// The patient's landmarks (Slicer .mrk.json or menpo .ljson, named ibug_01..ibug_68).
     #[arg(long)]
     pub landmarks: Option<PathBuf>,
+    /// Writes the automatic landmarks found on the patient's skin (nasion, pronasale, ... each with
+    /// its confidence in the point's description) as a 3D Slicer point list (.mrk.json; LPS mm,
+    /// `coordinateSystem` stated), from the start without landmarks.
+    #[arg(long)]
+    pub landmarks_out: Option<PathBuf>,
     /// The length unit of the patient's data (m, cm, mm or um): a surface's numbers (default mm);
     /// a volume's voxel sizes and origin as its header gives them (for a header that states no
     /// unit, or a wrong one). A patient whose size is implausible for a head in mm (30 to 1500 mm)
@@ -242,6 +247,17 @@ pub fn run(args: &FitArgs) -> crate::Result<()> {
         },
         ..FitParams::default()
     };
+    if let Some(path) = &args.landmarks_out {
+        let index = crate::register::closest::SurfaceIndex::new(&data.skin)?;
+        let (auto, _) = crate::register::landmarks::detect_with_own_start(
+            &model.mesh,
+            &skin_nodes,
+            &model_landmarks,
+            &index,
+            data.region,
+        )?;
+        auto.write_markups(path)?;
+    }
     let bar = stage_spinner();
     let result = fit_with_progress(&fit_model, &patient, &params, &|stage| {
         bar.set_message(stage.to_string())

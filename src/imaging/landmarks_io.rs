@@ -95,7 +95,25 @@ pub fn write_slicer_markups(path: impl AsRef<Path>, landmarks: &Landmarks) -> Re
     super::write_atomic(path, text.as_bytes())
 }
 
+/// Writes RAS landmarks as a Slicer point list with a description per point (e.g. an automatic
+/// landmark's confidence and rule), atomically; see [`write_slicer_markups`].
+pub fn write_slicer_markups_described(
+    path: impl AsRef<Path>,
+    landmarks: &Landmarks,
+    descriptions: &[String],
+) -> Result<()> {
+    let path = path.as_ref();
+    let text = slicer_markups_json_described(landmarks, descriptions);
+    super::write_atomic(path, text.as_bytes())
+}
+
 pub fn slicer_markups_json(landmarks: &Landmarks) -> String {
+    slicer_markups_json_described(landmarks, &[])
+}
+
+/// The Slicer point list of RAS `landmarks` (written in LPS, `coordinateSystem` stated), point
+/// `i` described by `descriptions[i]` (empty where there is none).
+pub fn slicer_markups_json_described(landmarks: &Landmarks, descriptions: &[String]) -> String {
     let points: Vec<Value> = landmarks
         .names
         .iter()
@@ -105,7 +123,7 @@ pub fn slicer_markups_json(landmarks: &Landmarks) -> String {
             json!({
                 "id": (i + 1).to_string(),
                 "label": name,
-                "description": "",
+                "description": descriptions.get(i).map_or("", String::as_str),
                 "associatedNodeID": "",
                 "position": [-p[0], -p[1], p[2]],
                 "orientation": [-1.0, -0.0, -0.0, -0.0, -1.0, -0.0, 0.0, 0.0, 1.0],

@@ -10,7 +10,11 @@
 //!    ([`profile`]).
 //! 4. The landmarks off the midline (endocanthions, exocanthions, cheilions) are the model's,
 //!    carried by a rigid ICP of the model's skin around each onto the patient's skin: a local
-//!    match of the eye's corner or the mouth's corner shape ([`patch`]).
+//!    match of the eye's corner or the mouth's corner shape ([`patch`]); the endocanthion is
+//!    then the bottom of the outer skin's hollow at the eye's medial corner.
+//! 5. The model's landmarks are put on the confident ones found ([`landmark_start`]) and the
+//!    steps run once more from that start, so that the result depends on the face rather than
+//!    on where the orientation search's ICP stopped.
 //!
 //! Confidence (0..1) says how well defined the feature was: the prominence of a profile feature
 //! against the skin's noise, how far it moved from the start's estimate, how well a patch
@@ -22,7 +26,7 @@ use std::time::Instant;
 
 use crate::mesh::{Landmarks, TriSurface, Vec3, VolumeMesh};
 
-use super::align::{fit_similarity, Similarity};
+use super::align::{fit_similarity, IcpOutcome, Similarity};
 use super::closest::SurfaceIndex;
 
 pub mod frame;
@@ -139,6 +143,51 @@ impl AutoLandmarks {
     }
 }
 
+impl AutoLandmarks {
+    /// Writes the landmarks as a 3D Slicer point list (`.mrk.json`): the patient frame taken as
+    /// RAS mm (facetwin's frame for volumes and for surfaces without frame information), written
+    /// in LPS with `coordinateSystem` stated; each point's description gives its confidence and
+    /// rule.
+    pub fn write_markups(&self, path: impl AsRef<std::path::Path>) -> crate::Result<()> {
+        let descriptions: Vec<String> = NAMES
+            .iter()
+            .filter_map(|n| self.landmarks.get(*n))
+            .map(|l| format!("automatic, confidence {:.2}: {}", l.confidence, l.rule))
+            .collect();
+        crate::imaging::landmarks_io::write_slicer_markups_described(
+            path,
+            &self.as_landmarks(),
+            &descriptions,
+        )
+    }
+}
+
+/// The start without landmarks ([`super::orientation`]: around the declared RAS frame when a
+/// `region` is given, i.e. for a volume's skin; searched for a surface) and the landmarks
+/// detected from it, for a caller that has not run the fit's own start. `mesh`, `skin_nodes`
+/// and `model_landmarks` are the generic model's (model frame).
+pub fn detect_with_own_start(
+    mesh: &VolumeMesh,
+    skin_nodes: &[u32],
+    model_landmarks: &Landmarks,
+    skin: &SurfaceIndex,
+    region: Option<(Vec3, Vec3)>,
+) -> crate::Result<(AutoLandmarks, IcpOutcome)> {
+    use super::orientation::{surface_start, volume_start, ModelFace, PatientSkin};
+    let face = ModelFace::new(mesh, skin_nodes)?;
+    let patient = PatientSkin::new(skin.positions(), skin, region);
+    let start = match region {
+        Some(_) => volume_start(&face, &patient, super::align::MODEL_TO_RAS)?,
+        None => surface_start(&face, &patient)?,
+    };
+    let model_skin = ModelLandmarks::skin_of(mesh, skin_nodes);
+    let model = ModelLandmarks {
+        landmarks: model_landmarks,
+        skin: &model_skin,
+    };
+    Ok((detect(&model, skin, region, &start.transform)?, start))
+}
+
 /// The generic model as the detection sees it (the model's frame, mm).
 pub struct ModelLandmarks<'a> {
     /// The model's named landmarks: at least those of [`NAMES`].
@@ -176,6 +225,23 @@ pub fn detect(
     start: &Similarity,
 ) -> crate::Result<AutoLandmarks> {
     let clock = Instant::now();
+    let first = detect_once(model, skin, region, start)?;
+    let mut out = match landmark_start(&first, model.landmarks)? {
+        Some(refined) => detect_once(model, skin, region, &refined)?,
+        None => first,
+    };
+    out.seconds = clock.elapsed().as_secs_f64();
+    Ok(out)
+}
+
+/// One pass of [`detect`] from `start`.
+fn detect_once(
+    model: &ModelLandmarks,
+    skin: &SurfaceIndex,
+    region: Option<(Vec3, Vec3)>,
+    start: &Similarity,
+) -> crate::Result<AutoLandmarks> {
+    let clock = Instant::now();
     let mut prior = BTreeMap::new();
     for name in NAMES {
         let p = model.landmarks.get(name).ok_or_else(|| {
@@ -188,7 +254,13 @@ pub fn detect(
     let mut landmarks = rules::midline(&prior, skin, region, start)?;
     let frame = landmarks.frame;
     for name in NAMES.iter().filter(|n| !MIDLINE.contains(n)) {
-        let found = patch::matched(name, prior[name], model.skin, skin, start)?;
+        let mut found = patch::matched(name, prior[name], model.skin, skin, start)?;
+        if name.starts_with("endocanthion") {
+            if let Some(p) = patch::deepest_near(&frame, skin, found.position_mm) {
+                found.position_mm = p;
+                found.rule = "deepest skin point of the hollow at the eye's medial corner, about the model's matched there";
+            }
+        }
         landmarks.found.insert(name.to_string(), found);
     }
     rules::symmetry_confidence(&mut landmarks.found, &frame);

@@ -7,6 +7,7 @@ use crate::mesh::{TriSurface, Vec3};
 use super::super::align::{icp, Similarity};
 use super::super::closest::SurfaceIndex;
 use super::super::vec::{dist, scale};
+use super::frame::FaceFrame;
 use super::AutoLandmark;
 
 /// The model's skin within this radius of the landmark (model mm) is matched.
@@ -78,4 +79,43 @@ pub fn matched(
         confidence,
         rule: "the model's skin around it matched to the patient's by rigid ICP from the start",
     })
+}
+
+/// The medial canthus's window about the matched endocanthion (model mm: sideways, up and down,
+/// in depth either way).
+const CANTHUS_WINDOW_MM: [f64; 3] = [8.0, 6.0, 20.0];
+
+/// Spacing of the rays cast from the front over the canthus's window (model mm).
+const RAY_STEP_MM: f64 = 0.5;
+
+/// The endocanthion refined on the skin: the deepest point (the least anterior, in the face's
+/// frame) of the outer skin, as rays cast backwards from in front of the face first meet it,
+/// within [`CANTHUS_WINDOW_MM`] of the matched point: the medial corner of the eye is the bottom
+/// of the hollow between the nose's side and the eyeball. Only the outer skin counts (a CT's
+/// skin surface also lines the orbits' and the nose's air spaces behind it). `None` when no ray
+/// meets the skin within the window.
+pub fn deepest_near(frame: &FaceFrame, skin: &SurfaceIndex, around: Vec3) -> Option<Vec3> {
+    let centre = frame.local(around);
+    let window = CANTHUS_WINDOW_MM.map(|w| w * frame.scale);
+    let step = RAY_STEP_MM * frame.scale;
+    let back = [0, 1, 2].map(|a| -frame.anterior[a]);
+    let steps = |half: f64| (-(half / step) as i64)..=((half / step) as i64);
+    let mut best: Option<(f64, Vec3)> = None;
+    for i in steps(window[0]) {
+        for j in steps(window[1]) {
+            let origin = frame.world([
+                centre[0] + i as f64 * step,
+                centre[1] + j as f64 * step,
+                centre[2] + window[2],
+            ]);
+            let Some((t, _)) = skin.first_hit(origin, back, 0.0, 2.0 * window[2]) else {
+                continue;
+            };
+            let depth = window[2] - t;
+            if best.is_none_or(|b| depth < b.0) {
+                best = Some((depth, [0, 1, 2].map(|a| origin[a] + t * back[a])));
+            }
+        }
+    }
+    best.map(|b| b.1)
 }

@@ -19,7 +19,7 @@ use super::AutoLandmark;
 /// Window about the start's estimate in which the nose tip is searched (model mm, up and down).
 const NOSE_WINDOW_MM: f64 = 15.0;
 /// The forehead band above the start's nasion where the glabella is searched (model mm).
-const GLABELLA_BAND_MM: (f64, f64) = (5.0, 35.0);
+const GLABELLA_BAND_MM: (f64, f64) = (0.0, 40.0);
 /// Window about the start's pogonion (model mm, up and down) in which the chin's most anterior
 /// point anchors the chin's outline.
 const CHIN_WINDOW_MM: f64 = 12.0;
@@ -125,10 +125,13 @@ const LOWER: [(&str, bool); 6] = [
     ("mentolabial_sulcus", true),
     ("pogonion", false),
 ];
+/// Features of the lower profile are looked for only this far (model mm) above the end of the
+/// data's profile when the chin is not in the data.
+const CUT_MARGIN_MM: f64 = 5.0;
 /// Rounds of the lower profile's alternation.
 const LOWER_ROUNDS: usize = 20;
 
-fn lower_features(profile: &[ProfilePoint], starts: [f64; 6]) -> Option<[Feature; 6]> {
+fn lower_features(profile: &[ProfilePoint], starts: &[f64]) -> Option<Vec<Feature>> {
     let last = profile.len().checked_sub(1)?;
     let nearest = |up: f64| {
         (1..last)
@@ -147,16 +150,20 @@ fn lower_features(profile: &[ProfilePoint], starts: [f64; 6]) -> Option<[Feature
     for k in 1..index.len() {
         index[k] = index[k].max(index[k - 1] + 1);
     }
-    if index[7] > last {
+    let count = starts.len();
+    if index[count + 1] > last {
         return None;
     }
-    let mut features = [Feature {
-        index: 0,
-        prominence_mm: 0.0,
-    }; 6];
+    let mut features = vec![
+        Feature {
+            index: 0,
+            prominence_mm: 0.0,
+        };
+        count
+    ];
     for _ in 0..LOWER_ROUNDS {
         let mut moved = false;
-        for k in 1..=6 {
+        for k in 1..=count {
             let (lo, hi) = (index[k - 1], index[k + 1]);
             let concave = LOWER[k - 1].1;
             let sign = if concave { 1.0 } else { -1.0 };
@@ -204,15 +211,9 @@ fn put_lower(
     let chin = (p + 1..env.len())
         .filter(|&i| (env[i].up - height("pogonion")).abs() <= reach)
         .max_by(|&a, &b| env[a].anterior.total_cmp(&env[b].anterior));
-    let Some(chin) = chin else { return };
-    let Some(me) = lowest_near(cut, &env[chin], CHIN_RADIUS_MM * s, CHIN_BACK_MM * s) else {
-        return;
-    };
-    let mut profile: Vec<ProfilePoint> =
-        env[p..].iter().copied().filter(|q| q.up > me.up).collect();
-    profile.push(me);
+    let me = chin.and_then(|c| lowest_near(cut, &env[c], CHIN_RADIUS_MM * s, CHIN_BACK_MM * s));
     let h = |n: &str| height(n);
-    let starts = [
+    let all_starts = [
         h("subnasale"),
         h("labrale_superius"),
         h("stomion"),
@@ -220,6 +221,29 @@ fn put_lower(
         0.5 * (h("labrale_inferius") + h("pogonion")),
         h("pogonion"),
     ];
+    // Without the chin (a CT cut under the mouth) the profile ends where the data do: only the
+    // features whose estimates lie at least CUT_MARGIN_MM above that end are looked for.
+    let (profile, starts): (Vec<ProfilePoint>, &[f64]) = match me {
+        Some(me) => {
+            let mut profile: Vec<ProfilePoint> =
+                env[p..].iter().copied().filter(|q| q.up > me.up).collect();
+            profile.push(me);
+            (profile, &all_starts)
+        }
+        None => {
+            let profile = env[p..].to_vec();
+            let end = profile.last().map_or(f64::INFINITY, |q| q.up);
+            let count = all_starts
+                .iter()
+                .take_while(|&&u| u > end + CUT_MARGIN_MM * s)
+                .count()
+                .min(4);
+            (profile, &all_starts[..count])
+        }
+    };
+    if starts.is_empty() {
+        return;
+    }
     let Some(features) = lower_features(&profile, starts) else {
         return;
     };
@@ -241,7 +265,10 @@ fn put_lower(
             );
         }
     }
-    let pog = &profile[features[5].index];
+    let (Some(me), Some(pog)) = (me, features.get(5)) else {
+        return;
+    };
+    let pog = &profile[pog.index];
     put(
         "menton",
         me.point,
@@ -294,14 +321,20 @@ pub fn midline(
     };
     let nose_reach = NOSE_WINDOW_MM * s;
     let p = most_anterior(&env, window(height("pronasale"), -nose_reach, nose_reach));
-    let g = most_anterior(
-        &env,
-        window(
-            height("nasion"),
-            GLABELLA_BAND_MM.0 * s,
-            GLABELLA_BAND_MM.1 * s,
-        ),
+    let band = window(
+        height("nasion"),
+        GLABELLA_BAND_MM.0 * s,
+        GLABELLA_BAND_MM.1 * s,
     );
+    // The glabella: the forehead's point most in front of the chord from the nose tip to the
+    // band's top (the forehead slopes back, so "most anterior" would take the band's bottom,
+    // which may lie under the nasion).
+    let g = p.zip(band.clone().next()).and_then(|(p, top)| {
+        band.clone().min_by(|&a, &b| {
+            profile_depth(&env[p], &env[top], &env[a])
+                .total_cmp(&profile_depth(&env[p], &env[top], &env[b]))
+        })
+    });
     let n = p.zip(g).and_then(|(p, g)| deepest_between(&env, g, p));
     if let Some(p) = p {
         put_lower(&mut put, &env, &cut, p, &height, s);
@@ -393,7 +426,7 @@ mod tests {
             anterior: anterior + 0.4 * up,
             point: [0.0; 3],
         });
-        let f = lower_features(&profile, [-12.0, -20.0, -23.0, -28.0, -38.0, -40.0]).unwrap();
+        let f = lower_features(&profile, &[-12.0, -20.0, -23.0, -28.0, -38.0, -40.0]).unwrap();
         let heights: Vec<f64> = f.iter().map(|f| profile[f.index].up).collect();
         assert_eq!(
             heights,
