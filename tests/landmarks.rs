@@ -385,3 +385,44 @@ fn the_automatic_landmarks_round_trip_through_a_slicer_markups_file() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// From a start turned 90 degrees (about the vertical: the model looking at the cheek; about the
+/// face's normal: the face on its side) the landmarks are not confident: the detection says so
+/// instead of giving a face that is not there.
+#[test]
+fn a_start_90_degrees_off_gives_unconfident_landmarks() {
+    let (_, _, _, start) = detect_with_start(scan());
+    let index = SurfaceIndex::new(scan()).unwrap();
+    let model_landmarks = model().landmark_set();
+    let m = ModelLandmarks {
+        landmarks: &model_landmarks,
+        skin: model_skin(),
+    };
+    let good = detect(&m, &index, None, &start).unwrap();
+    for (name, axis) in [
+        ("about the vertical", Vector3::y()),
+        ("about the face's normal", Vector3::z()),
+    ] {
+        let turn = Rotation3::from_axis_angle(&Unit::new_normalize(axis), f64::to_radians(90.0));
+        let r = nalgebra::Matrix3::from_fn(|i, j| start.rotation[i][j]) * turn.matrix();
+        let wrong = Similarity {
+            rotation: rows(&r),
+            ..start
+        };
+        let auto = detect(&m, &index, None, &wrong).unwrap();
+        let confident = auto
+            .confidences()
+            .iter()
+            .filter(|&&c| c >= CONFIDENT)
+            .count();
+        let mean =
+            |a: &AutoLandmarks| a.confidences().iter().sum::<f64>() / a.confidences().len() as f64;
+        println!(
+            "{name}: {confident} confident, mean confidence {:.2} (right start {:.2}), confident {}",
+            mean(&auto),
+            mean(&good),
+            auto.confident
+        );
+        assert!(!auto.confident, "{name}: {auto:?}");
+    }
+}
