@@ -435,7 +435,7 @@ const format = (p) => p.map((v) => v.toFixed(1)).join(', ');
 function renderLists() {
   $('#landmarks').replaceChildren(...state.landmarks.map((l, i) => {
     const item = document.createElement('li');
-    item.textContent = `${l.label}: ${format(l.position)} mm`;
+    item.textContent = `${l.label}: ${format(l.position)} mm${l.description ? ` (${l.description})` : ''}`;
     item.append(removeButton(() => state.landmarks.splice(i, 1)));
     return item;
   }));
@@ -556,7 +556,7 @@ function markupsJson() {
       controlPoints: state.landmarks.map((l, i) => ({
         id: String(i + 1),
         label: l.label,
-        description: '',
+        description: l.description ?? '',
         associatedNodeID: '',
         position: [-l.position[0], -l.position[1], l.position[2]],
         orientation: [-1, 0, 0, 0, -1, 0, 0, 0, 1],
@@ -575,13 +575,17 @@ async function saveLandmarks() {
   setStatus(`saved ${state.landmarks.length} landmark(s) to ${state.caseName}/landmarks.mrk.json`);
 }
 
-async function loadLandmarks() {
-  const markups = await json(`/api/files/${encodePath(`${state.caseName}/landmarks.mrk.json`)}`);
+/// Loads the case's `file` (a Slicer point list, LPS or RAS): `landmarks.mrk.json` as saved, or
+/// `auto_landmarks.mrk.json`, the automatic landmarks of `model fit --landmarks-out` (each
+/// point's description gives its confidence); moved and saved, they become the case's landmarks.
+async function loadLandmarks(file = 'landmarks.mrk.json') {
+  const markups = await json(`/api/files/${encodePath(`${state.caseName}/${file}`)}`);
   const markup = markups.markups?.[0];
   const lps = (markup?.coordinateSystem ?? 'LPS').toUpperCase() === 'LPS';
   state.landmarks = (markup?.controlPoints ?? []).map((p) => ({
     label: p.label,
     position: lps ? [-p.position[0], -p.position[1], p.position[2]] : p.position,
+    description: p.description ?? '',
   }));
   renderLists();
   repaint();
@@ -861,7 +865,8 @@ function wire() {
     canvas.addEventListener('click', (event) => { if (state.volume) place(clickedWorld(plane, canvas, event)); });
   }
   $('#save-landmarks').addEventListener('click', guarded(saveLandmarks));
-  $('#load-landmarks').addEventListener('click', guarded(loadLandmarks));
+  $('#load-landmarks').addEventListener('click', guarded(() => loadLandmarks()));
+  $('#load-auto-landmarks').addEventListener('click', guarded(() => loadLandmarks('auto_landmarks.mrk.json')));
   $('#solve').addEventListener('click', guarded(solve));
   $('#train').addEventListener('click', guarded(train));
   $('#fit').addEventListener('click', guarded(fit));
