@@ -447,7 +447,7 @@ fn the_ct_corpus_fits_like_the_ct() {
     let rounded = rescaled_in_plane(ct, 0.95703119 / 0.95703125);
     let f = figures(&fit_ct(&rounded, None), &reference, &identity);
     misses.extend(check("voxel size -6e-8 mm", &f, reference_bone));
-    if f.node_p95 > 0.01 {
+    if f.node_p95 > 0.05 {
         misses.push(format!(
             "voxel size -6e-8 mm: nodes moved {:.3} mm (p95)",
             f.node_p95

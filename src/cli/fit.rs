@@ -255,22 +255,19 @@ pub fn run(args: &FitArgs) -> crate::Result<()> {
         },
         ..FitParams::default()
     };
-    if let Some(path) = &args.landmarks_out {
-        let index = crate::register::closest::SurfaceIndex::new(&data.skin)?;
-        let (auto, _) = crate::register::landmarks::detect_with_own_start(
-            &model.mesh,
-            &skin_nodes,
-            &model_landmarks,
-            &index,
-            data.region,
-        )?;
-        auto.write_markups(path)?;
-    }
     let bar = stage_spinner();
     let result = fit_with_progress(&fit_model, &patient, &params, &|stage| {
         bar.set_message(stage.to_string())
     })?;
     bar.finish_and_clear();
+    if let Some(path) = &args.landmarks_out {
+        let auto = result.report.automatic_landmarks.as_ref().ok_or_else(|| {
+            crate::Error::Invalid(
+                "--landmarks-out: no automatic landmarks (they are found only when no --landmarks are given, on a model with landmarks)".into(),
+            )
+        })?;
+        auto.write_markups(path)?;
+    }
     let mut fitted = model.clone();
     fitted.mesh = result.mesh;
     for landmark in fitted.landmarks.values_mut() {

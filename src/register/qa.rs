@@ -67,6 +67,10 @@ pub struct QaReport {
     /// The patient's anatomy where the fit put the face: its mirror symmetry about the fitted
     /// face's mid-plane and the nose at the fitted nose tip.
     pub anatomy_checks: super::fit::checks::AnatomyChecks,
+    /// Facial landmarks found on the patient's skin without landmarks given (the patient's input
+    /// frame, mm; each with a confidence), the start's when they are confident; `None` when
+    /// landmarks were given or the model has none.
+    pub automatic_landmarks: Option<super::landmarks::AutoLandmarks>,
     /// "landmarks_tps", "anatomical_axes_icp" (a volume's data, in its patient frame) or
     /// "orientation_search_icp" (a surface in an unknown frame).
     pub start: String,

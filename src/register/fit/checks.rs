@@ -276,6 +276,18 @@ pub fn assess(report: &QaReport) -> (FitStatus, Vec<String>) {
             ));
         }
     }
+    if let Some(auto) = report.automatic_landmarks.as_ref().filter(|a| !a.confident) {
+        let confident = auto
+            .landmarks
+            .values()
+            .filter(|l| l.confidence >= crate::register::landmarks::CONFIDENT)
+            .count();
+        verdict.doubt(format!(
+            "only {confident} of the {} automatic facial landmarks are confident ({} needed): the face's features were not all found where the start put the face; fit with landmarks",
+            auto.landmarks.len(),
+            crate::register::landmarks::MIN_CONFIDENT
+        ));
+    }
     if let Some(reverse) = &report.patient_skin_to_model {
         reverse_checks(&mut verdict, &reverse.distance_mm);
     }

@@ -22,6 +22,7 @@ use super::align::{fit_similarity, IcpOutcome, MODEL_TO_RAS};
 use super::bone::{BonePairingParams, Pairing};
 use super::closest::SurfaceIndex;
 use super::image_fit::ImageFitParams;
+use super::landmarks::{self, AutoLandmarks, ModelLandmarks};
 use super::orientation::{surface_start, volume_start, ModelFace, PatientSkin, StartSearch};
 use super::qa::{distances, summarize, within_percent, QaReport};
 use super::repair::{jacobian_stats, repair, RepairParams, RepairReport};
@@ -221,7 +222,7 @@ pub fn fit_with_progress(
     let mut warnings = Vec::new();
 
     progress("global start (landmarks, or an orientation search without them)");
-    let (start, start_transform) = global_start(
+    let (start, start_transform, automatic_landmarks) = global_start(
         model,
         patient,
         &skin_index,
@@ -373,6 +374,7 @@ pub fn fit_with_progress(
         status: checks::FitStatus::Ok,
         status_reasons: Vec::new(),
         anatomy_checks,
+        automatic_landmarks,
         start,
         method,
         image_registration,
@@ -520,7 +522,7 @@ fn global_start(
     mesh: &mut VolumeMesh,
     params: &FitParams,
     warnings: &mut Vec<String>,
-) -> crate::Result<(String, Option<IcpOutcome>)> {
+) -> crate::Result<(String, Option<IcpOutcome>, Option<AutoLandmarks>)> {
     if let (Some(ml), Some(pl)) = (model.landmarks, patient.landmarks) {
         let (src, dst) = common_landmarks(ml, pl);
         if src.len() >= 4 {
@@ -530,7 +532,7 @@ fn global_start(
             for p in &mut mesh.positions {
                 *p = tps.apply(similarity.apply(*p));
             }
-            return Ok(("landmarks_tps".into(), None));
+            return Ok(("landmarks_tps".into(), None, None));
         }
         warnings.push(format!(
             "only {} landmark names are common to the model and the patient (4 needed); started without landmarks instead",
@@ -555,10 +557,59 @@ fn global_start(
             refined.transform.scale, refined.rms_mm
         ));
     }
-    for p in &mut mesh.positions {
-        *p = refined.transform.apply(*p);
+    let auto = model.landmarks.and_then(|ml| {
+        let model_skin = ModelLandmarks::skin_of(mesh, model.skin_nodes);
+        let found = landmarks::detect(
+            &ModelLandmarks {
+                landmarks: ml,
+                skin: &model_skin,
+            },
+            skin_index,
+            patient.scanned_region,
+            &refined.transform,
+        );
+        match found {
+            Ok(auto) => Some(auto),
+            Err(e) => {
+                warnings.push(format!("no automatic landmarks: {e}"));
+                None
+            }
+        }
+    });
+    let confident = auto.as_ref().filter(|a| a.confident);
+    match (confident, model.landmarks) {
+        (Some(auto), Some(ml)) if START_FROM_AUTOMATIC_LANDMARKS => {
+            let found = confident_landmarks(auto);
+            let (src, dst) = common_landmarks(ml, &found);
+            let similarity = fit_similarity(&src, &dst, true)?;
+            let moved: Vec<Vec3> = src.iter().map(|p| similarity.apply(*p)).collect();
+            let tps = ThinPlateSpline::fit(&moved, &dst, params.tps_regularisation)?;
+            for p in &mut mesh.positions {
+                *p = tps.apply(similarity.apply(*p));
+            }
+        }
+        _ => {
+            for p in &mut mesh.positions {
+                *p = refined.transform.apply(*p);
+            }
+        }
     }
-    Ok((name.into(), Some(refined)))
+    Ok((name.into(), Some(refined), auto))
+}
+
+/// Whether a confident set of automatic landmarks replaces the search's similarity as the start
+/// (their similarity and thin-plate spline, as given landmarks are used).
+const START_FROM_AUTOMATIC_LANDMARKS: bool = true;
+
+/// The automatic landmarks at or above [`landmarks::CONFIDENT`].
+fn confident_landmarks(auto: &AutoLandmarks) -> Landmarks {
+    let (names, positions) = auto
+        .landmarks
+        .iter()
+        .filter(|(_, l)| l.confidence >= landmarks::CONFIDENT)
+        .map(|(n, l)| (n.clone(), l.position_mm))
+        .unzip();
+    Landmarks { names, positions }
 }
 
 #[cfg(test)]

@@ -171,7 +171,7 @@ pub fn detect_with_own_start(
     skin_nodes: &[u32],
     model_landmarks: &Landmarks,
     skin: &SurfaceIndex,
-    region: Option<(Vec3, Vec3)>,
+    region: Option<crate::mesh::ScannedRegion>,
 ) -> crate::Result<(AutoLandmarks, IcpOutcome)> {
     use super::orientation::{surface_start, volume_start, ModelFace, PatientSkin};
     let face = ModelFace::new(mesh, skin_nodes)?;
@@ -221,7 +221,7 @@ impl ModelLandmarks<'_> {
 pub fn detect(
     model: &ModelLandmarks,
     skin: &SurfaceIndex,
-    region: Option<(Vec3, Vec3)>,
+    region: Option<crate::mesh::ScannedRegion>,
     start: &Similarity,
 ) -> crate::Result<AutoLandmarks> {
     let clock = Instant::now();
@@ -238,7 +238,7 @@ pub fn detect(
 fn detect_once(
     model: &ModelLandmarks,
     skin: &SurfaceIndex,
-    region: Option<(Vec3, Vec3)>,
+    region: Option<crate::mesh::ScannedRegion>,
     start: &Similarity,
 ) -> crate::Result<AutoLandmarks> {
     let clock = Instant::now();

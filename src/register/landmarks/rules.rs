@@ -282,7 +282,7 @@ fn put_lower(
 pub fn midline(
     prior: &BTreeMap<&str, Vec3>,
     skin: &SurfaceIndex,
-    region: Option<(Vec3, Vec3)>,
+    region: Option<crate::mesh::ScannedRegion>,
     start: &Similarity,
 ) -> crate::Result<Midline> {
     let tip = prior["pronasale"];
@@ -290,8 +290,7 @@ pub fn midline(
     let estimates: BTreeMap<&str, Vec3> =
         prior.iter().map(|(n, p)| (*n, start.apply(*p))).collect();
     let all: Vec<Vec3> = estimates.values().copied().collect();
-    let inside =
-        |p: &Vec3| region.is_none_or(|(lo, hi)| (0..3).all(|a| p[a] >= lo[a] && p[a] <= hi[a]));
+    let inside = |p: &Vec3| region.is_none_or(|r| r.contains(*p));
     let points: Vec<Vec3> = face_points(&start_frame, &all, skin)
         .into_iter()
         .filter(inside)
