@@ -13,7 +13,7 @@ set -euo pipefail
 cd "$(dirname "$0")"
 
 WASM_BINDGEN_VERSION=0.2.130
-APT_PACKAGES=(chromium chromium-driver calculix-ccx elastix)
+APT_PACKAGES=(chromium chromium-driver calculix-ccx calculix-ccx-test elastix)
 
 export PATH="$HOME/.cargo/bin:$PATH"
 
@@ -83,6 +83,7 @@ check_test_tools() {
   for tool in ccx elastix chromium chromedriver node npm wasm-pack wasm-bindgen; do
     have "$tool" || missing+=("$tool")
   done
+  dpkg -s calculix-ccx-test >/dev/null 2>&1 || missing+=("calculix-ccx-test (CalculiX's test decks)")
   ((${#missing[@]} == 0)) ||
     fail "missing for the tests: ${missing[*]} (./build.sh deps installs them: Debian ${APT_PACKAGES[*]}; wasm-pack and wasm-bindgen-cli from crates.io)"
 }

@@ -302,7 +302,7 @@ impl<'p> Solver<'p> {
         validate_step(&problem.step)?;
         let mut model = Model::new(problem, materials, options.volumetric)?;
         model.tangent = options.tangent;
-        let mut warnings = Vec::new();
+        let mut warnings = problem.warnings.clone();
         if !model.map.unused_nodes.is_empty() {
             warnings.push(format!(
                 "{} nodes belong to no element, truss or equation and are left out (first: node {})",

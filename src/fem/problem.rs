@@ -115,4 +115,9 @@ pub struct Problem {
     pub constraints: Vec<LinearConstraint>,
     pub trusses: Vec<Truss>,
     pub step: Step,
+    /// What the reader changed or left out of its input (an element solved as another, a
+    /// material law standing in for another, ignored fields), each naming the file and line: the
+    /// solver reports them with its statistics.
+    #[serde(default)]
+    pub warnings: Vec<String>,
 }

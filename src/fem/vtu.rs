@@ -21,14 +21,27 @@ pub struct CellField<'a> {
     pub values: &'a [f64],
 }
 
-/// The VTK type and the element's nodes in VTK order.
+/// VTK's quadratic cell types.
+pub const VTK_QUADRATIC_TETRA: u8 = 24;
+pub const VTK_QUADRATIC_HEXAHEDRON: u8 = 25;
+pub const VTK_QUADRATIC_WEDGE: u8 = 26;
+
+/// The VTK type and the element's nodes in VTK order. C3D8, C3D20 and C3D10 share VTK's node
+/// order; VTK's wedge has its first triangle's normal pointing away from the second triangle,
+/// the reverse of C3D6 / C3D15, so the triangles (and their mid-side nodes) are reversed.
 pub fn vtk_cell(kind: ElementKind, nodes: &[u32]) -> (u8, Vec<u32>) {
+    let pick = |order: &[usize]| order.iter().map(|&i| nodes[i]).collect();
     match kind {
         ElementKind::Hex8 => (VTK_HEXAHEDRON, nodes[..8].to_vec()),
-        ElementKind::Wedge6 => (
-            VTK_WEDGE,
-            vec![nodes[0], nodes[2], nodes[1], nodes[3], nodes[5], nodes[4]],
+        ElementKind::Wedge6 => (VTK_WEDGE, pick(&[0, 2, 1, 3, 5, 4])),
+        ElementKind::Hex20 | ElementKind::Hex20Reduced => {
+            (VTK_QUADRATIC_HEXAHEDRON, nodes[..20].to_vec())
+        }
+        ElementKind::Wedge15 => (
+            VTK_QUADRATIC_WEDGE,
+            pick(&[0, 2, 1, 3, 5, 4, 8, 7, 6, 11, 10, 9, 12, 14, 13]),
         ),
+        ElementKind::Tet10 => (VTK_QUADRATIC_TETRA, nodes[..10].to_vec()),
     }
 }
 

@@ -12,7 +12,7 @@ mod volume;
 
 pub use image::{ImageVolume, VoxelData};
 pub use surface::{Landmarks, Texture, TriSurface};
-pub use volume::{Element, ElementKind, VolumeMesh};
+pub use volume::{Element, ElementKind, VolumeMesh, MAX_ELEMENT_NODES};
 
 /// A point or vector in millimetres.
 pub type Vec3 = [f64; 3];

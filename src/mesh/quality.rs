@@ -111,9 +111,12 @@ pub fn element_quality(positions: &[Vec3], element: &Element) -> ElementQuality 
         .iter()
         .map(|&n| positions[n as usize])
         .collect();
-    let (corners, gauss) = match element.kind {
-        ElementKind::Hex8 => (HEX_CORNERS.to_vec(), hex_gauss_points()),
+    // Quadratic elements are judged by their corners (their first nodes).
+    let kind = corner_kind(element.kind);
+    let (corners, gauss) = match kind {
         ElementKind::Wedge6 => (WEDGE_CORNERS.to_vec(), wedge_gauss_points()),
+        ElementKind::Tet10 => (TET_CORNERS.to_vec(), vec![[0.25; 3]]),
+        _ => (HEX_CORNERS.to_vec(), hex_gauss_points()),
     };
     let mut quality = ElementQuality {
         min_corner_jacobian: f64::INFINITY,
@@ -121,12 +124,13 @@ pub fn element_quality(positions: &[Vec3], element: &Element) -> ElementQuality 
         min_scaled_jacobian: f64::INFINITY,
     };
     for xi in &corners {
-        let det = det3(&jacobian(element.kind, &x, *xi));
+        let det = det3(&jacobian(kind, &x, *xi));
         quality.min_corner_jacobian = quality.min_corner_jacobian.min(det);
     }
-    let neighbours: &[[usize; 4]] = match element.kind {
-        ElementKind::Hex8 => &HEX_CORNER_EDGES,
+    let neighbours: &[[usize; 4]] = match kind {
         ElementKind::Wedge6 => &WEDGE_CORNER_EDGES,
+        ElementKind::Tet10 => &[[0, 1, 2, 3], [1, 2, 0, 3], [2, 0, 1, 3], [3, 0, 2, 1]],
+        _ => &HEX_CORNER_EDGES,
     };
     for &[corner, a, b, c] in neighbours {
         let edges = [
@@ -147,10 +151,28 @@ pub fn element_quality(positions: &[Vec3], element: &Element) -> ElementQuality 
         quality.min_gauss_jacobian =
             quality
                 .min_gauss_jacobian
-                .min(det3(&jacobian(element.kind, &x, *xi)));
+                .min(det3(&jacobian(kind, &x, *xi)));
     }
     quality
 }
+
+/// The kind whose corner geometry is judged: the linear hexahedron or wedge for the quadratic
+/// ones; the tetrahedron by its four corners.
+fn corner_kind(kind: ElementKind) -> ElementKind {
+    match kind {
+        ElementKind::Hex20 | ElementKind::Hex20Reduced => ElementKind::Hex8,
+        ElementKind::Wedge15 => ElementKind::Wedge6,
+        other => other,
+    }
+}
+
+/// Natural coordinates of the tetrahedron's corners in C3D10 order.
+const TET_CORNERS: [Vec3; 4] = [
+    [0.0, 0.0, 0.0],
+    [1.0, 0.0, 0.0],
+    [0.0, 1.0, 0.0],
+    [0.0, 0.0, 1.0],
+];
 
 /// Natural coordinates of the `Hex8` nodes in C3D8 order.
 pub(crate) const HEX_CORNERS: [Vec3; 8] = [
@@ -222,8 +244,14 @@ fn wedge_gauss_points() -> Vec<Vec3> {
 
 /// Shape function gradients with respect to the natural coordinates.
 fn shape_gradients(kind: ElementKind, xi: Vec3) -> Vec<Vec3> {
-    match kind {
-        ElementKind::Hex8 => HEX_CORNERS
+    match corner_kind(kind) {
+        ElementKind::Tet10 => vec![
+            [-1.0, -1.0, -1.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 1.0],
+        ],
+        ElementKind::Hex8 | ElementKind::Hex20 | ElementKind::Hex20Reduced => HEX_CORNERS
             .iter()
             .map(|c| {
                 let (a, b, d) = (1.0 + c[0] * xi[0], 1.0 + c[1] * xi[1], 1.0 + c[2] * xi[2]);
@@ -234,7 +262,7 @@ fn shape_gradients(kind: ElementKind, xi: Vec3) -> Vec<Vec3> {
                 ]
             })
             .collect(),
-        ElementKind::Wedge6 => {
+        ElementKind::Wedge6 | ElementKind::Wedge15 => {
             let [r, s, z] = xi;
             let t = 1.0 - r - s;
             let (lo, hi) = (0.5 * (1.0 - z), 0.5 * (1.0 + z));

@@ -6,11 +6,19 @@ use super::Vec3;
 
 /// The kinds of solid element. Node order is Abaqus/CalculiX's: for `Hex8` (C3D8) nodes 1-4 go
 /// round one face and 5-8 round the opposite face in the same sense; for `Wedge6` (C3D6) nodes
-/// 1-3 are one triangle and 4-6 the opposite one.
+/// 1-3 are one triangle and 4-6 the opposite one. The quadratic kinds list their corners in the
+/// same order, then one mid-side node per edge in CalculiX's order: `Hex20` (C3D20, 27 Gauss
+/// points) and `Hex20Reduced` (C3D20R, 8 Gauss points) edges 1-2, 2-3, 3-4, 4-1, 5-6, 6-7, 7-8,
+/// 8-5, 1-5, 2-6, 3-7, 4-8; `Wedge15` (C3D15) edges 1-2, 2-3, 3-1, 4-5, 5-6, 6-4, 1-4, 2-5,
+/// 3-6; `Tet10` (C3D10) corners 1-4 and edges 1-2, 2-3, 3-1, 1-4, 2-4, 3-4.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum ElementKind {
     Hex8,
     Wedge6,
+    Hex20,
+    Hex20Reduced,
+    Wedge15,
+    Tet10,
 }
 
 impl ElementKind {
@@ -18,35 +26,74 @@ impl ElementKind {
         match self {
             ElementKind::Hex8 => 8,
             ElementKind::Wedge6 => 6,
+            ElementKind::Hex20 | ElementKind::Hex20Reduced => 20,
+            ElementKind::Wedge15 => 15,
+            ElementKind::Tet10 => 10,
         }
+    }
+
+    /// Whether the element has mid-side nodes.
+    pub fn is_quadratic(self) -> bool {
+        !matches!(self, ElementKind::Hex8 | ElementKind::Wedge6)
     }
 }
 
-/// One solid element: its kind and its node indices (only the first `kind.node_count()` are used).
+/// The most nodes an element has.
+pub const MAX_ELEMENT_NODES: usize = 20;
+
+/// One solid element: its kind and its node indices (only the first `kind.node_count()` are used;
+/// the others are `u32::MAX`). Serialized as the used nodes only, so files written for 8-node
+/// elements read unchanged.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Element {
     pub kind: ElementKind,
-    pub nodes: [u32; 8],
+    #[serde(with = "element_nodes")]
+    pub nodes: [u32; MAX_ELEMENT_NODES],
 }
 
 impl Element {
     pub fn hex8(nodes: [u32; 8]) -> Self {
-        Element {
-            kind: ElementKind::Hex8,
-            nodes,
-        }
+        Self::new(ElementKind::Hex8, &nodes)
     }
 
     pub fn wedge6(n: [u32; 6]) -> Self {
-        Element {
-            kind: ElementKind::Wedge6,
-            nodes: [n[0], n[1], n[2], n[3], n[4], n[5], u32::MAX, u32::MAX],
-        }
+        Self::new(ElementKind::Wedge6, &n)
+    }
+
+    /// An element of `kind` with `nodes` (at most [`MAX_ELEMENT_NODES`]).
+    pub fn new(kind: ElementKind, nodes: &[u32]) -> Self {
+        let mut all = [u32::MAX; MAX_ELEMENT_NODES];
+        all[..nodes.len()].copy_from_slice(nodes);
+        Element { kind, nodes: all }
     }
 
     /// The nodes actually used by this element.
     pub fn node_slice(&self) -> &[u32] {
         &self.nodes[..self.kind.node_count()]
+    }
+}
+
+/// `Element::nodes` as a sequence without its trailing unused (`u32::MAX`) entries.
+mod element_nodes {
+    use super::MAX_ELEMENT_NODES;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(nodes: &[u32; MAX_ELEMENT_NODES], s: S) -> Result<S::Ok, S::Error> {
+        let used = nodes.iter().rposition(|&n| n != u32::MAX).map_or(0, |i| i + 1);
+        s.collect_seq(&nodes[..used])
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<[u32; MAX_ELEMENT_NODES], D::Error> {
+        let list = Vec::<u32>::deserialize(d)?;
+        if list.len() > MAX_ELEMENT_NODES {
+            return Err(serde::de::Error::custom(format!(
+                "an element has at most {MAX_ELEMENT_NODES} nodes, found {}",
+                list.len()
+            )));
+        }
+        let mut nodes = [u32::MAX; MAX_ELEMENT_NODES];
+        nodes[..list.len()].copy_from_slice(&list);
+        Ok(nodes)
     }
 }
 

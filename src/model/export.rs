@@ -16,8 +16,6 @@ use crate::mesh::quality::element_qualities;
 use crate::mesh::{ElementKind, FaceModel};
 use crate::Result;
 
-const VTK_HEXAHEDRON: u8 = 12;
-const VTK_WEDGE: u8 = 13;
 
 /// Writes the model as a `.vtu` file, atomically.
 pub fn write_vtu(model: &FaceModel, path: &Path) -> Result<()> {
@@ -120,10 +118,7 @@ pub fn vtu_text(model: &FaceModel) -> String {
     }
     s.push_str("</DataArray>\n<DataArray type=\"UInt8\" Name=\"types\" format=\"ascii\">\n");
     for e in &mesh.elements {
-        let t = match e.kind {
-            ElementKind::Hex8 => VTK_HEXAHEDRON,
-            ElementKind::Wedge6 => VTK_WEDGE,
-        };
+        let t = crate::fem::vtu::vtk_cell(e.kind, e.node_slice()).0;
         let _ = writeln!(s, "{t}");
     }
     s.push_str("</DataArray>\n</Cells>\n</Piece>\n</UnstructuredGrid>\n</VTKFile>\n");
@@ -133,10 +128,7 @@ pub fn vtu_text(model: &FaceModel) -> String {
 /// C3D8 and VTK_HEXAHEDRON share the node order; VTK's wedge has its first triangle's normal
 /// pointing away from the second triangle, the reverse of C3D6.
 fn vtk_order(kind: ElementKind, nodes: &[u32]) -> Vec<u32> {
-    match kind {
-        ElementKind::Hex8 => nodes.to_vec(),
-        ElementKind::Wedge6 => vec![nodes[0], nodes[2], nodes[1], nodes[3], nodes[5], nodes[4]],
-    }
+    crate::fem::vtu::vtk_cell(kind, nodes).1
 }
 
 fn int_array(s: &mut String, name: &str, values: impl Iterator<Item = i64>) {

@@ -503,6 +503,10 @@ pub fn write_vtu(
         text.push_str(match el.kind {
             ElementKind::Hex8 => "12 ",
             ElementKind::Wedge6 => "13 ",
+            // Quadratic cells are written by their corners' linear types' quadratic forms.
+            ElementKind::Hex20 | ElementKind::Hex20Reduced => "25 ",
+            ElementKind::Wedge15 => "26 ",
+            ElementKind::Tet10 => "24 ",
         });
     }
     text.push_str("\n</DataArray>\n</Cells>\n</Piece>\n</UnstructuredGrid>\n</VTKFile>\n");

@@ -32,10 +32,7 @@ pub fn layer_hu(name: &str) -> f32 {
 /// Natural coordinates of `p` in the element with nodes `x` (Newton on the isoparametric map),
 /// or `None` when outside.
 fn locate(kind: ElementKind, x: &[Vec3], p: Vec3) -> Option<Vec3> {
-    let mut xi = match kind {
-        ElementKind::Hex8 => [0.0; 3],
-        ElementKind::Wedge6 => [1.0 / 3.0, 1.0 / 3.0, 0.0],
-    };
+    let mut xi = crate::fem::element::shape::reference_centre(kind);
     for _ in 0..12 {
         let (n, dn) = super::repair::shape_functions(kind, xi);
         let mut f = [0.0; 3];
@@ -58,12 +55,7 @@ fn locate(kind: ElementKind, x: &[Vec3], p: Vec3) -> Option<Vec3> {
         }
     }
     let eps = 1e-6;
-    let inside = match kind {
-        ElementKind::Hex8 => xi.iter().all(|v| v.abs() <= 1.0 + eps),
-        ElementKind::Wedge6 => {
-            xi[0] >= -eps && xi[1] >= -eps && xi[0] + xi[1] <= 1.0 + eps && xi[2].abs() <= 1.0 + eps
-        }
-    };
+    let inside = crate::fem::element::shape::inside_reference(kind, xi, eps);
     inside.then_some(xi)
 }
 

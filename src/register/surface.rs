@@ -80,7 +80,15 @@ pub fn boundary_surface(mesh: &VolumeMesh, on_surface: &[bool]) -> Vec<[u32; 3]>
     for el in &mesh.elements {
         let n = el.node_slice();
         let local: &[&[usize]] = match el.kind {
-            ElementKind::Hex8 => &[
+            ElementKind::Tet10 => &[&[0, 2, 1], &[0, 1, 3], &[1, 2, 3], &[2, 0, 3]],
+            ElementKind::Wedge15 => &[
+                &[0, 2, 1],
+                &[3, 4, 5],
+                &[0, 1, 4, 3],
+                &[1, 2, 5, 4],
+                &[2, 0, 3, 5],
+            ],
+            ElementKind::Hex8 | ElementKind::Hex20 | ElementKind::Hex20Reduced => &[
                 &[0, 3, 2, 1],
                 &[4, 5, 6, 7],
                 &[0, 1, 5, 4],
@@ -473,7 +481,19 @@ fn edge_graph(mesh: &VolumeMesh) -> Vec<Vec<u32>> {
     for el in &mesh.elements {
         let n = el.node_slice();
         let edges: &[(usize, usize)] = match el.kind {
-            ElementKind::Hex8 => &[
+            ElementKind::Tet10 => &[(0, 1), (1, 2), (2, 0), (0, 3), (1, 3), (2, 3)],
+            ElementKind::Wedge15 => &[
+                (0, 1),
+                (1, 2),
+                (2, 0),
+                (3, 4),
+                (4, 5),
+                (5, 3),
+                (0, 3),
+                (1, 4),
+                (2, 5),
+            ],
+            ElementKind::Hex8 | ElementKind::Hex20 | ElementKind::Hex20Reduced => &[
                 (0, 1),
                 (1, 2),
                 (2, 3),

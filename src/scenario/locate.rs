@@ -1,7 +1,6 @@
 //! Which element of a volume mesh contains a point, and where in it: the thread cones are tied to
 //! the tissue through the shape functions of the element that contains them.
 
-use crate::fem::element::quadrature::{hex8_shape, wedge6_shape};
 use crate::mesh::{ElementKind, Vec3, VolumeMesh};
 
 /// A point found inside an element.
@@ -107,29 +106,18 @@ impl<'m> ElementLocator<'m> {
 }
 
 fn shape_functions(kind: ElementKind, xi: [f64; 3]) -> (Vec<f64>, Vec<[f64; 3]>) {
-    match kind {
-        ElementKind::Hex8 => hex8_shape(xi),
-        ElementKind::Wedge6 => wedge6_shape(xi),
-    }
+    crate::fem::element::shape::shape(kind, xi)
 }
 
 fn inside_reference(kind: ElementKind, xi: [f64; 3]) -> bool {
     let t = INSIDE_TOLERANCE;
-    match kind {
-        ElementKind::Hex8 => xi.iter().all(|c| c.abs() <= 1.0 + t),
-        ElementKind::Wedge6 => {
-            xi[0] >= -t && xi[1] >= -t && xi[0] + xi[1] <= 1.0 + t && xi[2].abs() <= 1.0 + t
-        }
-    }
+    crate::fem::element::shape::inside_reference(kind, xi, t)
 }
 
 /// Newton's method on `x(xi) = p`; `None` if it does not converge (far outside, or a degenerate
 /// element).
 fn inverse_map(kind: ElementKind, nodes: &[u32], positions: &[Vec3], p: Vec3) -> Option<[f64; 3]> {
-    let mut xi = match kind {
-        ElementKind::Hex8 => [0.0; 3],
-        ElementKind::Wedge6 => [1.0 / 3.0, 1.0 / 3.0, 0.0],
-    };
+    let mut xi = crate::fem::element::shape::reference_centre(kind);
     for _ in 0..30 {
         let (shape, grad) = shape_functions(kind, xi);
         let mut x = [0.0; 3];

@@ -42,8 +42,9 @@ impl SkinNormals {
             let nodes = element.node_slice();
             let centroid = nodes.iter().map(|&n| at(n)).sum::<DVec3>() / nodes.len() as f64;
             let faces: &[&[usize]] = match element.kind {
-                ElementKind::Hex8 => &HEX_FACES,
-                ElementKind::Wedge6 => &WEDGE_FACES,
+                ElementKind::Hex8 | ElementKind::Hex20 | ElementKind::Hex20Reduced => &HEX_FACES,
+                ElementKind::Wedge6 | ElementKind::Wedge15 => &WEDGE_FACES,
+                ElementKind::Tet10 => &[&[0, 2, 1], &[0, 1, 3], &[1, 2, 3], &[2, 0, 3]],
             };
             for face in faces {
                 let corners: Vec<u32> = face.iter().map(|&k| nodes[k]).collect();

@@ -9,6 +9,18 @@
 //! * `K = sum B^T A_iso B w + U'(theta) int d2J/du2 dV + U''(theta)/V_e g g^T`, with
 //!   `d2J/du_ai du_bj = J (n_ai n_bj - n_aj n_bi)`, `n_a = F^-T dN_a/dX` (spatial gradients).
 //!
+//! The quadratic elements (C3D20, C3D20R, C3D15) generalise the one dilatation to its `L2`
+//! projection onto the linear functions of the element, `theta = q^T M^-1 int q J dV` with
+//! `q = (1, X - X_c, Y - Y_c, Z - Z_c) / h`, `M = int q q^T dV` (Q2/P1, the mixed u/p element with a
+//! discontinuous linear pressure condensed out): a constant pressure (Q2/P0) would drop the
+//! dilatation that varies linearly through a bent beam and soften compressible solids well
+//! beyond discretisation error, while a linear pressure keeps it and still does not lock. The
+//! energy is `sum_gp w U(theta_gp)`; with `p_gp = q_gp^T s`, `s = M^-1 sum_gp w U'(theta_gp) q_gp`,
+//! the force is `sum_gp w p_gp dJ/du` and the tangent adds `G^T M^-1 H M^-1 G`
+//! (`G_k = int q_k dJ/du dV`, `H = sum_gp w U''(theta_gp) q q^T`) and `sum_gp w p_gp d2J/du2`. The
+//! 10-node tetrahedron (C3D10) keeps one dilatation (P2/P0): its 4-point rule would make a
+//! linear projection the identity, hence lock. With `q = 1` this is the mean dilatation above.
+//!
 //! `VolumetricTreatment::FullIntegration` evaluates `U(J)` at every Gauss point instead (it locks;
 //! kept to show it). Small strain (no NLGEOM) uses the same structure with `F - I` replaced by the
 //! infinitesimal strain, `W_iso = mu |dev eps|^2`, `theta = 1 + (1/V) int div u` (B-bar).
@@ -16,6 +28,7 @@
 pub mod definite;
 pub mod kinematics;
 pub mod quadrature;
+pub mod shape;
 pub mod truss;
 
 use nalgebra::Matrix3;
@@ -25,7 +38,10 @@ use super::material::{Hyperelastic, MaterialPoint, Tangent};
 use crate::mesh::{Element, ElementKind};
 
 /// The most nodes a solid element has.
-pub const MAX_NODES: usize = 8;
+pub const MAX_NODES: usize = crate::mesh::MAX_ELEMENT_NODES;
+/// The most terms of a pressure basis (constant and linear).
+pub const MAX_PRESSURE_TERMS: usize = 4;
+use quadrature::MAX_POINTS;
 /// The most element degrees of freedom.
 pub const MAX_DOFS: usize = 3 * MAX_NODES;
 
@@ -54,6 +70,21 @@ pub struct ElementGeometry {
     pub weight: Vec<f64>,
     /// The reference volume (mm^3).
     pub volume: f64,
+    /// The number of pressure basis terms `q` (1: mean dilatation, 4: linear).
+    pub pressure_terms: usize,
+    /// `q_k` at point `p` at `p * MAX_PRESSURE_TERMS + k`.
+    pub pressure_basis: Vec<f64>,
+    /// `M^-1`, `M = int q q^T dV` (1/mm^3), row-major `MAX_PRESSURE_TERMS` square.
+    pub projection: [f64; MAX_PRESSURE_TERMS * MAX_PRESSURE_TERMS],
+}
+
+/// The pressure basis of a kind: linear for the quadratic hexahedra and wedges, constant
+/// otherwise (see the module documentation).
+fn pressure_terms(kind: ElementKind) -> usize {
+    match kind {
+        ElementKind::Hex20 | ElementKind::Hex20Reduced | ElementKind::Wedge15 => 4,
+        ElementKind::Hex8 | ElementKind::Wedge6 | ElementKind::Tet10 => 1,
+    }
 }
 
 impl ElementGeometry {
@@ -74,6 +105,9 @@ impl ElementGeometry {
             shape: Vec::with_capacity(n * rule.len()),
             weight: Vec::with_capacity(rule.len()),
             volume: 0.0,
+            pressure_terms: pressure_terms(element.kind),
+            pressure_basis: vec![0.0; MAX_PRESSURE_TERMS * rule.len()],
+            projection: [0.0; MAX_PRESSURE_TERMS * MAX_PRESSURE_TERMS],
         };
         for (p, point) in rule.iter().enumerate() {
             let out = &mut geometry.grad[p * n..(p + 1) * n];
@@ -84,7 +118,65 @@ impl ElementGeometry {
             geometry.weight.push(point.weight * det);
             geometry.volume += point.weight * det;
         }
+        geometry.set_pressure_basis(&nodes).map_err(|_| 0usize)?;
         Ok(geometry)
+    }
+
+    /// `q` at every point and `M^-1`; `Err` if `M` is singular (a degenerate element).
+    fn set_pressure_basis(&mut self, nodes: &[[f64; 3]]) -> Result<(), ()> {
+        let nq = self.pressure_terms;
+        let mut centre = [0.0; 3];
+        let mut points = Vec::with_capacity(self.point_count);
+        for p in 0..self.point_count {
+            let mut x = [0.0; 3];
+            for (na, xa) in self.point_shape(p).iter().zip(nodes) {
+                for k in 0..3 {
+                    x[k] += na * xa[k];
+                }
+            }
+            for k in 0..3 {
+                centre[k] += self.weight[p] * x[k] / self.volume;
+            }
+            points.push(x);
+        }
+        let size = self.volume.cbrt();
+        let mut m = nalgebra::DMatrix::<f64>::zeros(nq, nq);
+        for (p, x) in points.iter().enumerate() {
+            let q = &mut self.pressure_basis[p * MAX_PRESSURE_TERMS..(p + 1) * MAX_PRESSURE_TERMS];
+            q[0] = 1.0;
+            for k in 1..nq {
+                q[k] = (x[k - 1] - centre[k - 1]) / size;
+            }
+            for a in 0..nq {
+                for b in 0..nq {
+                    m[(a, b)] += self.weight[p] * q[a] * q[b];
+                }
+            }
+        }
+        let inverse = m.try_inverse().ok_or(())?;
+        for a in 0..nq {
+            for b in 0..nq {
+                self.projection[a * MAX_PRESSURE_TERMS + b] = inverse[(a, b)];
+            }
+        }
+        Ok(())
+    }
+
+    /// `q` at point `p` (the first `pressure_terms` entries are used).
+    pub fn point_basis(&self, p: usize) -> &[f64] {
+        &self.pressure_basis[p * MAX_PRESSURE_TERMS..p * MAX_PRESSURE_TERMS + self.pressure_terms]
+    }
+
+    /// `M^-1 v` for a vector of `pressure_terms` entries.
+    fn project(&self, v: &[f64; MAX_PRESSURE_TERMS]) -> [f64; MAX_PRESSURE_TERMS] {
+        let nq = self.pressure_terms;
+        let mut out = [0.0; MAX_PRESSURE_TERMS];
+        for (a, o) in out.iter_mut().enumerate().take(nq) {
+            for b in 0..nq {
+                *o += self.projection[a * MAX_PRESSURE_TERMS + b] * v[b];
+            }
+        }
+        out
     }
 
     pub fn point_grad(&self, p: usize) -> &[[f64; 3]] {
@@ -239,41 +331,26 @@ pub fn evaluate_solid(
     out.force[..nd].fill(0.0);
     let tangent = want == Want::ForceTangent;
     if tangent {
-        out.stiffness.fill(0.0);
+        for r in 0..nd {
+            out.stiffness[r * MAX_DOFS..r * MAX_DOFS + nd].fill(0.0);
+        }
     }
     let finite = law.is_finite();
     let mean = treatment == VolumetricTreatment::MeanDilatation;
-    // g = int dJ/du dV, and per point the weighted spatial gradients for the d2J term.
-    let mut g = [0.0; MAX_DOFS];
-    let mut theta = 0.0;
-    let mut spatial = [[[0.0; 3]; MAX_NODES]; 8];
-    let mut weight_j = [0.0; 8];
+    // The projected dilatation's data: b = int q J dV, G_k = int q_k dJ/du dV, and per point
+    // J and F^-1 (to recompute the spatial gradients of the d2J term).
+    let nq = if mean { geometry.pressure_terms } else { 0 };
+    let mut b = [0.0; MAX_PRESSURE_TERMS];
+    let mut g = [[0.0; MAX_DOFS]; MAX_PRESSURE_TERMS];
+    let mut point_j = [0.0; MAX_POINTS];
+    let mut point_f_inv = [Matrix3::zeros(); MAX_POINTS];
     for p in 0..geometry.point_count {
         let grad = geometry.point_grad(p);
         let w = geometry.weight[p];
         let h = kinematics::displacement_gradient(u, grad);
-        // Dilatation J and dJ/du_a = J n_a (finite) or dN_a/dX (small strain).
-        let (j, nabla) = if finite {
-            let f = Matrix3::identity() + h;
-            let j = f.determinant();
-            if j.is_nan() || j <= 0.0 {
-                return Err(Inverted {
-                    point: p,
-                    jacobian: j,
-                });
-            }
-            let f_inv = f.try_inverse().ok_or(Inverted {
-                point: p,
-                jacobian: j,
-            })?;
-            let mut nab = [[0.0; 3]; MAX_NODES];
-            kinematics::spatial_gradients(&f_inv, grad, &mut nab[..n]);
-            (j, nab)
-        } else {
-            let mut nab = [[0.0; 3]; MAX_NODES];
-            nab[..n].copy_from_slice(grad);
-            (1.0 + h.trace(), nab)
-        };
+        let mut nabla = [[0.0; 3]; MAX_NODES];
+        let j = dilatation(finite, &h, grad, p, &mut nabla[..n], &mut point_f_inv[p])?;
+        point_j[p] = j;
         let dj_scale = if finite { j } else { 1.0 };
         let (w_iso, p_iso, a_iso) = law.iso(&h, want);
         out.energy += w * w_iso;
@@ -282,14 +359,16 @@ pub fn evaluate_solid(
             add_iso_stiffness(&a_iso, grad, w, nd, &mut out.stiffness);
         }
         if mean {
-            theta += w * j;
-            for a in 0..n {
-                for i in 0..3 {
-                    g[3 * a + i] += w * dj_scale * nabla[a][i];
+            let q = geometry.point_basis(p);
+            for k in 0..nq {
+                b[k] += w * q[k] * j;
+                let scale = w * q[k] * dj_scale;
+                for (gi, ni) in g[k][..nd].chunks_exact_mut(3).zip(&nabla[..n]) {
+                    for (x, y) in gi.iter_mut().zip(ni) {
+                        *x += scale * y;
+                    }
                 }
             }
-            spatial[p] = nabla;
-            weight_j[p] = w * j;
         } else {
             let [uu, u1, u2] = law.volumetric(j);
             out.energy += w * uu;
@@ -308,28 +387,114 @@ pub fn evaluate_solid(
         }
     }
     if mean {
-        let v = geometry.volume;
-        let [uu, u1, u2] = law.volumetric(theta / v);
-        out.energy += v * uu;
-        for (f, gi) in out.force[..nd].iter_mut().zip(&g[..nd]) {
-            *f += u1 * gi;
-        }
-        if tangent {
-            let s = u2 / v;
-            for r in 0..nd {
-                let row = &mut out.stiffness[r * MAX_DOFS..r * MAX_DOFS + nd];
-                for (k, gc) in row.iter_mut().zip(&g[..nd]) {
-                    *k += s * g[r] * gc;
-                }
+        add_projected_volumetric(geometry, law, &b, &g, &point_j, &point_f_inv, want, out);
+    }
+    Ok(())
+}
+
+/// `J` at one point and `dJ/du_a / dj_scale` into `nabla`: `n_a = F^-T dN_a/dX` (finite, with
+/// `F^-1` into `f_inv`) or `dN_a/dX` (small strain, `J = 1 + tr H`).
+fn dilatation(
+    finite: bool,
+    h: &Matrix3<f64>,
+    grad: &[[f64; 3]],
+    point: usize,
+    nabla: &mut [[f64; 3]],
+    f_inv: &mut Matrix3<f64>,
+) -> Result<f64, Inverted> {
+    if !finite {
+        nabla.copy_from_slice(grad);
+        return Ok(1.0 + h.trace());
+    }
+    let f = Matrix3::identity() + h;
+    let j = f.determinant();
+    let inverted = Inverted {
+        point,
+        jacobian: j,
+    };
+    if j.is_nan() || j <= 0.0 {
+        return Err(inverted);
+    }
+    *f_inv = f.try_inverse().ok_or(inverted)?;
+    kinematics::spatial_gradients(f_inv, grad, nabla);
+    Ok(j)
+}
+
+/// The projected volumetric energy, force and tangent (see the module documentation).
+#[allow(clippy::too_many_arguments)]
+fn add_projected_volumetric(
+    geometry: &ElementGeometry,
+    law: &Constitutive,
+    b: &[f64; MAX_PRESSURE_TERMS],
+    g: &[[f64; MAX_DOFS]; MAX_PRESSURE_TERMS],
+    point_j: &[f64],
+    point_f_inv: &[Matrix3<f64>],
+    want: Want,
+    out: &mut ElementOutput,
+) {
+    let n = geometry.node_count;
+    let nd = 3 * n;
+    let nq = geometry.pressure_terms;
+    let c = geometry.project(b);
+    let mut sum_u1 = [0.0; MAX_PRESSURE_TERMS];
+    let mut h = [[0.0; MAX_PRESSURE_TERMS]; MAX_PRESSURE_TERMS];
+    for p in 0..geometry.point_count {
+        let q = geometry.point_basis(p);
+        let w = geometry.weight[p];
+        let theta: f64 = (0..nq).map(|k| q[k] * c[k]).sum();
+        let [uu, u1, u2] = law.volumetric(theta);
+        out.energy += w * uu;
+        for k in 0..nq {
+            sum_u1[k] += w * u1 * q[k];
+            for l in 0..nq {
+                h[k][l] += w * u2 * q[k] * q[l];
             }
-            if finite {
-                for p in 0..geometry.point_count {
-                    add_d2j(&spatial[p][..n], u1 * weight_j[p], nd, &mut out.stiffness);
+        }
+    }
+    let s = geometry.project(&sum_u1);
+    for k in 0..nq {
+        for (f, gi) in out.force[..nd].iter_mut().zip(&g[k][..nd]) {
+            *f += s[k] * gi;
+        }
+    }
+    if want != Want::ForceTangent {
+        return;
+    }
+    // A = M^-1 H M^-1, column by column.
+    let mut a = [[0.0; MAX_PRESSURE_TERMS]; MAX_PRESSURE_TERMS];
+    let mut m_inv_h = [[0.0; MAX_PRESSURE_TERMS]; MAX_PRESSURE_TERMS];
+    for l in 0..nq {
+        let column = geometry.project(&[0, 1, 2, 3].map(|k| h[k][l]));
+        for k in 0..nq {
+            m_inv_h[k][l] = column[k];
+        }
+    }
+    for k in 0..nq {
+        let row = geometry.project(&m_inv_h[k]);
+        a[k][..nq].copy_from_slice(&row[..nq]);
+    }
+    for k in 0..nq {
+        for l in 0..nq {
+            let akl = a[k][l];
+            for r in 0..nd {
+                let s = akl * g[k][r];
+                let row = &mut out.stiffness[r * MAX_DOFS..r * MAX_DOFS + nd];
+                for (kk, gc) in row.iter_mut().zip(&g[l][..nd]) {
+                    *kk += s * gc;
                 }
             }
         }
     }
-    Ok(())
+    if law.is_finite() {
+        let mut nabla = [[0.0; 3]; MAX_NODES];
+        for p in 0..geometry.point_count {
+            let q = geometry.point_basis(p);
+            let pressure: f64 = (0..nq).map(|k| q[k] * s[k]).sum();
+            kinematics::spatial_gradients(&point_f_inv[p], geometry.point_grad(p), &mut nabla[..n]);
+            let scale = pressure * geometry.weight[p] * point_j[p];
+            add_d2j(&nabla[..n], scale, nd, &mut out.stiffness);
+        }
+    }
 }
 
 /// `f_ai += w P_iK G_aK`.

@@ -2,7 +2,10 @@
 //!
 //! `Hex8` (C3D8): the reference cube `[-1, 1]^3`, 2x2x2 Gauss points. `Wedge6` (C3D6): the
 //! reference triangle `{xi, eta >= 0, xi + eta <= 1}` times `zeta in [-1, 1]`, 3 triangle points
-//! (exact for quadratics) times 2 Gauss points through the thickness.
+//! (exact for quadratics) times 2 Gauss points through the thickness. The quadratic kinds take
+//! CalculiX's rules: `Hex20` (C3D20) 3x3x3 Gauss points, `Hex20Reduced` (C3D20R) 2x2x2,
+//! `Wedge15` (C3D15) the 3 triangle points times 3 Gauss points, `Tet10` (C3D10) the 4-point
+//! rule (exact for quadratics).
 
 use crate::mesh::ElementKind;
 
@@ -60,44 +63,93 @@ pub fn wedge6_shape(p: [f64; 3]) -> (Vec<f64>, Vec<[f64; 3]>) {
     (shape, gradient)
 }
 
-/// The quadrature rule of an element kind (full integration of the trilinear element).
-pub fn rule(kind: ElementKind) -> Vec<QuadraturePoint> {
-    let g = 1.0 / 3f64.sqrt();
-    match kind {
-        ElementKind::Hex8 => {
-            let mut points = Vec::with_capacity(8);
-            for c in HEX_CORNERS {
-                let (shape, gradient) = hex8_shape([c[0] * g, c[1] * g, c[2] * g]);
-                points.push(QuadraturePoint {
-                    weight: 1.0,
-                    shape,
-                    gradient,
-                });
-            }
-            points
+/// A tensor rule of 1D Gauss points on `[-1, 1]`: `(abscissa, weight)`.
+fn gauss_line(points: usize) -> Vec<(f64, f64)> {
+    match points {
+        2 => {
+            let g = 1.0 / 3f64.sqrt();
+            vec![(-g, 1.0), (g, 1.0)]
         }
-        ElementKind::Wedge6 => {
-            let triangle = [
-                [1.0 / 6.0, 1.0 / 6.0],
-                [2.0 / 3.0, 1.0 / 6.0],
-                [1.0 / 6.0, 2.0 / 3.0],
-            ];
-            let mut points = Vec::with_capacity(6);
-            for zeta in [-g, g] {
-                for t in triangle {
-                    let (shape, gradient) = wedge6_shape([t[0], t[1], zeta]);
-                    points.push(QuadraturePoint {
-                        // Triangle area 1/2 shared by 3 points, line weights 1.
-                        weight: 1.0 / 6.0,
-                        shape,
-                        gradient,
-                    });
-                }
-            }
-            points
+        _ => {
+            let g = (0.6f64).sqrt();
+            vec![(-g, 5.0 / 9.0), (0.0, 8.0 / 9.0), (g, 5.0 / 9.0)]
         }
     }
 }
+
+type ShapeFn = fn([f64; 3]) -> (Vec<f64>, Vec<[f64; 3]>);
+
+fn point(shape_fn: ShapeFn, xi: [f64; 3], weight: f64) -> QuadraturePoint {
+    let (shape, gradient) = shape_fn(xi);
+    QuadraturePoint {
+        weight,
+        shape,
+        gradient,
+    }
+}
+
+/// `n x n x n` Gauss points on the reference cube.
+fn hex_rule(shape_fn: ShapeFn, n: usize) -> Vec<QuadraturePoint> {
+    let line = gauss_line(n);
+    let mut points = Vec::with_capacity(n * n * n);
+    for &(z, wz) in &line {
+        for &(y, wy) in &line {
+            for &(x, wx) in &line {
+                points.push(point(shape_fn, [x, y, z], wx * wy * wz));
+            }
+        }
+    }
+    points
+}
+
+/// The 3-point triangle rule times `n` Gauss points through the thickness.
+fn wedge_rule(shape_fn: ShapeFn, n: usize) -> Vec<QuadraturePoint> {
+    let triangle = [
+        [1.0 / 6.0, 1.0 / 6.0],
+        [2.0 / 3.0, 1.0 / 6.0],
+        [1.0 / 6.0, 2.0 / 3.0],
+    ];
+    let mut points = Vec::with_capacity(3 * n);
+    for (zeta, wz) in gauss_line(n) {
+        for t in triangle {
+            // Triangle area 1/2 shared by 3 points.
+            points.push(point(shape_fn, [t[0], t[1], zeta], wz / 6.0));
+        }
+    }
+    points
+}
+
+/// The 4-point rule of the tetrahedron (volume 1/6), exact for quadratics.
+fn tet_rule(shape_fn: ShapeFn) -> Vec<QuadraturePoint> {
+    let a = 0.585_410_196_624_968_5;
+    let b = 0.138_196_601_125_010_5;
+    [[b, b, b], [a, b, b], [b, a, b], [b, b, a]]
+        .into_iter()
+        .map(|xi| point(shape_fn, xi, 1.0 / 24.0))
+        .collect()
+}
+
+/// The quadrature rule of an element kind.
+pub fn rule(kind: ElementKind) -> Vec<QuadraturePoint> {
+    use super::shape::{hex20_shape, tet10_shape, wedge15_shape};
+    match kind {
+        ElementKind::Hex8 => {
+            let g = 1.0 / 3f64.sqrt();
+            HEX_CORNERS
+                .iter()
+                .map(|c| point(hex8_shape, [c[0] * g, c[1] * g, c[2] * g], 1.0))
+                .collect()
+        }
+        ElementKind::Wedge6 => wedge_rule(wedge6_shape, 2),
+        ElementKind::Hex20 => hex_rule(hex20_shape, 3),
+        ElementKind::Hex20Reduced => hex_rule(hex20_shape, 2),
+        ElementKind::Wedge15 => wedge_rule(wedge15_shape, 3),
+        ElementKind::Tet10 => tet_rule(tet10_shape),
+    }
+}
+
+/// The most quadrature points of any kind (C3D20's 27).
+pub const MAX_POINTS: usize = 27;
 
 #[cfg(test)]
 mod tests {
@@ -105,7 +157,14 @@ mod tests {
 
     #[test]
     fn weights_sum_to_reference_volume_and_shapes_to_one() {
-        for (kind, volume) in [(ElementKind::Hex8, 8.0), (ElementKind::Wedge6, 1.0)] {
+        for (kind, volume) in [
+            (ElementKind::Hex8, 8.0),
+            (ElementKind::Wedge6, 1.0),
+            (ElementKind::Hex20, 8.0),
+            (ElementKind::Hex20Reduced, 8.0),
+            (ElementKind::Wedge15, 1.0),
+            (ElementKind::Tet10, 1.0 / 6.0),
+        ] {
             let points = rule(kind);
             let total: f64 = points.iter().map(|p| p.weight).sum();
             assert!((total - volume).abs() < 1e-14);

@@ -54,8 +54,9 @@ pub const WEDGE15_EDGES: [[usize; 2]; 9] = [
 /// The edges of an element's kind, in the order of the quadratic element's mid-side nodes.
 pub fn element_edges(kind: ElementKind) -> &'static [[usize; 2]] {
     match kind {
-        ElementKind::Hex8 => &HEX20_EDGES,
-        ElementKind::Wedge6 => &WEDGE15_EDGES,
+        ElementKind::Hex8 | ElementKind::Hex20 | ElementKind::Hex20Reduced => &HEX20_EDGES,
+        ElementKind::Wedge6 | ElementKind::Wedge15 => &WEDGE15_EDGES,
+        ElementKind::Tet10 => &crate::fem::element::shape::TET10_EDGES,
     }
 }
 
@@ -86,7 +87,8 @@ impl MidSideNodes {
     pub fn new(mesh: &VolumeMesh, first_id: u64) -> MidSideNodes {
         let mut edges = Vec::new();
         let mut index = HashMap::new();
-        for element in &mesh.elements {
+        // Elements that are quadratic already have their mid-side nodes.
+        for element in mesh.elements.iter().filter(|e| !e.kind.is_quadratic()) {
             for &[i, j] in element_edges(element.kind) {
                 let key = edge_key(element.nodes[i], element.nodes[j]);
                 index.entry(key).or_insert_with(|| {

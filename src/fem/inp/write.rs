@@ -372,12 +372,16 @@ impl<'p> Deck<'p> {
                 let type_name = match element.kind {
                     ElementKind::Hex8 => self.hex_type.name(),
                     ElementKind::Wedge6 => self.hex_type.wedge_name(),
+                    ElementKind::Hex20 => "C3D20",
+                    ElementKind::Hex20Reduced => "C3D20R",
+                    ElementKind::Wedge15 => "C3D15",
+                    ElementKind::Tet10 => "C3D10",
                 };
                 let _ = writeln!(self.out, "*ELEMENT, TYPE={type_name}");
             }
             let nodes: Vec<u64> = match &self.mid {
-                Some(mid) => mid.element_nodes(mesh, element),
-                None => element
+                Some(mid) if !element.kind.is_quadratic() => mid.element_nodes(mesh, element),
+                _ => element
                     .node_slice()
                     .iter()
                     .map(|&n| mesh.node_ids[n as usize])

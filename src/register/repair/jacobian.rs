@@ -40,6 +40,8 @@ fn sample_points(kind: ElementKind) -> Vec<Vec3> {
             }
             p
         }
+        // Quadratic elements (read from decks, never built by the face model): their nodes.
+        quadratic => crate::fem::element::shape::node_coordinates(quadratic),
     }
 }
 
@@ -49,20 +51,26 @@ pub(crate) fn shape_functions(kind: ElementKind, p: Vec3) -> (Vec<f64>, Vec<Vec3
     match kind {
         ElementKind::Hex8 => hex8_shape(p),
         ElementKind::Wedge6 => wedge6_shape(p),
+        quadratic => crate::fem::element::shape::shape(quadratic, p),
     }
 }
 
 /// Largest node count of an element kind.
-const MAX_NODES: usize = 8;
+const MAX_NODES: usize = crate::mesh::MAX_ELEMENT_NODES;
 
 /// Shape function derivatives at every sample point of a kind, `[sample][node]`, computed once:
 /// the quality checks run millions of times during a repair.
 pub(super) fn derivative_table(kind: ElementKind) -> &'static [Vec<Vec3>] {
     static HEX: OnceLock<Vec<Vec<Vec3>>> = OnceLock::new();
     static WEDGE: OnceLock<Vec<Vec<Vec3>>> = OnceLock::new();
+    static QUADRATIC: [OnceLock<Vec<Vec<Vec3>>>; 4] = [const { OnceLock::new() }; 4];
     let cell = match kind {
         ElementKind::Hex8 => &HEX,
         ElementKind::Wedge6 => &WEDGE,
+        ElementKind::Hex20 => &QUADRATIC[0],
+        ElementKind::Hex20Reduced => &QUADRATIC[1],
+        ElementKind::Wedge15 => &QUADRATIC[2],
+        ElementKind::Tet10 => &QUADRATIC[3],
     };
     cell.get_or_init(|| {
         sample_points(kind)

@@ -5,7 +5,7 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 use super::super::lex::{Block, Field};
-use super::{ElementRef, PendingTruss, Reader, SOLID_HEX_TYPES};
+use super::{ElementRef, PendingTruss, Reader};
 use crate::mesh::{Element, ElementKind};
 use crate::Result;
 
@@ -75,17 +75,24 @@ impl Reader {
     pub(super) fn elements(&mut self, block: &Block) -> Result<()> {
         block.check_params(&["TYPE", "ELSET"])?;
         let kind_name = block.required_param("TYPE")?.to_uppercase();
-        let node_count = match kind_name.as_str() {
-            t if SOLID_HEX_TYPES.contains(&t) => 8,
-            "C3D6" => 6,
-            "T3D2" => 2,
-            other => {
+        let kind = solid_kind(&kind_name);
+        let node_count = match (kind, kind_name.as_str()) {
+            (Some(kind), _) => kind.node_count(),
+            (None, "T3D2") => 2,
+            (None, other) => {
                 return Err(block.keyword_error(format!(
-                    "element type {other} is not supported; use C3D8, C3D8R, C3D8H, C3D8I (read \
-                     as 8-node hexahedra), C3D6 or T3D2"
+                    "element type {other} is not supported; facetwin reads C3D8, C3D8H, C3D6, \
+                     C3D20, C3D20R, C3D15, C3D10, T3D2, and C3D8R, C3D8I as C3D8 (with a warning)"
                 )))
             }
         };
+        if let Some(note) = substitution_note(&kind_name) {
+            self.problem.warnings.push(format!(
+                "{}:{}: *ELEMENT, TYPE={kind_name}: {note}",
+                block.file, block.line
+            ));
+        }
+        let mut extra_fields_line = None;
         let mut solids = Vec::new();
         let mut trusses = Vec::new();
         for record in &block.records {
@@ -94,15 +101,13 @@ impl Reader {
                 node_count + 1,
                 &format!("element number and {node_count} nodes"),
             )?;
-            if fields.len() > node_count + 1 {
-                return Err(block.field_error(
-                    &fields[node_count + 1],
-                    &format!("{node_count} nodes for {kind_name}, no more"),
-                ));
+            let extra = fields[node_count + 1..].iter().any(|f| !f.text.is_empty());
+            if extra && extra_fields_line.is_none() {
+                extra_fields_line = Some(fields[node_count + 1].line);
             }
             let id = block.integer(&fields[0], "an element number")?;
-            let mut nodes = [u32::MAX; 8];
-            for (slot, field) in nodes.iter_mut().zip(&fields[1..]) {
+            let mut nodes = [u32::MAX; crate::mesh::MAX_ELEMENT_NODES];
+            for (slot, field) in nodes.iter_mut().zip(&fields[1..=node_count]) {
                 *slot = self.node_ref(block, field)?;
             }
             let reference = if node_count == 2 {
@@ -115,11 +120,7 @@ impl Reader {
                 trusses.push(index);
                 ElementRef::Truss(index)
             } else {
-                let kind = if node_count == 8 {
-                    ElementKind::Hex8
-                } else {
-                    ElementKind::Wedge6
-                };
+                let kind = kind.expect("solid kinds have more than two nodes");
                 let mesh = &mut self.problem.mesh;
                 mesh.elements.push(Element { kind, nodes });
                 mesh.element_ids.push(id);
@@ -133,6 +134,13 @@ impl Reader {
                     format!("*ELEMENT: element {id} is defined twice"),
                 ));
             }
+        }
+        if let Some(line) = extra_fields_line {
+            self.problem.warnings.push(format!(
+                "{}:{line}: *ELEMENT, TYPE={kind_name}: fields after the {node_count} nodes are \
+                 ignored (as CalculiX does); first on this line",
+                block.file
+            ));
         }
         if let Some(set) = block.param("ELSET") {
             let only_trusses = solids.is_empty() && !trusses.is_empty();
@@ -260,6 +268,36 @@ impl Reader {
         );
         add_to_set(&mut self.truss_sets, &name, trusses, false);
         Ok(())
+    }
+}
+
+/// The solid kind an element type is solved as.
+fn solid_kind(type_name: &str) -> Option<ElementKind> {
+    Some(match type_name {
+        "C3D8" | "C3D8H" | "C3D8R" | "C3D8I" => ElementKind::Hex8,
+        "C3D6" => ElementKind::Wedge6,
+        "C3D20" => ElementKind::Hex20,
+        "C3D20R" => ElementKind::Hex20Reduced,
+        "C3D15" => ElementKind::Wedge15,
+        "C3D10" => ElementKind::Tet10,
+        _ => return None,
+    })
+}
+
+/// What a user must know when an element type is solved as another element.
+fn substitution_note(type_name: &str) -> Option<&'static str> {
+    match type_name {
+        "C3D8R" => Some(
+            "CalculiX's reduced-integration hexahedron (1 point, hourglass control) is solved as \
+             facetwin's C3D8 (2x2x2 points, mean dilatation); on CalculiX's beam8p cantilever \
+             the two are 12.5 % apart: use C3D8 or C3D20R for a like-for-like comparison",
+        ),
+        "C3D8I" => Some(
+            "CalculiX's incompatible-mode hexahedron is solved as facetwin's C3D8 (2x2x2 points, \
+             mean dilatation, no incompatible modes), stiffer in bending; on CalculiX's beam8p \
+             cantilever the two are 6.7 % apart: use C3D20R for bending",
+        ),
+        _ => None,
     }
 }
 

@@ -63,7 +63,6 @@ mod loads;
 mod materials;
 mod mesh;
 
-const SOLID_HEX_TYPES: [&str; 4] = ["C3D8", "C3D8R", "C3D8H", "C3D8I"];
 const MATERIAL_KEYWORDS: [&str; 3] = ["ELASTIC", "HYPERELASTIC", "DENSITY"];
 const OUTPUT_KEYWORDS: [&str; 7] = [
     "NODE PRINT",
@@ -105,7 +104,8 @@ impl Reader {
             "EQUATION" => self.equation(block),
             "STEP" => self.step(block),
             "STATIC" => self.static_step(block),
-            "END STEP" => {
+            // ccx takes END STEP written without the blank too.
+            "END STEP" | "ENDSTEP" => {
                 if !self.in_step {
                     return Err(block.keyword_error("without a *STEP before it"));
                 }
