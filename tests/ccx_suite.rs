@@ -24,8 +24,10 @@ const SUITE_DIR: &str = "/usr/share/doc/calculix-ccx-test/examples/test";
 
 /// The in-scope decks: every deck of the suite whose keywords, element types and materials are
 /// within facetwin's scope (see the module documentation). Decks with anisotropic or
-/// orthotropic `*ELASTIC` (aniso, beampo1) and Ogden hyperelasticity (beamog) are out of scope.
-const IN_SCOPE: [&str; 32] = [
+/// orthotropic `*ELASTIC` (aniso, beampo1) and Ogden hyperelasticity (beamog) are out of scope,
+/// and so are beamp, beamp1rotate and beamp2rotate, whose `.dat.ref` is empty (they print to
+/// the `.frd` only).
+const IN_SCOPE: [&str; 29] = [
     "achtel2",
     "achtel29",
     "achtel9",
@@ -45,9 +47,6 @@ const IN_SCOPE: [&str; 32] = [
     "beamnld",
     "beamnlmpc",
     "beamnlp",
-    "beamp",
-    "beamp1rotate",
-    "beamp2rotate",
     "beamp2stage",
     "beampdepmpc",
     "beampfix",
@@ -61,7 +60,27 @@ const IN_SCOPE: [&str; 32] = [
 ];
 
 /// The decks that agree with their reference within [`TOLERANCE`]: each one was measured to.
-const AGREEING: &[&str] = &[];
+const AGREEING: &[&str] = &[
+    "achtel2",
+    "achtel29",
+    "achtel9",
+    "achtelcas",
+    "achteld",
+    "achtelg",
+    "achtelp",
+    "beam10p",
+    "beam20p",
+    "beamd",
+    "beamidset",
+    "beamnld",
+    "beamnlmpc",
+    "beamnlp",
+    "beamp2stage",
+    "beampdepmpc",
+    "beampic",
+    "beampis",
+    "beampset",
+];
 
 /// The largest difference (relative to the largest reference displacement) that agrees.
 const TOLERANCE: f64 = 0.01;
@@ -153,7 +172,11 @@ fn run_deck(name: &str, dir: &Path) -> Outcome {
         Ok(p) => p,
         Err(e) => return fail(false, false, e.to_string()),
     };
-    let solution = match solve(&problem, &SolverOptions::default()) {
+    let mut options = SolverOptions::default();
+    if std::env::var("FACETWIN_SUITE_FULL").is_ok() {
+        options.volumetric = facetwin::fem::element::VolumetricTreatment::FullIntegration;
+    }
+    let solution = match solve(&problem, &options) {
         Ok(s) => s,
         Err(e) => return fail(true, false, e.to_string()),
     };
@@ -172,7 +195,15 @@ fn run_deck(name: &str, dir: &Path) -> Outcome {
     let mut worst: f64 = 0.0;
     for (node, u_ref) in &reference {
         let Some(&i) = index.get(node) else {
-            return fail(true, true, format!("node {node} of the reference is not in the deck"));
+            // ccx prints the numbers of a GENERATE range that name no node as zero rows.
+            if norm(u_ref) == 0.0 {
+                continue;
+            }
+            return fail(
+                true,
+                true,
+                format!("node {node} of the reference is not in the deck"),
+            );
         };
         let u = solution.displacement[i];
         let d = [u[0] - u_ref[0], u[1] - u_ref[1], u[2] - u_ref[2]];
@@ -211,13 +242,19 @@ fn calculix_test_suite_decks_agree_with_their_references() {
         rows.push((name, run_deck(name, &dir)));
     }
     let _ = std::fs::remove_dir_all(&dir);
-    println!("{:<14} {:<5} {:<6} {:>10}  reason", "deck", "read", "solved", "max diff");
+    println!(
+        "{:<14} {:<5} {:<6} {:>10}  reason",
+        "deck", "read", "solved", "max diff"
+    );
     for (name, o) in &rows {
         let diff = o
             .difference
             .map_or("-".to_string(), |d| format!("{:.3e}", d));
         let reason: String = o.reason.chars().take(200).collect();
-        println!("{name:<14} {:<5} {:<6} {diff:>10}  {reason}", o.read, o.solved);
+        println!(
+            "{name:<14} {:<5} {:<6} {diff:>10}  {reason}",
+            o.read, o.solved
+        );
     }
     let agreeing: Vec<&str> = rows
         .iter()

@@ -148,10 +148,9 @@ pub fn element_quality(positions: &[Vec3], element: &Element) -> ElementQuality 
         quality.min_scaled_jacobian = quality.min_scaled_jacobian.min(scaled);
     }
     for xi in &gauss {
-        quality.min_gauss_jacobian =
-            quality
-                .min_gauss_jacobian
-                .min(det3(&jacobian(kind, &x, *xi)));
+        quality.min_gauss_jacobian = quality
+            .min_gauss_jacobian
+            .min(det3(&jacobian(kind, &x, *xi)));
     }
     quality
 }

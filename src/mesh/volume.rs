@@ -49,6 +49,12 @@ pub struct Element {
     pub kind: ElementKind,
     #[serde(with = "element_nodes")]
     pub nodes: [u32; MAX_ELEMENT_NODES],
+    /// A quadratic element in its hybrid (mixed displacement-pressure) form, `C3D20H`,
+    /// `C3D20RH`, `C3D15H`, `C3D10H`: for nearly incompressible materials. Without it a quadratic
+    /// element is the pure displacement element CalculiX defines. Linear elements ignore it
+    /// (they always take one dilatation per element).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub hybrid: bool,
 }
 
 impl Element {
@@ -64,7 +70,11 @@ impl Element {
     pub fn new(kind: ElementKind, nodes: &[u32]) -> Self {
         let mut all = [u32::MAX; MAX_ELEMENT_NODES];
         all[..nodes.len()].copy_from_slice(nodes);
-        Element { kind, nodes: all }
+        Element {
+            kind,
+            nodes: all,
+            hybrid: false,
+        }
     }
 
     /// The nodes actually used by this element.
@@ -78,12 +88,20 @@ mod element_nodes {
     use super::MAX_ELEMENT_NODES;
     use serde::{Deserialize, Deserializer, Serializer};
 
-    pub fn serialize<S: Serializer>(nodes: &[u32; MAX_ELEMENT_NODES], s: S) -> Result<S::Ok, S::Error> {
-        let used = nodes.iter().rposition(|&n| n != u32::MAX).map_or(0, |i| i + 1);
+    pub fn serialize<S: Serializer>(
+        nodes: &[u32; MAX_ELEMENT_NODES],
+        s: S,
+    ) -> Result<S::Ok, S::Error> {
+        let used = nodes
+            .iter()
+            .rposition(|&n| n != u32::MAX)
+            .map_or(0, |i| i + 1);
         s.collect_seq(&nodes[..used])
     }
 
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<[u32; MAX_ELEMENT_NODES], D::Error> {
+    pub fn deserialize<'de, D: Deserializer<'de>>(
+        d: D,
+    ) -> Result<[u32; MAX_ELEMENT_NODES], D::Error> {
         let list = Vec::<u32>::deserialize(d)?;
         if list.len() > MAX_ELEMENT_NODES {
             return Err(serde::de::Error::custom(format!(

@@ -16,7 +16,6 @@ use crate::mesh::quality::element_qualities;
 use crate::mesh::{ElementKind, FaceModel};
 use crate::Result;
 
-
 /// Writes the model as a `.vtu` file, atomically.
 pub fn write_vtu(model: &FaceModel, path: &Path) -> Result<()> {
     write_file_atomically(path, vtu_text(model).as_bytes())

@@ -9,7 +9,10 @@
 //! * `K = sum B^T A_iso B w + U'(theta) int d2J/du2 dV + U''(theta)/V_e g g^T`, with
 //!   `d2J/du_ai du_bj = J (n_ai n_bj - n_aj n_bi)`, `n_a = F^-T dN_a/dX` (spatial gradients).
 //!
-//! The quadratic elements (C3D20, C3D20R, C3D15) generalise the one dilatation to its `L2`
+//! The quadratic elements are CalculiX's pure displacement elements (`U(J)` at every Gauss point
+//! of C3D20's 27, C3D20R's 8, C3D15's 9, C3D10's 4): compressible solids do not lock with
+//! them, and they reproduce CalculiX's answers. Their hybrid forms (`Element::hybrid`: C3D20H,
+//! C3D20RH, C3D15H) generalise the one dilatation to its `L2`
 //! projection onto the linear functions of the element, `theta = q^T M^-1 int q J dV` with
 //! `q = (1, X - X_c, Y - Y_c, Z - Z_c) / h`, `M = int q q^T dV` (Q2/P1, the mixed u/p element with a
 //! discontinuous linear pressure condensed out): a constant pressure (Q2/P0) would drop the
@@ -18,7 +21,7 @@
 //! energy is `sum_gp w U(theta_gp)`; with `p_gp = q_gp^T s`, `s = M^-1 sum_gp w U'(theta_gp) q_gp`,
 //! the force is `sum_gp w p_gp dJ/du` and the tangent adds `G^T M^-1 H M^-1 G`
 //! (`G_k = int q_k dJ/du dV`, `H = sum_gp w U''(theta_gp) q q^T`) and `sum_gp w p_gp d2J/du2`. The
-//! 10-node tetrahedron (C3D10) keeps one dilatation (P2/P0): its 4-point rule would make a
+//! hybrid 10-node tetrahedron (C3D10H) keeps one dilatation (P2/P0): its 4-point rule would make a
 //! linear projection the identity, hence lock. With `q = 1` this is the mean dilatation above.
 //!
 //! `VolumetricTreatment::FullIntegration` evaluates `U(J)` at every Gauss point instead (it locks;
@@ -26,6 +29,7 @@
 //! infinitesimal strain, `W_iso = mu |dev eps|^2`, `theta = 1 + (1/V) int div u` (B-bar).
 
 pub mod definite;
+pub mod face;
 pub mod kinematics;
 pub mod quadrature;
 pub mod shape;
@@ -78,10 +82,12 @@ pub struct ElementGeometry {
     pub projection: [f64; MAX_PRESSURE_TERMS * MAX_PRESSURE_TERMS],
 }
 
-/// The pressure basis of a kind: linear for the quadratic hexahedra and wedges, constant
-/// otherwise (see the module documentation).
-fn pressure_terms(kind: ElementKind) -> usize {
-    match kind {
+/// The pressure basis of an element: linear for the hybrid quadratic hexahedra and wedges,
+/// constant for the hybrid tetrahedron and the linear elements, none (`U(J)` at every point, as
+/// CalculiX's C3D20, C3D20R, C3D15 and C3D10) for the other quadratic elements.
+fn pressure_terms(element: &Element) -> usize {
+    match element.kind {
+        _ if element.kind.is_quadratic() && !element.hybrid => 0,
         ElementKind::Hex20 | ElementKind::Hex20Reduced | ElementKind::Wedge15 => 4,
         ElementKind::Hex8 | ElementKind::Wedge6 | ElementKind::Tet10 => 1,
     }
@@ -105,7 +111,7 @@ impl ElementGeometry {
             shape: Vec::with_capacity(n * rule.len()),
             weight: Vec::with_capacity(rule.len()),
             volume: 0.0,
-            pressure_terms: pressure_terms(element.kind),
+            pressure_terms: pressure_terms(element),
             pressure_basis: vec![0.0; MAX_PRESSURE_TERMS * rule.len()],
             projection: [0.0; MAX_PRESSURE_TERMS * MAX_PRESSURE_TERMS],
         };
@@ -125,6 +131,9 @@ impl ElementGeometry {
     /// `q` at every point and `M^-1`; `Err` if `M` is singular (a degenerate element).
     fn set_pressure_basis(&mut self, nodes: &[[f64; 3]]) -> Result<(), ()> {
         let nq = self.pressure_terms;
+        if nq == 0 {
+            return Ok(());
+        }
         let mut centre = [0.0; 3];
         let mut points = Vec::with_capacity(self.point_count);
         for p in 0..self.point_count {
@@ -336,7 +345,7 @@ pub fn evaluate_solid(
         }
     }
     let finite = law.is_finite();
-    let mean = treatment == VolumetricTreatment::MeanDilatation;
+    let mean = treatment == VolumetricTreatment::MeanDilatation && geometry.pressure_terms > 0;
     // The projected dilatation's data: b = int q J dV, G_k = int q_k dJ/du dV, and per point
     // J and F^-1 (to recompute the spatial gradients of the d2J term).
     let nq = if mean { geometry.pressure_terms } else { 0 };
@@ -408,10 +417,7 @@ fn dilatation(
     }
     let f = Matrix3::identity() + h;
     let j = f.determinant();
-    let inverted = Inverted {
-        point,
-        jacobian: j,
-    };
+    let inverted = Inverted { point, jacobian: j };
     if j.is_nan() || j <= 0.0 {
         return Err(inverted);
     }

@@ -32,7 +32,9 @@ pub fn hex20_shape(xi: [f64; 3]) -> (Vec<f64>, Vec<[f64; 3]>) {
     }
     for [a, b] in HEX20_EDGES {
         let c = [0, 1, 2].map(|k| 0.5 * (HEX_CORNERS[a][k] + HEX_CORNERS[b][k]));
-        let k = (0..3).find(|&k| c[k] == 0.0).expect("a hexahedron edge runs along one axis");
+        let k = (0..3)
+            .find(|&k| c[k] == 0.0)
+            .expect("a hexahedron edge runs along one axis");
         let (m1, m2) = ((k + 1) % 3, (k + 2) % 3);
         let q = 1.0 - xi[k] * xi[k];
         let (f1, f2) = (1.0 + c[m1] * xi[m1], 1.0 + c[m2] * xi[m2]);
@@ -72,7 +74,10 @@ pub fn wedge15_shape(p: [f64; 3]) -> (Vec<f64>, Vec<[f64; 3]>) {
         shape.push(0.5 * l[i] * ((2.0 * l[i] - 1.0) * c - q));
         let mut dl = [0.0; 3];
         dl[i] = 0.5 * ((4.0 * l[i] - 1.0) * c - q);
-        gradient.push(combine(dl, 0.5 * l[i] * ((2.0 * l[i] - 1.0) * zi + 2.0 * zeta)));
+        gradient.push(combine(
+            dl,
+            0.5 * l[i] * ((2.0 * l[i] - 1.0) * zi + 2.0 * zeta),
+        ));
     }
     for (e, [a, b]) in WEDGE15_EDGES.iter().copied().enumerate() {
         if e < 6 {
@@ -221,7 +226,10 @@ mod tests {
                 let (n, _) = shape_fn(kind)(*xb);
                 for (a, na) in n.iter().enumerate() {
                     let expected = if a == b { 1.0 } else { 0.0 };
-                    assert!((na - expected).abs() < 1e-14, "{kind:?} N{a} at node {b}: {na}");
+                    assert!(
+                        (na - expected).abs() < 1e-14,
+                        "{kind:?} N{a} at node {b}: {na}"
+                    );
                 }
             }
         }

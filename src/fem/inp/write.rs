@@ -365,13 +365,17 @@ impl<'p> Deck<'p> {
     /// Consecutive runs of one kind, so that the element order (and so the indices) survive.
     fn solid_elements(&mut self) {
         let mesh = &self.problem.mesh;
-        let mut current: Option<ElementKind> = None;
+        let mut current: Option<(ElementKind, bool)> = None;
         for (element, &id) in mesh.elements.iter().zip(&mesh.element_ids) {
-            if current != Some(element.kind) {
-                current = Some(element.kind);
+            if current != Some((element.kind, element.hybrid)) {
+                current = Some((element.kind, element.hybrid));
                 let type_name = match element.kind {
                     ElementKind::Hex8 => self.hex_type.name(),
                     ElementKind::Wedge6 => self.hex_type.wedge_name(),
+                    ElementKind::Hex20 if element.hybrid => "C3D20H",
+                    ElementKind::Hex20Reduced if element.hybrid => "C3D20RH",
+                    ElementKind::Wedge15 if element.hybrid => "C3D15H",
+                    ElementKind::Tet10 if element.hybrid => "C3D10H",
                     ElementKind::Hex20 => "C3D20",
                     ElementKind::Hex20Reduced => "C3D20R",
                     ElementKind::Wedge15 => "C3D15",

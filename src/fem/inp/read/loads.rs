@@ -83,10 +83,16 @@ impl Reader {
     pub(super) fn dload(&mut self, block: &Block) -> Result<()> {
         block.check_params(&["OP"])?;
         for record in &block.records {
+            if let Some(face) = record.fields.get(1).and_then(|f| pressure_face(&f.text)) {
+                let fields = block.at_least(record, 3, "element or set, Pn, pressure (MPa)")?;
+                self.pressure(block, fields, face)?;
+                continue;
+            }
             let fields = block.at_least(
                 record,
                 6,
-                "element set, GRAV, magnitude (mm/s^2), direction x, y, z",
+                "element set, GRAV, magnitude (mm/s^2), direction x, y, z; or element or set, \
+                 P1 to P6, pressure (MPa)",
             )?;
             let set = fields[0].text.to_uppercase();
             if !self.problem.mesh.element_sets.contains_key(&set) {
@@ -95,7 +101,8 @@ impl Reader {
             if !fields[1].text.eq_ignore_ascii_case("GRAV") {
                 return Err(block.field_error(
                     &fields[1],
-                    "the load type GRAV (pressure and other distributed loads are not supported)",
+                    "the load type GRAV or a face pressure P1 to P6 (other distributed loads are \
+                     not supported)",
                 ));
             }
             let magnitude = block.float(&fields[2], "a magnitude (mm/s^2)")?;
@@ -117,35 +124,36 @@ impl Reader {
 
     pub(super) fn equation(&mut self, block: &Block) -> Result<()> {
         block.check_params(&[])?;
-        let mut records = block.records.iter();
-        while let Some(head) = records.next() {
-            let count_field = &head.fields[0];
+        // One stream of fields: a trailing comma after the last term of an equation does not
+        // carry the next equation's count into it (as in CalculiX).
+        let stream: Vec<&Field> = block
+            .records
+            .iter()
+            .flat_map(|r| r.fields.iter())
+            .filter(|f| !f.text.is_empty())
+            .collect();
+        let mut at = 0;
+        while at < stream.len() {
+            let count_field = stream[at];
             let count = block.integer(count_field, "the number of terms")? as usize;
             if count == 0 {
                 return Err(block.field_error(count_field, "a number of terms >= 1"));
             }
-            // Terms may follow on the same record (after continuation) or on the next records.
-            let mut fields: Vec<Field> = head.fields[1..]
+            if at + 1 + 3 * count > stream.len() {
+                return Err(block.error(
+                    count_field.line,
+                    format!(
+                        "*EQUATION: expected {count} terms (node, dof, coefficient), the \
+                         block ends after {}",
+                        (stream.len() - at - 1) / 3
+                    ),
+                ));
+            }
+            let fields: Vec<Field> = stream[at + 1..at + 1 + 3 * count]
                 .iter()
-                .filter(|f| !f.text.is_empty())
-                .cloned()
+                .map(|f| (*f).clone())
                 .collect();
-            while fields.len() < 3 * count {
-                let Some(more) = records.next() else {
-                    return Err(block.error(
-                        head.line,
-                        format!(
-                            "*EQUATION: expected {count} terms (node, dof, coefficient), the \
-                             deck ends after {}",
-                            fields.len() / 3
-                        ),
-                    ));
-                };
-                fields.extend(more.fields.iter().filter(|f| !f.text.is_empty()).cloned());
-            }
-            if fields.len() > 3 * count {
-                return Err(block.field_error(&fields[3 * count], "no more terms"));
-            }
+            at += 1 + 3 * count;
             let mut terms = Vec::with_capacity(count);
             for term in fields.chunks(3) {
                 terms.push(DofTerm {
@@ -245,4 +253,10 @@ fn upsert<T>(list: &mut Vec<T>, slots: &mut HashMap<(u32, u8), usize>, key: (u32
             list.push(entry);
         }
     }
+}
+
+/// The face number of a pressure load type `P1` to `P6`.
+fn pressure_face(text: &str) -> Option<usize> {
+    let digits = text.strip_prefix('P').or_else(|| text.strip_prefix('p'))?;
+    digits.parse::<usize>().ok().filter(|f| (1..=6).contains(f))
 }

@@ -75,14 +75,21 @@ impl Reader {
     pub(super) fn elements(&mut self, block: &Block) -> Result<()> {
         block.check_params(&["TYPE", "ELSET"])?;
         let kind_name = block.required_param("TYPE")?.to_uppercase();
-        let kind = solid_kind(&kind_name);
+        let hybrid = HYBRID_TYPES.contains(&kind_name.as_str());
+        let kind = solid_kind(
+            kind_name
+                .strip_suffix('H')
+                .filter(|_| hybrid)
+                .unwrap_or(&kind_name),
+        );
         let node_count = match (kind, kind_name.as_str()) {
             (Some(kind), _) => kind.node_count(),
             (None, "T3D2") => 2,
             (None, other) => {
                 return Err(block.keyword_error(format!(
                     "element type {other} is not supported; facetwin reads C3D8, C3D8H, C3D6, \
-                     C3D20, C3D20R, C3D15, C3D10, T3D2, and C3D8R, C3D8I as C3D8 (with a warning)"
+                     C3D20, C3D20R, C3D15, C3D10, their hybrid forms C3D20H, C3D20RH, C3D15H, \
+                     C3D10H, T3D2, and C3D8R, C3D8I as C3D8 (with a warning)"
                 )))
             }
         };
@@ -122,7 +129,11 @@ impl Reader {
             } else {
                 let kind = kind.expect("solid kinds have more than two nodes");
                 let mesh = &mut self.problem.mesh;
-                mesh.elements.push(Element { kind, nodes });
+                mesh.elements.push(Element {
+                    kind,
+                    nodes,
+                    hybrid,
+                });
                 mesh.element_ids.push(id);
                 let index = (mesh.elements.len() - 1) as u32;
                 solids.push(index);
@@ -162,9 +173,10 @@ impl Reader {
         resolve_id: impl Fn(&Field) -> Result<Vec<T>>,
         resolve_name: impl Fn(&str) -> Option<Vec<T>>,
         what: &str,
-    ) -> Result<Vec<T>> {
+    ) -> Result<(Vec<T>, usize)> {
         let generate = block.has_flag("GENERATE");
         let mut members = Vec::new();
+        let mut skipped = 0;
         for record in &block.records {
             if generate {
                 let fields = block.at_least(record, 2, "first, last[, increment]")?;
@@ -188,7 +200,11 @@ impl Reader {
                         text: id.to_string(),
                         line: record.line,
                     };
-                    members.extend(resolve_id(&field)?);
+                    // Numbers of a range that name nothing are skipped, as in CalculiX.
+                    match resolve_id(&field) {
+                        Ok(found) => members.extend(found),
+                        Err(_) => skipped += 1,
+                    }
                 }
                 continue;
             }
@@ -202,19 +218,31 @@ impl Reader {
                 }
             }
         }
-        Ok(members)
+        Ok((members, skipped))
+    }
+
+    /// Warns of the numbers of a GENERATE range that name no node or element.
+    fn warn_skipped(&mut self, block: &Block, skipped: usize) {
+        if skipped > 0 {
+            self.problem.warnings.push(format!(
+                "{}:{}: *{}, GENERATE: {skipped} numbers of the range name nothing defined and \
+                 are left out (as CalculiX does)",
+                block.file, block.line, block.name
+            ));
+        }
     }
 
     pub(super) fn node_set(&mut self, block: &Block) -> Result<()> {
         block.check_params(&["NSET", "GENERATE"])?;
         let name = block.required_param("NSET")?;
         let sets = &self.problem.mesh.node_sets;
-        let members = self.set_members(
+        let (members, skipped) = self.set_members(
             block,
             |f| Ok(vec![self.node_ref(block, f)?]),
             |set| sets.get(set).cloned(),
             "a node number or the name of a node set defined above",
         )?;
+        self.warn_skipped(block, skipped);
         add_to_set(&mut self.problem.mesh.node_sets, &name, members, true);
         Ok(())
     }
@@ -224,7 +252,7 @@ impl Reader {
         let name = block.required_param("ELSET")?;
         let solid_sets = &self.problem.mesh.element_sets;
         let truss_sets = &self.truss_sets;
-        let members = self.set_members(
+        let (members, skipped) = self.set_members(
             block,
             |f| {
                 let id = block.integer(f, "an element number")?;
@@ -252,6 +280,7 @@ impl Reader {
             },
             "an element number or the name of an element set defined above",
         )?;
+        self.warn_skipped(block, skipped);
         let (mut solids, mut trusses) = (Vec::new(), Vec::new());
         for member in members {
             match member {
@@ -270,6 +299,9 @@ impl Reader {
         Ok(())
     }
 }
+
+/// The quadratic types in their hybrid (mixed displacement-pressure) form.
+const HYBRID_TYPES: [&str; 4] = ["C3D20H", "C3D20RH", "C3D15H", "C3D10H"];
 
 /// The solid kind an element type is solved as.
 fn solid_kind(type_name: &str) -> Option<ElementKind> {

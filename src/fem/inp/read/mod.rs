@@ -57,11 +57,14 @@ struct Reader {
     force_slots: HashMap<(u32, u8), usize>,
     in_step: bool,
     steps: usize,
+    /// Where face pressures were read (for the warning under NLGEOM).
+    pressure_lines: Vec<(Rc<str>, usize)>,
 }
 
 mod loads;
 mod materials;
 mod mesh;
+mod pressure;
 
 const MATERIAL_KEYWORDS: [&str; 3] = ["ELASTIC", "HYPERELASTIC", "DENSITY"];
 const OUTPUT_KEYWORDS: [&str; 7] = [
@@ -170,6 +173,15 @@ impl Reader {
                 ));
             }
         }
+        self.warn_elastic_under_nlgeom(&file_of_deck);
+        if let (true, Some((file, line))) = (self.problem.step.nlgeom, self.pressure_lines.first())
+        {
+            self.problem.warnings.push(format!(
+                "{file}:{line}: *DLOAD face pressure under NLGEOM is applied as a dead load on the \
+                 reference faces, where CalculiX's follows the deformed faces: they agree while \
+                 the faces turn and stretch little"
+            ));
+        }
         self.check_every_solid_has_a_section(&file_of_deck)?;
         self.problem.trusses = self.assemble_trusses(&file_of_deck)?;
         self.drop_truss_only_materials();
@@ -182,6 +194,24 @@ impl Reader {
             set.dedup();
         }
         Ok(self.problem)
+    }
+
+    /// `*ELASTIC` under NLGEOM is not CalculiX's law: say so in the solve's output.
+    fn warn_elastic_under_nlgeom(&mut self, file: &str) {
+        if !self.problem.step.nlgeom {
+            return;
+        }
+        for material in &self.problem.materials {
+            if matches!(material.model, MaterialModel::LinearElastic { .. }) {
+                self.problem.warnings.push(format!(
+                    "{file}: *MATERIAL {}: *ELASTIC under NLGEOM is solved as the compressible \
+                     neo-Hookean solid with the same moduli (C10 = mu/2, D1 = 2/K), where \
+                     CalculiX uses St. Venant-Kirchhoff: equal at small strain, 26.5 % apart in \
+                     uniaxial tension at a load of 0.1 E; use *HYPERELASTIC for large strain",
+                    material.name
+                ));
+            }
+        }
     }
 
     fn check_every_solid_has_a_section(&self, file: &str) -> Result<()> {
