@@ -61,12 +61,13 @@ impl Reader {
     }
 
     pub(super) fn cload(&mut self, block: &Block) -> Result<()> {
-        block.check_params(&["OP"])?;
+        block.check_params(&["OP", "AMPLITUDE", "TIME DELAY"])?;
+        let factor = self.amplitude_factor(block)?;
         for record in &block.records {
             let fields = block.at_least(record, 3, "node or set, dof, force (N)")?;
             let nodes = self.nodes_of(block, &fields[0])?;
             let dof = self.dof(block, &fields[1])?;
-            let value = block.float(&fields[2], "a force (N)")?;
+            let value = factor * block.float(&fields[2], "a force (N)")?;
             for &node in &nodes {
                 let entry = NodalForce { node, dof, value };
                 upsert(
@@ -227,6 +228,7 @@ impl Reader {
             }
         };
         let total = value(1, "the step time")?.unwrap_or(1.0);
+        self.step_time = Some(total);
         let defaults = Step::default();
         let fraction = |v: Option<f64>, default: f64| v.map_or(default, |v| (v / total).min(1.0));
         let step = &mut self.problem.step;

@@ -59,8 +59,13 @@ struct Reader {
     steps: usize,
     /// Where face pressures were read (for the warning under NLGEOM).
     pressure_lines: Vec<(Rc<str>, usize)>,
+    /// `*AMPLITUDE` tables by name: `(step time s, factor)`.
+    amplitudes: HashMap<String, Vec<(f64, f64)>>,
+    /// The step time of `*STATIC` (s); 1 when not given.
+    step_time: Option<f64>,
 }
 
+mod amplitude;
 mod loads;
 mod materials;
 mod mesh;
@@ -105,6 +110,7 @@ impl Reader {
             "CLOAD" => self.cload(block),
             "DLOAD" => self.dload(block),
             "EQUATION" => self.equation(block),
+            "AMPLITUDE" => self.amplitude(block),
             "STEP" => self.step(block),
             "STATIC" => self.static_step(block),
             // ccx takes END STEP written without the blank too.
@@ -121,7 +127,7 @@ impl Reader {
                 format!(
                     "unknown or unsupported keyword *{name}; facetwin reads *HEADING, *NODE, \
                      *ELEMENT, *NSET, *ELSET, *MATERIAL, *ELASTIC, *HYPERELASTIC, *DENSITY, \
-                     *SOLID SECTION, *BOUNDARY, *CLOAD, *DLOAD, *EQUATION, *STEP, *STATIC, \
+                     *SOLID SECTION, *BOUNDARY, *CLOAD, *DLOAD, *EQUATION, *AMPLITUDE, *STEP, *STATIC, \
                      *END STEP, *INCLUDE and output requests"
                 ),
             )),
