@@ -40,7 +40,6 @@ const IN_SCOPE: [&str; 29] = [
     "beam20p",
     "beam8p",
     "beamd",
-    "beamdelay",
     "beamd2",
     "beamdelay",
     "beamidset",
