@@ -181,9 +181,8 @@ impl ElementGeometry {
         let nq = self.pressure_terms;
         let mut out = [0.0; MAX_PRESSURE_TERMS];
         for (a, o) in out.iter_mut().enumerate().take(nq) {
-            for b in 0..nq {
-                *o += self.projection[a * MAX_PRESSURE_TERMS + b] * v[b];
-            }
+            let row = &self.projection[a * MAX_PRESSURE_TERMS..a * MAX_PRESSURE_TERMS + nq];
+            *o = row.iter().zip(v).map(|(m, x)| m * x).sum();
         }
         out
     }

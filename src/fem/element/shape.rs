@@ -196,18 +196,7 @@ pub fn node_coordinates(kind: crate::mesh::ElementKind) -> Vec<[f64; 3]> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fem::element::quadrature::{hex8_shape, wedge6_shape};
     use crate::mesh::ElementKind;
-
-    fn shape_fn(kind: ElementKind) -> fn([f64; 3]) -> (Vec<f64>, Vec<[f64; 3]>) {
-        match kind {
-            ElementKind::Hex8 => hex8_shape,
-            ElementKind::Wedge6 => wedge6_shape,
-            ElementKind::Hex20 | ElementKind::Hex20Reduced => hex20_shape,
-            ElementKind::Wedge15 => wedge15_shape,
-            ElementKind::Tet10 => tet10_shape,
-        }
-    }
 
     const KINDS: [ElementKind; 5] = [
         ElementKind::Hex8,
@@ -223,7 +212,7 @@ mod tests {
             let nodes = node_coordinates(kind);
             assert_eq!(nodes.len(), kind.node_count());
             for (b, xb) in nodes.iter().enumerate() {
-                let (n, _) = shape_fn(kind)(*xb);
+                let (n, _) = shape(kind, *xb);
                 for (a, na) in n.iter().enumerate() {
                     let expected = if a == b { 1.0 } else { 0.0 };
                     assert!(
@@ -239,13 +228,13 @@ mod tests {
     fn gradients_match_central_differences() {
         let x = [0.21, 0.17, -0.33];
         for kind in KINDS {
-            let (_, grad) = shape_fn(kind)(x);
+            let (_, grad) = shape(kind, x);
             for k in 0..3 {
                 let h = 1e-6;
                 let (mut xp, mut xm) = (x, x);
                 xp[k] += h;
                 xm[k] -= h;
-                let (np, nm) = (shape_fn(kind)(xp).0, shape_fn(kind)(xm).0);
+                let (np, nm) = (shape(kind, xp).0, shape(kind, xm).0);
                 for a in 0..kind.node_count() {
                     let fd = (np[a] - nm[a]) / (2.0 * h);
                     // Central differences of quadratics are exact up to rounding (~1e-10).
