@@ -12,6 +12,10 @@
 //! longer agrees (a regression); a deck that agrees but is not on the list is reported, so that
 //! the list can be extended. `./build.sh deps` installs the package; without it the test fails
 //! with a message naming it.
+//!
+//! With `FACETWIN_SUITE_FULL=1` the decks are solved with
+//! `VolumetricTreatment::FullIntegration` (`U(J)` at every Gauss point, CalculiX's formulation
+//! of C3D8 too): the table then shows how far facetwin's mean-dilatation C3D8 is from ccx's.
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
