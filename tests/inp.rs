@@ -378,8 +378,17 @@ fn round_trip(problem: &Problem) -> Problem {
 
 #[test]
 fn read_write_read_gives_the_same_problem() {
-    let first = parse_inp(EVERY_KEYWORD, "every.inp").unwrap();
-    let second = round_trip(&first);
+    let mut first = parse_inp(EVERY_KEYWORD, "every.inp").unwrap();
+    let mut second = round_trip(&first);
+    // The reader's warnings name the file and line they come from, and the writer writes the
+    // element types it solves (C3D8 for C3D8R and C3D8I): they are not part of the problem.
+    assert!(
+        first.warnings.iter().any(|w| w.contains("C3D8I")),
+        "{:?}",
+        first.warnings
+    );
+    first.warnings.clear();
+    second.warnings.clear();
     assert_same(
         &serde_json::to_value(&first).unwrap(),
         &serde_json::to_value(&second).unwrap(),
