@@ -440,23 +440,11 @@ fn add_projected_volumetric(
     let n = geometry.node_count;
     let nd = 3 * n;
     let nq = geometry.pressure_terms;
-    let c = geometry.project(b);
-    let mut sum_u1 = [0.0; MAX_PRESSURE_TERMS];
-    let mut h = [[0.0; MAX_PRESSURE_TERMS]; MAX_PRESSURE_TERMS];
-    for p in 0..geometry.point_count {
-        let q = geometry.point_basis(p);
-        let w = geometry.weight[p];
-        let theta: f64 = (0..nq).map(|k| q[k] * c[k]).sum();
-        let [uu, u1, u2] = law.volumetric(theta);
-        out.energy += w * uu;
-        for k in 0..nq {
-            sum_u1[k] += w * u1 * q[k];
-            for l in 0..nq {
-                h[k][l] += w * u2 * q[k] * q[l];
-            }
-        }
-    }
-    let s = geometry.project(&sum_u1);
+    let (s, a) = if nq == 1 {
+        mean_dilatation_moduli(geometry, law, b[0], out)
+    } else {
+        projected_moduli(geometry, law, b, out)
+    };
     for k in 0..nq {
         for (f, gi) in out.force[..nd].iter_mut().zip(&g[k][..nd]) {
             *f += s[k] * gi;
@@ -464,19 +452,6 @@ fn add_projected_volumetric(
     }
     if want != Want::ForceTangent {
         return;
-    }
-    // A = M^-1 H M^-1, column by column.
-    let mut a = [[0.0; MAX_PRESSURE_TERMS]; MAX_PRESSURE_TERMS];
-    let mut m_inv_h = [[0.0; MAX_PRESSURE_TERMS]; MAX_PRESSURE_TERMS];
-    for l in 0..nq {
-        let column = geometry.project(&[0, 1, 2, 3].map(|k| h[k][l]));
-        for k in 0..nq {
-            m_inv_h[k][l] = column[k];
-        }
-    }
-    for k in 0..nq {
-        let row = geometry.project(&m_inv_h[k]);
-        a[k][..nq].copy_from_slice(&row[..nq]);
     }
     for k in 0..nq {
         for l in 0..nq {
@@ -496,10 +471,74 @@ fn add_projected_volumetric(
             let q = geometry.point_basis(p);
             let pressure: f64 = (0..nq).map(|k| q[k] * s[k]).sum();
             kinematics::spatial_gradients(&point_f_inv[p], geometry.point_grad(p), &mut nabla[..n]);
-            let scale = pressure * geometry.weight[p] * point_j[p];
+            let scale = pressure * (geometry.weight[p] * point_j[p]);
             add_d2j(&nabla[..n], scale, nd, &mut out.stiffness);
         }
     }
+}
+
+/// The projected pressure's coefficients `s` and `A = M^-1 H M^-1`.
+type PressureModuli = (
+    [f64; MAX_PRESSURE_TERMS],
+    [[f64; MAX_PRESSURE_TERMS]; MAX_PRESSURE_TERMS],
+);
+
+/// One dilatation `theta = b / V`: `s = U'(theta)`, `A = U''(theta) / V`; adds `V U(theta)`.
+fn mean_dilatation_moduli(
+    geometry: &ElementGeometry,
+    law: &Constitutive,
+    b: f64,
+    out: &mut ElementOutput,
+) -> PressureModuli {
+    let v = geometry.volume;
+    let [uu, u1, u2] = law.volumetric(b / v);
+    out.energy += v * uu;
+    let mut s = [0.0; MAX_PRESSURE_TERMS];
+    let mut a = [[0.0; MAX_PRESSURE_TERMS]; MAX_PRESSURE_TERMS];
+    s[0] = u1;
+    a[0][0] = u2 / v;
+    (s, a)
+}
+
+/// The linear projection's `s` and `A` (see the module documentation); adds its energy.
+fn projected_moduli(
+    geometry: &ElementGeometry,
+    law: &Constitutive,
+    b: &[f64; MAX_PRESSURE_TERMS],
+    out: &mut ElementOutput,
+) -> PressureModuli {
+    let nq = geometry.pressure_terms;
+    let c = geometry.project(b);
+    let mut sum_u1 = [0.0; MAX_PRESSURE_TERMS];
+    let mut h = [[0.0; MAX_PRESSURE_TERMS]; MAX_PRESSURE_TERMS];
+    for p in 0..geometry.point_count {
+        let q = geometry.point_basis(p);
+        let w = geometry.weight[p];
+        let theta: f64 = (0..nq).map(|k| q[k] * c[k]).sum();
+        let [uu, u1, u2] = law.volumetric(theta);
+        out.energy += w * uu;
+        for k in 0..nq {
+            sum_u1[k] += w * u1 * q[k];
+            for l in 0..nq {
+                h[k][l] += w * u2 * q[k] * q[l];
+            }
+        }
+    }
+    let s = geometry.project(&sum_u1);
+    // A = M^-1 H M^-1: M^-1 H column by column, then each row times M^-1 (symmetric).
+    let mut a = [[0.0; MAX_PRESSURE_TERMS]; MAX_PRESSURE_TERMS];
+    let mut m_inv_h = [[0.0; MAX_PRESSURE_TERMS]; MAX_PRESSURE_TERMS];
+    for l in 0..nq {
+        let column = geometry.project(&[0, 1, 2, 3].map(|k| h[k][l]));
+        for k in 0..nq {
+            m_inv_h[k][l] = column[k];
+        }
+    }
+    for k in 0..nq {
+        let row = geometry.project(&m_inv_h[k]);
+        a[k][..nq].copy_from_slice(&row[..nq]);
+    }
+    (s, a)
 }
 
 /// `f_ai += w P_iK G_aK`.

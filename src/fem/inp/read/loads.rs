@@ -89,6 +89,17 @@ impl Reader {
                 self.pressure(block, fields, face)?;
                 continue;
             }
+            if let Some(kind) = record
+                .fields
+                .get(1)
+                .filter(|f| !f.text.eq_ignore_ascii_case("GRAV"))
+            {
+                return Err(block.field_error(
+                    kind,
+                    "the load type GRAV or a face pressure P1 to P6 (other distributed loads are \
+                     not supported)",
+                ));
+            }
             let fields = block.at_least(
                 record,
                 6,
