@@ -13,7 +13,7 @@ set -euo pipefail
 cd "$(dirname "$0")"
 
 WASM_BINDGEN_VERSION=0.2.130
-APT_PACKAGES=(chromium chromium-driver calculix-ccx elastix dcmtk libgdcm-tools python3-pip)
+APT_PACKAGES=(chromium chromium-driver calculix-ccx calculix-ccx-test elastix dcmtk libgdcm-tools python3-pip)
 PIP_PACKAGES=(numpy nibabel pydicom) # tests/dicom.rs writes DICOM series with them (module = name)
 
 export PATH="$HOME/.cargo/bin:$PATH"
@@ -94,6 +94,7 @@ check_test_tools() {
     have "$tool" || missing+=("$tool")
   done
   have_pip_packages || missing+=("python3 modules ${PIP_PACKAGES[*]} (pip install ${PIP_PACKAGES[*]})")
+  dpkg -s calculix-ccx-test >/dev/null 2>&1 || missing+=("calculix-ccx-test (CalculiX's test decks)")
   ((${#missing[@]} == 0)) ||
     fail "missing for the tests: ${missing[*]} (./build.sh deps installs them: Debian ${APT_PACKAGES[*]}; wasm-pack and wasm-bindgen-cli from crates.io)"
 }
