@@ -264,7 +264,7 @@ fn ct_skin() -> (TriSurface, (facetwin::mesh::Vec3, facetwin::mesh::Vec3)) {
     let volume =
         facetwin::imaging::read_nifti_volume(sample_data(facetwin::imaging::samples::CRANIUM_CT))
             .unwrap();
-    let ct = facetwin::cli::fit::ct_patient_of(&volume).unwrap();
+    let ct = facetwin::app::fit::ct_patient_of(&volume).unwrap();
     let (lo, hi) = ct.region;
     let inside = |p: &facetwin::mesh::Vec3| (0..3).all(|a| p[a] >= lo[a] && p[a] <= hi[a]);
     let skin = TriSurface {

@@ -453,7 +453,7 @@ fn fits_the_generic_model_to_the_ct_without_landmarks() {
 /// the set (the other test) is paired as before.
 #[test]
 fn ct_fit_places_held_nodes_at_their_neighbours_depth_on_a_synthetic_skull() {
-    use facetwin::cli::fit::ct_patient_of;
+    use facetwin::app::fit::ct_patient_of;
     use facetwin::register::bone::Pairing;
 
     let ct = ct_patient_of(&synthetic_skull_ct()).unwrap();
@@ -568,10 +568,10 @@ fn fit_default_model_to_the_ct(
     params: &facetwin::register::fit::FitParams,
 ) -> (
     facetwin::mesh::FaceModel,
-    facetwin::cli::fit::CtPatient,
+    facetwin::app::fit::CtPatient,
     facetwin::register::fit::Fit,
 ) {
-    use facetwin::cli::fit::ct_patient_of;
+    use facetwin::app::fit::ct_patient_of;
     use facetwin::imaging::samples;
     use facetwin::model::generic::{build, GenericOptions};
     use facetwin::register::fit::{fit, FitModel, Patient};
@@ -610,7 +610,7 @@ fn fit_cap_to_skull(
     mesh: &facetwin::mesh::VolumeMesh,
     skin: &[u32],
     bone: &[u32],
-    ct: &facetwin::cli::fit::CtPatient,
+    ct: &facetwin::app::fit::CtPatient,
 ) -> facetwin::register::fit::Fit {
     use facetwin::register::fit::{FitMethod, FitParams};
     // The surface fit itself: these tests check its bone pairing against known answers (the
@@ -627,7 +627,7 @@ fn fit_cap_with(
     mesh: &facetwin::mesh::VolumeMesh,
     skin: &[u32],
     bone: &[u32],
-    ct: &facetwin::cli::fit::CtPatient,
+    ct: &facetwin::app::fit::CtPatient,
     params: &facetwin::register::fit::FitParams,
 ) -> facetwin::register::fit::Fit {
     use facetwin::mesh::Landmarks;
@@ -724,7 +724,7 @@ fn layered_cap() -> (facetwin::mesh::VolumeMesh, Vec<u32>, Vec<u32>) {
 /// and the moves are left to the skin registration and the bone pairing.
 #[test]
 fn ct_fit_pairs_the_bone_along_the_columns_on_a_synthetic_skull() {
-    use facetwin::cli::fit::ct_patient_of;
+    use facetwin::app::fit::ct_patient_of;
     use facetwin::imaging::components::triangle_components;
     use facetwin::imaging::extract_isosurface;
     use facetwin::register::closest::SurfaceIndex;

@@ -2082,13 +2082,13 @@ fn seamed_files_survive_bit_flips_without_panicking() {
 /// exceed it many times over, which shows the check sees the seam.
 #[test]
 fn no_skin_triangle_of_the_sample_spans_the_atlas_seam() {
-    use facetwin::cli::rom::seam::{skin_texture, triangle_span};
     use facetwin::imaging::{read_landmarks, read_surface, samples};
     use facetwin::mesh::vec3::dist;
     use facetwin::model::generic::{build, GenericOptions};
     use facetwin::register::closest::SurfaceIndex;
     use facetwin::register::fit::{fit, FitModel, FitParams, Patient};
     use facetwin::register::surface::boundary_surface;
+    use facetwin::rom::seam::{skin_texture, triangle_span};
 
     let files = [
         samples::MEDIAPIPE_OBJ,
@@ -2172,7 +2172,7 @@ fn no_skin_triangle_of_the_sample_spans_the_atlas_seam() {
 /// than 1 um skipped: their ratio is rounding).
 /// Each scan triangle lies in one chart, so its own edges are inside one.
 fn steepest_uv_per_mm(scan: &facetwin::mesh::TriSurface) -> f64 {
-    use facetwin::cli::rom::seam::corner_uvs;
+    use facetwin::rom::seam::corner_uvs;
     let mut steepest = 0.0f64;
     for (t, tri) in scan.triangles.iter().enumerate() {
         let uvs = corner_uvs(scan, t).unwrap();

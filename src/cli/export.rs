@@ -69,7 +69,7 @@ fn load_problem(args: &ExportInpArgs) -> crate::Result<crate::fem::Problem> {
         return read_inp(&args.model);
     }
     let mut case = crate::scenario::Case::open(&args.model)?;
-    case.set_all(&super::scenario::parse_sets(&args.set)?)?;
+    case.set_all(&super::sets::parse_sets(&args.set)?)?;
     let built = crate::scenario::build::build(&case.scenario, &case.model)?;
     for warning in &built.warnings {
         eprintln!("warning: {warning}");

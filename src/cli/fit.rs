@@ -1,17 +1,16 @@
-//! `facetwin model fit`: fits the generic face model to a patient's skin surface (3D scan) or CT.
+//! `facetwin model fit`: fits the generic face model to a patient's skin surface (3D scan) or CT
+//! (the command line over `app::fit`).
 
 use std::path::PathBuf;
 use std::time::Instant;
 
 use clap::Args;
 
-use crate::imaging::components::{largest_component, subset, triangle_components};
-use crate::imaging::surface_io::check_head_extent;
-use crate::imaging::{extract_isosurface, read_landmarks, read_nifti_volume, read_scan, Units};
-use crate::mesh::vec3::bounds;
-use crate::mesh::{FaceModel, ImageVolume, Landmarks, TriSurface, Vec3};
+use crate::app::fit::{fit_face, FitRequest, PatientData};
+use crate::imaging::{read_landmarks, Units};
+use crate::mesh::{FaceModel, Landmarks};
 use crate::register::fit::checks::FitStatus;
-use crate::register::fit::{fit_with_progress, FitMethod, FitModel, FitParams, Patient};
+use crate::register::fit::{FitMethod, FitParams};
 use crate::register::image_fit::ImageFitParams;
 use crate::register::qa::{write_atomic, write_vtu};
 
@@ -82,109 +81,14 @@ pub enum Method {
     ImageThenSurface,
 }
 
-/// The patient's skin (and bone) surfaces, the CT itself and the scanned region.
-struct PatientData {
-    skin: TriSurface,
-    bone: Option<TriSurface>,
-    ct: Option<ImageVolume>,
-    region: Option<(Vec3, Vec3)>,
-}
-
 fn patient_data(args: &FitArgs) -> crate::Result<PatientData> {
     if let Some(path) = &args.skin {
-        return Ok(PatientData {
-            skin: read_scan(path, args.units)?.0,
-            bone: None,
-            ct: None,
-            region: None,
-        });
+        return PatientData::from_scan(path, args.units);
     }
     let path = args.ct.as_ref().ok_or_else(|| {
         crate::Error::Invalid("give the patient as --skin SURFACE or --ct VOLUME".into())
     })?;
-    let ct = ct_patient_in(path, args.units)?;
-    Ok(PatientData {
-        skin: ct.skin,
-        bone: Some(ct.bone),
-        ct: Some(ct.volume),
-        region: Some(ct.region),
-    })
-}
-
-/// A CT's surfaces (RAS mm), the box it scanned and the CT itself (HU; the fit finds the deep
-/// fascia in it).
-pub struct CtPatient {
-    pub skin: TriSurface,
-    pub bone: TriSurface,
-    pub region: (Vec3, Vec3),
-    pub volume: ImageVolume,
-}
-
-/// Reads a CT (NIfTI, HU): see [`ct_patient_of`].
-pub fn ct_patient(path: &std::path::Path) -> crate::Result<CtPatient> {
-    ct_patient_in(path, None)
-}
-
-/// [`ct_patient`] with the voxel sizes' unit given (`None`: the header's), checked to be a
-/// head's size.
-pub fn ct_patient_in(path: &std::path::Path, units: Option<Units>) -> crate::Result<CtPatient> {
-    let mut volume = read_nifti_volume(path)?;
-    if let Some(units) = units {
-        volume = volume.with_length_unit(units.to_mm());
-    }
-    let (lo, hi) = scanned_region(&volume);
-    check_head_extent(
-        path,
-        "volume",
-        [0, 1, 2].map(|a| hi[a] - lo[a] + 4.0),
-        units,
-    )?;
-    ct_patient_of(&volume).map_err(|e| crate::Error::Invalid(format!("{}: {e}", path.display())))
-}
-
-/// Skin at -300 HU, the largest connected piece (drops the head-rest), and bone at +300 HU, every
-/// piece of at least 2% of the largest one's triangles: the maxilla's alveolar bone and the
-/// teeth are often joined to the skull only through bone thinner than the threshold shows, and
-/// the bone pairing needs them; specks (calcifications, noise) are dropped, since a column's ray
-/// would stop on one. The region is the volume's [`scanned_region`].
-pub fn ct_patient_of(volume: &ImageVolume) -> crate::Result<CtPatient> {
-    let skin = largest_component(&extract_isosurface(volume, crate::imaging::SKIN_HU)?).0;
-    let bone = major_components(&extract_isosurface(volume, crate::imaging::BONE_HU)?, 0.02);
-    if skin.triangles.is_empty() || bone.triangles.is_empty() {
-        return Err(crate::Error::Invalid(
-            "no skin (-300 HU) or bone (+300 HU) surface found; is it a CT in HU?".into(),
-        ));
-    }
-    Ok(CtPatient {
-        skin,
-        bone,
-        region: scanned_region(volume),
-        volume: volume.clone(),
-    })
-}
-
-/// The box a volume scanned (RAS mm): the bounding box of its voxel centres, 2 mm inside so that
-/// the cut planes (the iso-surface's caps, half a voxel outside the last slice) do not count as
-/// skin. Taken from the volume, not from the skin's bounds: those would also trim 2 mm off
-/// where the skin closes inside the field of view (the nose tip, the vertex), leaving the most
-/// anterior skin unmeasured. For an oblique affine the box is that of the rotated grid.
-pub fn scanned_region(volume: &ImageVolume) -> (Vec3, Vec3) {
-    let last = volume.dims.map(|d| d.saturating_sub(1) as f64);
-    let corners: Vec<Vec3> = (0..8)
-        .map(|c| {
-            let ijk: Vec3 = std::array::from_fn(|a| if (c >> a) & 1 == 1 { last[a] } else { 0.0 });
-            volume.voxel_to_world(ijk)
-        })
-        .collect();
-    let (lo, hi) = bounds(&corners);
-    (lo.map(|v| v + 2.0), hi.map(|v| v - 2.0))
-}
-
-/// The connected pieces of `surface` with at least `fraction` of the largest one's triangles.
-fn major_components(surface: &TriSurface, fraction: f64) -> TriSurface {
-    let (component, sizes) = triangle_components(surface);
-    let least = fraction * sizes.first().copied().unwrap_or(0) as f64;
-    subset(surface, |t| sizes[component[t] as usize] as f64 >= least)
+    PatientData::from_ct(path, args.units)
 }
 
 /// A spinner on stderr naming the fit's current stage (hidden when stderr is not a terminal).
@@ -196,6 +100,24 @@ fn stage_spinner() -> indicatif::ProgressBar {
     );
     bar.enable_steady_tick(std::time::Duration::from_millis(200));
     bar
+}
+
+fn fit_params(args: &FitArgs) -> FitParams {
+    FitParams {
+        min_scaled_jacobian: args.min_scaled_jacobian,
+        method: match args.method {
+            Method::Auto => FitMethod::Auto,
+            Method::Surface => FitMethod::Surface,
+            Method::Image => FitMethod::Image,
+            Method::ImageThenSurface => FitMethod::ImageThenSurface,
+        },
+        image: {
+            let mut image = ImageFitParams::default();
+            image.registration.grid_spacing = args.image_grid_spacing;
+            image
+        },
+        ..FitParams::default()
+    }
 }
 
 pub fn run(args: &FitArgs) -> crate::Result<()> {
@@ -212,47 +134,18 @@ pub fn run(args: &FitArgs) -> crate::Result<()> {
     };
     let patient_landmarks = args.landmarks.as_ref().map(read_landmarks).transpose()?;
     let data = patient_data(args)?;
-    let skin_nodes = model.mesh.node_set("skin_surface")?.to_vec();
-    let bone_nodes = model.mesh.node_set("bone_attached")?.to_vec();
-    let fit_model = FitModel {
-        mesh: &model.mesh,
-        skin_nodes: &skin_nodes,
-        bone_nodes: &bone_nodes,
-        landmarks: (!model_landmarks.names.is_empty()).then_some(&model_landmarks),
-    };
-    let patient = Patient {
-        skin: &data.skin,
-        bone: data.bone.as_ref(),
-        ct: data.ct.as_ref(),
-        landmarks: patient_landmarks.as_ref(),
-        scanned_region: data.region,
-    };
-    let params = FitParams {
-        min_scaled_jacobian: args.min_scaled_jacobian,
-        method: match args.method {
-            Method::Auto => FitMethod::Auto,
-            Method::Surface => FitMethod::Surface,
-            Method::Image => FitMethod::Image,
-            Method::ImageThenSurface => FitMethod::ImageThenSurface,
-        },
-        image: {
-            let mut image = ImageFitParams::default();
-            image.registration.grid_spacing = args.image_grid_spacing;
-            image
-        },
-        ..FitParams::default()
+    let request = FitRequest {
+        model: &model,
+        model_landmarks: &model_landmarks,
+        patient: &data,
+        patient_landmarks: patient_landmarks.as_ref(),
+        params: &fit_params(args),
     };
     let bar = stage_spinner();
-    let result = fit_with_progress(&fit_model, &patient, &params, &|stage| {
-        bar.set_message(stage.to_string())
-    })?;
+    let fitted = fit_face(&request, &|stage| bar.set_message(stage.to_string()))?;
     bar.finish_and_clear();
-    let mut fitted = model.clone();
-    fitted.mesh = result.mesh;
-    for landmark in fitted.landmarks.values_mut() {
-        landmark.position = fitted.mesh.positions[landmark.node as usize];
-    }
-    fitted.save(&args.out)?;
+    fitted.model.save(&args.out)?;
+    let result = fitted.fit;
     let mut report = result.report;
     report.seconds = clock.elapsed().as_secs_f64();
     let json = serde_json::to_value(&report)
@@ -266,7 +159,7 @@ pub fn run(args: &FitArgs) -> crate::Result<()> {
         )?;
         write_vtu(
             &path.with_extension("vtu"),
-            &fitted.mesh,
+            &fitted.model.mesh,
             &result.node_distance,
             &result.node_bone_distance,
             &result.bone_pairings,

@@ -13,6 +13,7 @@ pub mod register;
 pub mod rom;
 pub mod scenario;
 pub mod serve;
+pub mod sets;
 pub mod solve;
 
 /// facetwin: a patient-specific digital twin of the facial soft tissue.

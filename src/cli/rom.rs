@@ -6,7 +6,6 @@ use std::path::{Path, PathBuf};
 use clap::{Args, Subcommand};
 
 mod gltf;
-pub mod seam;
 mod texture;
 mod train;
 mod validate;
@@ -18,7 +17,7 @@ pub use gltf::GltfArgs;
 use texture::run_texture;
 pub use texture::TextureArgs;
 use train::{run_merge, run_train};
-pub use train::{train_to_file, MergeArgs, TrainArgs, TrainObserver, TrainSetup, TrainedRom};
+pub use train::{MergeArgs, TrainArgs, TrainSetupArgs};
 use validate::run_validate;
 pub use validate::ValidateArgs;
 

@@ -1,7 +1,6 @@
 //! `facetwin solve MODEL.inp --out DIR [--json]`: reads a deck, solves it and writes
 //! `DIR/displacements.csv` (mm), `DIR/result.vtu` (ParaView) and `DIR/stats.json`.
 
-use std::fmt::Write as _;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -9,9 +8,9 @@ use std::time::Instant;
 
 use clap::Args;
 
-use crate::fem::inp::read_inp;
-use crate::fem::vtu::{write_atomically, write_vtu, CellField};
-use crate::fem::{self, Problem, Solution, SolverOptions, TangentTreatment};
+use super::sets::parse_sets;
+use crate::app::solve::{solve_deck, solve_scenario, write_json};
+use crate::fem::{self, SolverOptions, TangentTreatment};
 use crate::{Error, Result};
 
 #[derive(Args, Debug)]
@@ -64,7 +63,7 @@ pub fn run(args: &SolveArgs) -> Result<()> {
     let outcome = if is_scenario {
         let mut options = crate::scenario::solver_options();
         options.tangent = args.tangent.unwrap_or(options.tangent);
-        super::scenario::solve_scenario(&args.model, &args.set, &args.out, &options)
+        scenario_and_stats(&args.model, &args.set, &args.out, &options)
     } else {
         solve_and_write(args)
     };
@@ -121,18 +120,26 @@ fn print_summary(report: &serde_json::Value, out: &Path) {
     );
 }
 
-fn solve_and_write(args: &SolveArgs) -> Result<serde_json::Value> {
+/// Solves a scenario and writes its results like `solve MODEL.inp` does, plus the landmarks;
+/// `stats.json` names the scenario and its model.
+fn scenario_and_stats(
+    scenario: &Path,
+    sets: &[String],
+    out: &Path,
+    options: &SolverOptions,
+) -> Result<serde_json::Value> {
     let start = Instant::now();
-    if !args.model.is_file() {
-        return Err(Error::Invalid(format!(
-            "{}: no such file (give the path of an .inp deck)",
-            args.model.display()
-        )));
-    }
-    let problem = read_inp(&args.model)?;
-    let read_seconds = start.elapsed().as_secs_f64();
-    std::fs::create_dir_all(&args.out).map_err(|e| Error::io(&args.out, e))?;
+    let solved = solve_scenario(scenario, &parse_sets(sets)?, out, options)?;
+    let mut report = solved.report;
+    report["scenario"] = scenario.display().to_string().into();
+    report["model"] = solved.model_path.display().to_string().into();
+    report["wall_seconds"] = start.elapsed().as_secs_f64().into();
+    write_json(&out.join("stats.json"), &report)?;
+    Ok(report)
+}
 
+/// A deck solved with a progress bar on a terminal.
+fn solve_and_write(args: &SolveArgs) -> Result<serde_json::Value> {
     let show_progress = !args.json && std::io::stderr().is_terminal();
     let bar = show_progress.then(progress_bar);
     let mut options = SolverOptions::default();
@@ -147,34 +154,11 @@ fn solve_and_write(args: &SolveArgs) -> Result<serde_json::Value> {
             ));
         }));
     }
-    let mut solver = fem::Solver::new(&problem, &options)?;
-    let solution = solver.solve();
+    let report = solve_deck(&args.model, &args.out, &options);
     if let Some(bar) = &bar {
         bar.finish_and_clear();
     }
-    let solution = solution?;
-    let von_mises = fem::post::von_mises(solver.model(), &solution.displacement);
-    let jacobians = fem::post::min_jacobians(solver.model(), &solution.displacement);
-
-    let write_start = Instant::now();
-    write_results(&args.out, &problem, &solution, &von_mises, &jacobians)?;
-    let mut report = serde_json::to_value(&solution.stats)
-        .map_err(|e| Error::Invalid(format!("statistics: {e}")))?;
-    report["model"] = args.model.display().to_string().into();
-    report["out"] = args.out.display().to_string().into();
-    report["read_seconds"] = read_seconds.into();
-    report["write_seconds"] = write_start.elapsed().as_secs_f64().into();
-    report["wall_seconds"] = start.elapsed().as_secs_f64().into();
-    report["max_von_mises_mpa"] = von_mises.iter().copied().fold(0.0, f64::max).into();
-    report["min_jacobian"] = jacobians
-        .iter()
-        .copied()
-        .fold(f64::INFINITY, f64::min)
-        .into();
-    let stats_path = args.out.join("stats.json");
-    let text = serde_json::to_string_pretty(&report).unwrap_or_default();
-    write_atomically(&stats_path, text.as_bytes())?;
-    Ok(report)
+    report
 }
 
 fn progress_bar() -> indicatif::ProgressBar {
@@ -185,51 +169,4 @@ fn progress_bar() -> indicatif::ProgressBar {
             .progress_chars("=> "),
     );
     bar
-}
-
-pub fn write_results(
-    dir: &Path,
-    problem: &Problem,
-    solution: &Solution,
-    von_mises: &[f64],
-    jacobians: &[f64],
-) -> Result<()> {
-    let csv = displacement_csv(&problem.mesh.node_ids, &solution.displacement);
-    write_atomically(&dir.join("displacements.csv"), csv.as_bytes())?;
-    write_result_vtu(dir, problem, solution, von_mises, jacobians)
-}
-
-/// `result.vtu`: the mesh, its displacement (mm), von Mises stress (MPa) and smallest Jacobian.
-pub fn write_result_vtu(
-    dir: &Path,
-    problem: &Problem,
-    solution: &Solution,
-    von_mises: &[f64],
-    jacobians: &[f64],
-) -> Result<()> {
-    write_vtu(
-        &dir.join("result.vtu"),
-        &problem.mesh,
-        &solution.displacement,
-        &[
-            CellField {
-                name: "von_mises_MPa",
-                values: von_mises,
-            },
-            CellField {
-                name: "min_jacobian",
-                values: jacobians,
-            },
-        ],
-    )
-}
-
-/// `node,ux,uy,uz` (mm) with the deck's node numbers, values to full precision.
-pub fn displacement_csv(node_ids: &[u64], displacement: &[[f64; 3]]) -> String {
-    let mut csv = String::with_capacity(64 * displacement.len() + 16);
-    csv.push_str("node,ux,uy,uz\n");
-    for (id, u) in node_ids.iter().zip(displacement) {
-        let _ = writeln!(csv, "{id},{:e},{:e},{:e}", u[0], u[1], u[2]);
-    }
-    csv
 }

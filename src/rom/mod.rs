@@ -30,6 +30,8 @@ pub mod plan;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod pod;
 #[cfg(not(target_arch = "wasm32"))]
+pub mod seam;
+#[cfg(not(target_arch = "wasm32"))]
 pub mod shard;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod store;

@@ -9,13 +9,14 @@ use std::time::Instant;
 
 use super::jobs::JobContext;
 use super::security::resolve_under;
-use crate::cli::rom::{train_to_file, TrainObserver, TrainSetup, TrainedRom};
+use crate::app::fit::{fit_face, FitRequest, PatientData};
+use crate::app::solve::{solve_scenario, write_json};
+use crate::app::train::{train_to_file, InputRange, TrainObserver, TrainSetup, TrainedRom};
 use crate::fem::SolverOptions;
-use crate::files::write_atomically;
 use crate::imaging::{read_landmarks, read_surface};
 use crate::mesh::FaceModel;
-use crate::register::fit::{fit as fit_model, FitMethod, FitModel, FitParams, Patient};
-use crate::scenario::{Case, Scenario, GENERIC_MODEL};
+use crate::register::fit::{FitMethod, FitParams};
+use crate::scenario::{Scenario, GENERIC_MODEL};
 use crate::{Error, Result};
 
 /// A file of the case named by the client.
@@ -25,11 +26,6 @@ fn case_file(case_dir: &Path, relative: &str, what: &str) -> Result<PathBuf> {
             "{what} '{relative}': no such file in the case folder (give a path relative to it; upload it first)"
         ))
     })
-}
-
-fn write_json(path: &Path, value: &serde_json::Value) -> Result<()> {
-    let text = serde_json::to_string_pretty(value).unwrap_or_default();
-    write_atomically(path, text.as_bytes())
 }
 
 /// Solves a scenario of the case with the given inputs.
@@ -44,18 +40,14 @@ pub fn solve(
     let path = case_file(case_dir, scenario, "scenario")?;
     context.report(0.0, "reading the scenario and its model");
     scenario_model(case_dir, &path)?;
-    let mut case = Case::open(&path)?;
     let values: Vec<(String, f64)> = set.iter().map(|(k, v)| (k.clone(), *v)).collect();
-    case.set_all(&values)?;
     context.report(0.02, "building the FE problem");
     let options = SolverOptions {
         progress: Some(context.solver_progress(0.05, 0.95)),
         ..crate::scenario::solver_options()
     };
-    let state = case.solve(&options, None)?;
+    let mut summary = solve_scenario(&path, &values, out, &options)?.report;
     context.report(0.96, "writing the results");
-    crate::cli::scenario::write_state(out, &state)?;
-    let mut summary = crate::cli::scenario::state_json(&state)?;
     summary["scenario"] = scenario.into();
     summary["wall_seconds"] = start.elapsed().as_secs_f64().into();
     write_json(&out.join("stats.json"), &summary)?;
@@ -101,21 +93,20 @@ pub struct TrainRequest<'a> {
 }
 
 impl TrainRequest<'_> {
-    /// The same training as `facetwin rom train SCENARIO --input NAME=FROM:TO --set NAME=VALUE`
-    /// (numbers printed by Rust's shortest round-trip formatting, so nothing is lost).
+    /// The same training as `facetwin rom train SCENARIO --input NAME=FROM:TO --set NAME=VALUE`.
     fn setup(&self, scenario: PathBuf) -> TrainSetup {
         TrainSetup {
             scenario,
-            input: self
+            inputs: self
                 .inputs
                 .iter()
-                .map(|(name, [from, to])| format!("{name}={from}:{to}"))
+                .map(|(name, [from, to])| InputRange {
+                    name: name.clone(),
+                    from: *from,
+                    to: *to,
+                })
                 .collect(),
-            set: self
-                .set
-                .iter()
-                .map(|(name, value)| format!("{name}={value}"))
-                .collect(),
+            set: self.set.iter().map(|(n, v)| (n.clone(), *v)).collect(),
             tolerance: self.tolerance,
             budget: self.budget,
             held_out: self.held_out,
@@ -143,7 +134,15 @@ fn training_work_dir(case_dir: &Path, setup: &TrainSetup, model: Option<&Path>) 
         Some(path) => hash.update(std::fs::read(path).map_err(|e| Error::io(path, e))?),
         None => hash.update(GENERIC_MODEL.as_bytes()),
     }
-    for text in setup.input.iter().chain(&setup.set) {
+    // The texts of `--input NAME=FROM:TO` and `--set NAME=VALUE` (numbers in Rust's shortest
+    // round-trip form), so that a work directory keeps its key.
+    let texts = (setup.inputs.iter().map(InputRange::to_string)).chain(
+        setup
+            .set
+            .iter()
+            .map(|(name, value)| format!("{name}={value}")),
+    );
+    for text in texts {
         hash.update(b"\n");
         hash.update(text.as_bytes());
     }
@@ -342,20 +341,19 @@ pub fn fit(
     };
     context.report(0.05, "reading the patient");
     // The CT as the CLI's fit reads it (bone pieces, the volume's scanned region).
-    let (skin, bone, region, volume) = match (inputs.skin, inputs.ct) {
-        (Some(skin), None) => (
-            read_surface(case_file(case_dir, skin, "skin surface")?)?,
-            None,
-            None,
-            None,
-        ),
+    let patient = match (inputs.skin, inputs.ct) {
+        (Some(skin), None) => PatientData {
+            skin: read_surface(case_file(case_dir, skin, "skin surface")?)?,
+            bone: None,
+            ct: None,
+            region: None,
+        },
         (None, Some(ct)) => {
             context.report(
                 0.05,
                 "extracting skin (-300 HU) and bone (+300 HU) from the CT",
             );
-            let ct = crate::cli::fit::ct_patient(&case_file(case_dir, ct, "CT")?)?;
-            (ct.skin, Some(ct.bone), Some(ct.region), Some(ct.volume))
+            PatientData::from_ct(&case_file(case_dir, ct, "CT")?, None)?
         }
         _ => {
             return Err(Error::Invalid(
@@ -363,35 +361,21 @@ pub fn fit(
             ))
         }
     };
-    let skin_nodes = model.mesh.node_set("skin_surface")?.to_vec();
-    let bone_nodes = model.mesh.node_set("bone_attached")?.to_vec();
     context.report(0.2, "fitting: landmarks, elastic skin registration, repair");
-    let result = fit_model(
-        &FitModel {
-            mesh: &model.mesh,
-            skin_nodes: &skin_nodes,
-            bone_nodes: &bone_nodes,
-            landmarks: (!model_landmarks.names.is_empty()).then_some(&model_landmarks),
-        },
-        &Patient {
-            skin: &skin,
-            bone: bone.as_ref(),
-            ct: volume.as_ref(),
-            landmarks: patient_landmarks.as_ref(),
-            scanned_region: region,
-        },
-        &FitParams {
+    let request = FitRequest {
+        model: &model,
+        model_landmarks: &model_landmarks,
+        patient: &patient,
+        patient_landmarks: patient_landmarks.as_ref(),
+        params: &FitParams {
             method: inputs.method,
             ..FitParams::default()
         },
-    )?;
+    };
+    let fitted = fit_face(&request, &|_| {})?;
     context.report(0.95, "writing the fitted model");
-    let mut fitted = model.clone();
-    fitted.mesh = result.mesh;
-    for landmark in fitted.landmarks.values_mut() {
-        landmark.position = fitted.mesh.positions[landmark.node as usize];
-    }
-    fitted.save(&out.join("fitted.json"))?;
+    fitted.model.save(&out.join("fitted.json"))?;
+    let result = fitted.fit;
     let mut report = result.report;
     report.seconds = start.elapsed().as_secs_f64();
     let summary = serde_json::to_value(&report)

@@ -28,7 +28,7 @@ use crate::{Error, Result};
 /// The most vertices a CT's skin is sent with (its marching-cubes surface has millions).
 pub const MAX_VERTICES: usize = 60_000;
 
-// The skin iso-level of a CT, HU: the fit's (`cli::fit::ct_patient_of`).
+// The skin iso-level of a CT, HU: the fit's (`app::fit::ct_patient_of`).
 use crate::imaging::SKIN_HU;
 
 /// What the page draws: flat arrays, positions in mm rounded to 0.01 mm.

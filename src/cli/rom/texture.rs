@@ -20,7 +20,7 @@ use crate::mesh::{FaceModel, TriSurface, Vec3};
 use crate::register::closest::SurfaceIndex;
 use crate::rom::{encode, RomFile};
 
-use super::seam::{skin_texture, SeamReport};
+use crate::rom::seam::{skin_texture, SeamReport};
 use crate::{Error, Result};
 
 /// Give a ROM the patient's texture: UVs for its skin vertices from the closest points on the

@@ -1,27 +1,23 @@
-//! `facetwin rom train | merge`: the ROM from real full solves of a scenario, on one machine or
-//! in shards merged afterwards.
+//! `facetwin rom train | merge`: the command line over `app::train` (the ROM from real full
+//! solves of a scenario, on one machine or in shards merged afterwards).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use clap::Args;
 
-use crate::cli::scenario::parse_sets;
-use crate::files::write_atomically as write_atomic;
-use crate::rom::fe_source::{self, ScenarioSnapshots};
-use crate::rom::train::{
-    merge_stores, solve_shard, train_from_store, train_observed, GreedyStep, Shard, SnapshotSource,
-    SnapshotStore, TrainConfig, TrainOutcome,
+use crate::app::train::{
+    merge_shards, train_shard, train_to_file, work_dir, InputRange, TrainObserver, TrainSetup,
+    TrainedRom,
 };
-use crate::rom::train_sweep::{sweep_shard, train_sweep, SweepConfig, SweepStep};
-use crate::rom::{encode, InputSpec};
-use crate::scenario::{Case, Scenario};
+use crate::cli::sets::parse_sets;
+use crate::rom::train::{Shard, TrainConfig, TrainOutcome};
 use crate::{Error, Result};
 
 /// What the ROM is trained over: the scenario, its inputs and the greedy loop's settings. The
 /// shards and the merge of one training must be given the same.
 #[derive(Args, Debug, Clone)]
-pub struct TrainSetup {
+pub struct TrainSetupArgs {
     /// The scenario (JSON; see the README). Its `rom` block declares the inputs, the tolerance
     /// and the budget unless the options below replace them.
     pub scenario: PathBuf,
@@ -76,11 +72,53 @@ pub struct TrainSetup {
     pub plan: bool,
 }
 
-impl TrainSetup {
-    /// Whether this training takes its snapshots from one sweep.
-    fn sweeps(&self, inputs: &[InputSpec]) -> bool {
-        inputs.len() == 1 && !self.plan
+impl TrainSetupArgs {
+    /// The typed set-up: `--input NAME=FROM:TO` and `--set NAME=VALUE` parsed.
+    pub fn to_setup(&self) -> Result<TrainSetup> {
+        Ok(TrainSetup {
+            scenario: self.scenario.clone(),
+            inputs: self
+                .input
+                .iter()
+                .map(|text| parse_input(text))
+                .collect::<Result<_>>()?,
+            set: parse_sets(&self.set)?,
+            tolerance: self.tolerance,
+            budget: self.budget,
+            held_out: self.held_out,
+            validation_samples: self.validation_samples,
+            validation_seed: self.validation_seed,
+            sweep_points: self.sweep_points,
+            max_training: self.max_training,
+            no_slopes: self.no_slopes,
+            plan: self.plan,
+        })
     }
+}
+
+/// `--input NAME=FROM:TO`.
+fn parse_input(text: &str) -> Result<InputRange> {
+    let bad = |why: &str| {
+        Error::Invalid(format!(
+            "--input {text}: {why}; expected NAME=FROM:TO, e.g. thread1.force=0:20"
+        ))
+    };
+    let (name, range) = text.split_once('=').ok_or_else(|| bad("no '='"))?;
+    let (from, to) = range.split_once(':').ok_or_else(|| bad("no ':'"))?;
+    let number = |s: &str| {
+        s.trim()
+            .parse::<f64>()
+            .map_err(|_| bad(&format!("'{s}' is not a number")))
+    };
+    let (from, to) = (number(from)?, number(to)?);
+    if from >= to || !from.is_finite() || !to.is_finite() {
+        return Err(bad("FROM must be below TO, both finite"));
+    }
+    Ok(InputRange {
+        name: name.trim().to_string(),
+        from,
+        to,
+    })
 }
 
 /// Train a ROM from full FE solves of a scenario: greedy selection of the next training input
@@ -91,7 +129,7 @@ impl TrainSetup {
 #[derive(Args, Debug)]
 pub struct TrainArgs {
     #[command(flatten)]
-    pub setup: TrainSetup,
+    pub setup: TrainSetupArgs,
     /// Where to write the ROM (.ftr), atomically. Needed unless --shard.
     #[arg(long, value_name = "FILE.ftr")]
     pub out: Option<PathBuf>,
@@ -113,7 +151,7 @@ pub struct TrainArgs {
 #[derive(Args, Debug)]
 pub struct MergeArgs {
     #[command(flatten)]
-    pub setup: TrainSetup,
+    pub setup: TrainSetupArgs,
     /// The shards' work directories.
     #[arg(long = "shards", value_name = "DIR", num_args = 1.., required = true)]
     pub shards: Vec<PathBuf>,
@@ -128,179 +166,18 @@ pub struct MergeArgs {
     pub json: bool,
 }
 
-// ---------------------------------------------------------------------------------------------
-// train and merge
-
-/// A scenario opened for training, with the inputs and the loop's settings resolved.
-struct Prepared {
-    case: Case,
-    inputs: Vec<InputSpec>,
-    config: TrainConfig,
-    /// One input, not `--plan`: the sweep trainer's settings.
-    sweep: Option<SweepConfig>,
-    provenance: crate::rom::Provenance,
-}
-
-fn prepare(setup: &TrainSetup) -> Result<Prepared> {
-    let mut case = Case::open(&setup.scenario)?;
-    case.set_all(&parse_sets(&setup.set)?)?;
-    let inputs = resolve_inputs(&case.scenario, &setup.input)?;
-    let mut config = TrainConfig::new(inputs.clone());
-    let rom_block = case.scenario.rom.as_ref();
-    if let Some(t) = setup.tolerance.or(rom_block.map(|r| r.tolerance)) {
-        if !(t.is_finite() && t > 0.0) {
-            return Err(Error::Invalid(format!(
-                "tolerance {t} mm: give a positive number of mm, e.g. --tolerance 0.01"
-            )));
-        }
-        config.tolerance_mm = t;
-    }
-    if let Some(b) = setup.budget.or(rom_block.map(|r| r.budget)) {
-        config.max_solves = b;
-    }
-    if let Some(h) = setup.held_out {
-        config.held_out = h;
-    }
-    if let Some(samples) = setup.validation_samples {
-        config.validation.samples = samples;
-    }
-    if let Some(seed) = setup.validation_seed {
-        config.validation.seed = seed;
-    }
-    // Derivatives (Hermite RBFs) come from load sensitivities: thread forces only. One input
-    // (`--plan`) compares splines, which take none; its sweep trainer has its own Hermite cubic.
-    config.slopes =
-        !setup.no_slopes && inputs.len() > 1 && inputs.iter().all(|i| i.name.ends_with(".force"));
-    let budget = setup.budget.or(rom_block.map(|r| r.budget));
-    let sweep = if setup.sweeps(&inputs) {
-        let sweep = sweep_config(setup, &mut config, budget)?;
-        Some(sweep)
-    } else {
-        None
-    };
-    let label = scenario_label(&setup.scenario, &setup.set);
-    let provenance = fe_source::provenance(&case, &label);
-    Ok(Prepared {
-        case,
-        inputs,
-        config,
-        sweep,
-        provenance,
-    })
-}
-
-/// The sweep trainer's settings from the options; `config` is made to describe the same
-/// training (its budget the sweep's states, its held-out count the most that remain).
-fn sweep_config(
-    setup: &TrainSetup,
-    config: &mut TrainConfig,
-    budget: Option<usize>,
-) -> Result<SweepConfig> {
-    let mut sweep = SweepConfig::new(config.inputs[0].clone());
-    sweep.tolerance_mm = config.tolerance_mm;
-    sweep.validation = config.validation;
-    sweep.slopes = !setup.no_slopes;
-    sweep.points = match (setup.sweep_points, budget) {
-        (Some(points), Some(b)) if b < points => {
-            return Err(Error::Invalid(format!(
-                "--sweep {points} solves {points} states, more than the budget of {b} full solves: raise --budget or lower --sweep"
-            )))
-        }
-        (Some(points), _) => points,
-        (None, Some(b)) => sweep.points.min(b),
-        (None, None) => sweep.points,
-    };
-    sweep.max_training = setup.max_training.unwrap_or(sweep.max_training);
-    if let Some(held_out) = setup.held_out {
-        sweep.max_training = sweep
-            .max_training
-            .min(sweep.points.saturating_sub(held_out));
-    }
-    config.max_solves = sweep.points;
-    config.held_out = sweep.points.saturating_sub(sweep.max_training);
-    Ok(sweep)
-}
-
-/// The scenario's file name and the numbers fixed by --set: what the ROM is of.
-fn scenario_label(path: &Path, sets: &[String]) -> String {
-    let name = path.file_name().map_or_else(
-        || path.display().to_string(),
-        |n| n.to_string_lossy().into_owned(),
-    );
-    if sets.is_empty() {
-        name
-    } else {
-        format!("{name} with {}", sets.join(", "))
-    }
-}
-
-/// The inputs from `--input NAME=FROM:TO`, or the scenario's `rom.inputs` without any.
-fn resolve_inputs(scenario: &Scenario, given: &[String]) -> Result<Vec<InputSpec>> {
-    if given.is_empty() {
-        let inputs = fe_source::scenario_inputs(scenario)?;
-        if inputs.is_empty() {
-            return Err(Error::Invalid(
-                "no inputs: give --input NAME=FROM:TO (e.g. --input thread1.force=0:20) or declare them in the scenario's \"rom\": {\"inputs\": [...]}".into(),
-            ));
-        }
-        return Ok(inputs);
-    }
-    let declared = fe_source::scenario_inputs(scenario)?;
-    given
-        .iter()
-        .map(|text| {
-            let bad = |why: &str| {
-                Error::Invalid(format!(
-                    "--input {text}: {why}; expected NAME=FROM:TO, e.g. thread1.force=0:20"
-                ))
-            };
-            let (name, range) = text.split_once('=').ok_or_else(|| bad("no '='"))?;
-            let (from, to) = range.split_once(':').ok_or_else(|| bad("no ':'"))?;
-            let number = |s: &str| {
-                s.trim()
-                    .parse::<f64>()
-                    .map_err(|_| bad(&format!("'{s}' is not a number")))
-            };
-            let (from, to) = (number(from)?, number(to)?);
-            if from >= to || !from.is_finite() || !to.is_finite() {
-                return Err(bad("FROM must be below TO, both finite"));
-            }
-            let name = name.trim();
-            let unit = declared
-                .iter()
-                .find(|d| d.name == name)
-                .map_or(fe_source::default_unit(name), |d| d.unit.as_str())
-                .to_string();
-            fe_source::input_spec(scenario, name, &unit, from, to)
-        })
-        .collect()
-}
-
-fn work_dir(work: &Option<PathBuf>, out: Option<&Path>) -> Result<PathBuf> {
-    match (work, out) {
-        (Some(dir), _) => Ok(dir.clone()),
-        (None, Some(out)) => {
-            let mut name = out.as_os_str().to_owned();
-            name.push(".work");
-            Ok(PathBuf::from(name))
-        }
-        (None, None) => Err(Error::Invalid(
-            "--shard needs --work DIR: the directory this shard's solves go to".into(),
-        )),
-    }
-}
-
 pub fn run_train(args: &TrainArgs) -> Result<()> {
     let clock = Instant::now();
-    let work = work_dir(&args.work, args.out.as_deref())?;
+    let setup = args.setup.to_setup()?;
+    let work = work_dir(args.work.as_deref(), args.out.as_deref())?;
     if let Some(shard) = &args.shard {
-        return run_shard(&args.setup, &work, shard, args.json);
+        return run_shard(&setup, &work, shard, args.json);
     }
     let out = args.out.as_deref().ok_or_else(|| {
         Error::Invalid("--out FILE.ftr is needed (or --shard I/N with --work DIR)".into())
     })?;
     let trained = train_to_file(
-        &args.setup,
+        &setup,
         &work,
         out,
         crate::scenario::solver_options(),
@@ -323,148 +200,10 @@ pub fn run_train(args: &TrainArgs) -> Result<()> {
     Ok(())
 }
 
-/// What a training tells its caller as it goes: its resolved settings, each full solve before it starts (with the
-/// inputs described, `thread1.force = 2.5 N`) and each greedy step's held-out error. The CLI
-/// shows the library's progress bar instead; the server streams these to the page.
-#[derive(Default)]
-pub struct TrainObserver<'a> {
-    /// Once the set-up is resolved (budget, tolerance), before any solve.
-    pub started: Option<Callback<'a, TrainConfig>>,
-    pub solving: Option<Callback<'a, str>>,
-    pub step: Option<Callback<'a, GreedyStep>>,
-}
-
-/// One of a [`TrainObserver`]'s callbacks.
-pub type Callback<'a, T> = Box<dyn FnMut(&T) + 'a>;
-
-/// A finished training: the ROM written, and what it took.
-pub struct TrainedRom {
-    pub config: TrainConfig,
-    pub outcome: TrainOutcome,
-    /// Bytes of the ROM file.
-    pub size: usize,
-    /// Wall time of each fresh solve (s; for a sweep, of each state).
-    pub solve_seconds: Vec<f64>,
-    /// Wall time of each fresh derivative (load sensitivity) solve (s).
-    pub slope_seconds: Vec<f64>,
-    /// Inputs where the exact tangent was indefinite and the derivative was solved by LDLT.
-    pub indefinite_slopes: Vec<f64>,
-    /// A sweep training's greedy steps (kind kept, worst held-out state); empty for the plan.
-    pub sweep_steps: Vec<SweepStep>,
-    /// Intermediate states the plan's solves passed through (continuation to far points).
-    pub continuation_states: usize,
-}
-
-/// `rom train` without its printing: trains over `setup` with the finished solves kept in (and
-/// reused from) `work`, and writes the ROM to `out` atomically. `facetwin rom train` and the
-/// server's training jobs both run this.
-pub fn train_to_file(
-    setup: &TrainSetup,
-    work: &Path,
-    out: &Path,
-    options: crate::fem::SolverOptions,
-    mut observer: TrainObserver,
-) -> Result<TrainedRom> {
-    let prepared = prepare(setup)?;
-    if let Some(started) = observer.started.as_mut() {
-        started(&prepared.config);
-    }
-    let store = SnapshotStore::open(work, &prepared.inputs, &prepared.provenance)?;
-    let mut source = ScenarioSnapshots::new(prepared.case, prepared.inputs, options)?;
-    let surface = source.surface()?;
-    if let Some(sweep) = &prepared.sweep {
-        let trained = train_sweep(
-            sweep,
-            &surface,
-            &prepared.provenance,
-            &store,
-            &mut source,
-            |step| {
-                if let Some(on_step) = observer.step.as_mut() {
-                    on_step(step);
-                }
-            },
-        )?;
-        let size = write_rom(out, &trained.outcome)?;
-        return Ok(TrainedRom {
-            config: prepared.config,
-            outcome: trained.outcome,
-            size,
-            solve_seconds: source.solve_seconds,
-            slope_seconds: source.slope_seconds,
-            indefinite_slopes: source.indefinite_slopes,
-            sweep_steps: trained.steps,
-            continuation_states: source.continuation_states,
-        });
-    }
-    let observed = ObservedSource {
-        source: &mut source,
-        solving: &mut observer.solving,
-    };
-    let outcome = train_observed(
-        &prepared.config,
-        &surface,
-        &prepared.provenance,
-        Some(&store),
-        observed,
-        |step| {
-            if let Some(on_step) = observer.step.as_mut() {
-                on_step(step);
-            }
-        },
-    )?;
-    let size = write_rom(out, &outcome)?;
-    Ok(TrainedRom {
-        config: prepared.config,
-        outcome,
-        size,
-        solve_seconds: source.solve_seconds,
-        slope_seconds: source.slope_seconds,
-        indefinite_slopes: Vec::new(),
-        sweep_steps: Vec::new(),
-        continuation_states: source.continuation_states,
-    })
-}
-
-/// The FE snapshots, telling the observer of each full solve before it starts.
-struct ObservedSource<'s, 'o, 'a> {
-    source: &'s mut ScenarioSnapshots,
-    solving: &'o mut Option<Callback<'a, str>>,
-}
-
-impl SnapshotSource for ObservedSource<'_, '_, '_> {
-    fn solve(&mut self, x: &[f64]) -> Result<Vec<f64>> {
-        if let Some(solving) = self.solving.as_mut() {
-            solving(&self.source.describe(x));
-        }
-        self.source.solve(x)
-    }
-
-    fn slopes(&mut self, x: &[f64]) -> Result<Option<Vec<f64>>> {
-        self.source.gradient(x).map(Some)
-    }
-}
-
 fn run_shard(setup: &TrainSetup, work: &Path, shard: &str, json: bool) -> Result<()> {
     let clock = Instant::now();
-    let prepared = prepare(setup)?;
-    let store = SnapshotStore::open(work, &prepared.inputs, &prepared.provenance)?;
-    let mut source = ScenarioSnapshots::new(
-        prepared.case,
-        prepared.inputs,
-        crate::scenario::solver_options(),
-    )?;
     let shard: Shard = shard.parse()?;
-    let report = match &prepared.sweep {
-        Some(sweep) => sweep_shard(sweep, &store, shard, &mut source)?,
-        None => {
-            let observed = ObservedSource {
-                source: &mut source,
-                solving: &mut None,
-            };
-            solve_shard(&prepared.config, &store, shard, observed)?
-        }
-    };
+    let report = train_shard(setup, work, shard)?;
     let summary = serde_json::json!({
         "shard": format!("{}/{}", shard.index, shard.count),
         "work": work.display().to_string(),
@@ -490,46 +229,14 @@ fn run_shard(setup: &TrainSetup, work: &Path, shard: &str, json: bool) -> Result
 
 pub fn run_merge(args: &MergeArgs) -> Result<()> {
     let clock = Instant::now();
-    let prepared = prepare(&args.setup)?;
-    let work = work_dir(&args.work, Some(&args.out))?;
-    let store = SnapshotStore::open(&work, &prepared.inputs, &prepared.provenance)?;
-    for shard in &args.shards {
-        if !shard.join("manifest.json").is_file() {
-            return Err(Error::Invalid(format!(
-                "--shards {}: not a training work directory (no manifest.json): give the --work DIR of a `rom train --shard I/N` run",
-                shard.display()
-            )));
-        }
-        // Each shard must have been solved for the same set-up: its manifest is checked.
-        SnapshotStore::open(shard, &prepared.inputs, &prepared.provenance)?;
-    }
-    let copied = merge_stores(&store, &args.shards)?;
-    let mut source = ScenarioSnapshots::new(
-        prepared.case,
-        prepared.inputs,
-        crate::scenario::solver_options(),
-    )?;
-    let surface = source.surface()?;
-    // A sweep's shards hold its states; the derivatives of the states the greedy loop chooses
-    // are computed here (each state solved again first) unless a store already has them.
-    let outcome = match &prepared.sweep {
-        Some(sweep) => {
-            train_sweep(
-                sweep,
-                &surface,
-                &prepared.provenance,
-                &store,
-                &mut source,
-                |_| {},
-            )?
-            .outcome
-        }
-        None => train_from_store(&prepared.config, &surface, &prepared.provenance, &store)?,
-    };
-    let size = write_rom(&args.out, &outcome)?;
+    let setup = args.setup.to_setup()?;
+    let work = work_dir(args.work.as_deref(), Some(&args.out))?;
+    let merged = merge_shards(&setup, &args.shards, &work, &args.out)?;
+    let outcome = &merged.outcome;
     if !args.json {
         println!(
-            "merged {copied} solves from {} shard(s) into {}",
+            "merged {} solves from {} shard(s) into {}",
+            merged.copied,
             args.shards.len(),
             work.display()
         );
@@ -537,9 +244,9 @@ pub fn run_merge(args: &MergeArgs) -> Result<()> {
     report_training(
         &args.out,
         &work,
-        &prepared.config,
-        &outcome,
-        size,
+        &merged.config,
+        outcome,
+        merged.size,
         &[],
         clock.elapsed().as_secs_f64(),
         args.json,
@@ -577,12 +284,6 @@ fn report_slopes(trained: &TrainedRom) {
     if !indefinite.is_empty() {
         println!("  the exact tangent was indefinite at {indefinite:?}: those derivatives were solved by LDLT");
     }
-}
-
-fn write_rom(out: &Path, outcome: &TrainOutcome) -> Result<usize> {
-    let bytes = encode(&outcome.rom)?;
-    write_atomic(out, &bytes)?;
-    Ok(bytes.len())
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use clap::Args;
 
-use crate::cli::scenario::parse_sets;
+use crate::cli::sets::parse_sets;
 use crate::rom::fe_source::ScenarioSnapshots;
 use crate::rom::train::{percentile, SnapshotStore, XorShift};
 use crate::rom::{Evaluator, InputSpec};
