@@ -20,7 +20,7 @@
 
 use std::path::PathBuf;
 
-use facetwin::cli::bench::rom::{print_figures, rom_figures, time_input_change};
+use facetwin::app::bench::rom::{print_figures, rom_figures, time_input_change};
 use facetwin::rom::{encode, fixture};
 
 fn write_bench_rom(path: &str, vertices: usize) {

@@ -4,7 +4,9 @@
 
 use std::path::PathBuf;
 
-use facetwin::cli::register::{bench_elastix, bench_facetwin, bench_pair, field_volume, to_image};
+use facetwin::app::bench::register::{
+    bench_elastix, bench_facetwin, bench_pair, field_volume, to_image,
+};
 use facetwin::imaging::{read_nifti_volume, write_nifti};
 use facetwin::register::bspline::{field_error, Params};
 

@@ -7,6 +7,7 @@
 //! * [`train`]: train a ROM from full solves (one machine, shards, merge).
 //! * [`fit`]: read a patient (skin scan or CT) and fit a face model to it.
 
+pub mod bench;
 pub mod fit;
 pub mod solve;
 pub mod train;

@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 
 use clap::Args;
 
-use super::report::{commit, summarise, this_command, BenchmarkReport, Figure};
+use crate::app::bench::report::{commit, summarise, this_command, BenchmarkReport, Figure};
 use crate::fem::inp::ccx::{run_measured, Measured};
 use crate::imaging::samples;
 use crate::{Error, Result};
@@ -58,7 +58,7 @@ struct Benchmark {
 const BENCHMARKS: [Benchmark; 8] = [
     Benchmark {
         name: "rom",
-        about: super::rom::ABOUT,
+        about: crate::app::bench::rom::ABOUT,
         typical: "2 s",
         run: run_rom,
     },
@@ -401,7 +401,7 @@ fn run_rom(stage: &mut Stage) -> Result<()> {
         "facetwin bench rom {} (in this process)",
         page_rom.display()
     ));
-    let (figures, details) = super::rom::rom_figures(std::slice::from_ref(&page_rom))?;
+    let (figures, details) = crate::app::bench::rom::rom_figures(std::slice::from_ref(&page_rom))?;
     stage.figures.extend(figures);
     stage.details.insert("rom".into(), details);
     Ok(())

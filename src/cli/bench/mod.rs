@@ -7,10 +7,12 @@
 
 use clap::{Args, Subcommand};
 
+use std::path::PathBuf;
+
+use crate::app::bench::report::{summarise, this_command};
 use crate::Result;
 
 pub mod all;
-pub mod report;
 pub mod rom;
 pub mod solver;
 
@@ -46,7 +48,7 @@ pub enum BenchCommand {
     ImportPage(rom::ImportPageArgs),
     /// Rebuilds summary.json from the benchmark reports in a folder (after the page and server
     /// benchmarks of scripts/bench.sh added theirs).
-    Summary(report::SummaryArgs),
+    Summary(SummaryArgs),
 }
 
 pub fn run(args: BenchArgs) -> Result<()> {
@@ -58,6 +60,23 @@ pub fn run(args: BenchArgs) -> Result<()> {
         Some(BenchCommand::Rom(rom)) => rom::run_rom_bench(&rom),
         Some(BenchCommand::PageRom(page)) => rom::write_page_rom(&page),
         Some(BenchCommand::ImportPage(import)) => rom::import_page(&import),
-        Some(BenchCommand::Summary(summary)) => report::write_summary(&summary),
+        Some(BenchCommand::Summary(summary)) => write_summary(&summary),
     }
+}
+
+#[derive(Args, Debug)]
+pub struct SummaryArgs {
+    /// The benchmark folder.
+    #[arg(long, default_value = "out/bench")]
+    pub out: PathBuf,
+    /// The command that produced the folder, for the record (default: this one).
+    #[arg(long)]
+    pub command: Option<String>,
+}
+
+pub fn write_summary(args: &SummaryArgs) -> Result<()> {
+    let command = args.command.clone().unwrap_or_else(this_command);
+    let path = summarise(&args.out, &command)?;
+    println!("{}", path.display());
+    Ok(())
 }

@@ -521,7 +521,7 @@ pub fn bench_solver(args: &BenchSolverArgs) -> Result<()> {
     let report = serde_json::json!({
         "benchmark": "solver",
         "command": std::env::args().collect::<Vec<_>>().join(" "),
-        "machine": super::report::machine(),
+        "machine": crate::app::bench::report::machine(),
         "threads": threads,
         "cells": cells,
         "nodes": problem.mesh.node_count(),

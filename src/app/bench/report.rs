@@ -1,14 +1,10 @@
 //! What every benchmark records: the machine, the commit, the commands, and each figure beside
 //! its peer's figure from the same run, as a ratio; and the summary of a folder of such reports.
 
+use crate::{Error, Result};
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::process::Command;
-
-use clap::Args;
-use serde::{Deserialize, Serialize};
-
-use crate::{Error, Result};
-
 /// The file, in a benchmark folder, that summarises the others.
 pub const SUMMARY_FILE: &str = "summary.json";
 
@@ -149,23 +145,6 @@ pub fn commit() -> String {
 /// The command line of this process, as typed.
 pub fn this_command() -> String {
     std::env::args().collect::<Vec<_>>().join(" ")
-}
-
-#[derive(Args, Debug)]
-pub struct SummaryArgs {
-    /// The benchmark folder.
-    #[arg(long, default_value = "out/bench")]
-    pub out: PathBuf,
-    /// The command that produced the folder, for the record (default: this one).
-    #[arg(long)]
-    pub command: Option<String>,
-}
-
-pub fn write_summary(args: &SummaryArgs) -> Result<()> {
-    let command = args.command.clone().unwrap_or_else(this_command);
-    let path = summarise(&args.out, &command)?;
-    println!("{}", path.display());
-    Ok(())
 }
 
 /// Reads every benchmark report in `dir` and writes `summary.json` beside them: the machine,
