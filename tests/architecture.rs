@@ -48,12 +48,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
 const FOUNDATION: &[&str] = &["error", "files"];
 
 /// Imports the table does not allow, kept for now, each with its reason.
-const EXCEPTIONS: &[(&str, &str, &str)] = &[(
-    "src/mesh/face_model.rs",
-    "fem",
-    "the face model file stores each layer's `fem::material::MaterialModel`; the material \
-     laws' parameter types belong in `mesh` (to be moved with the fem's material code)",
-)];
+const EXCEPTIONS: &[(&str, &str, &str)] = &[];
 
 /// File circles kept, each as its files, with the reason.
 const KEPT_CIRCLES: &[(&[&str], &str)] = &[
@@ -199,11 +194,10 @@ fn ident_before(chars: &[char], i: usize) -> bool {
 
 /// A `'` opening a character literal (`'a'`, `'\n'`), not a lifetime (`'a`).
 fn is_char_literal(chars: &[char], i: usize) -> bool {
-    match (chars.get(i + 1), chars.get(i + 2)) {
-        (Some('\\'), _) => true,
-        (Some(_), Some('\'')) => true,
-        _ => false,
-    }
+    matches!(
+        (chars.get(i + 1), chars.get(i + 2)),
+        (Some('\\'), _) | (Some(_), Some('\''))
+    )
 }
 
 /// The module path of a file (`src/fem/material.rs` -> `["fem", "material"]`, `src/fem/mod.rs`

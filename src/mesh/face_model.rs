@@ -36,7 +36,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use super::{Landmarks, Vec3, VolumeMesh};
-use crate::fem::material::MaterialModel;
+use crate::mesh::material::MaterialModel;
 use crate::{Error, Result};
 
 pub const FACE_MODEL_FORMAT: &str = "facetwin-face-model";

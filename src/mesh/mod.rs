@@ -19,6 +19,7 @@ pub type Vec3 = [f64; 3];
 
 #[cfg(not(target_arch = "wasm32"))]
 pub mod face_model;
+pub mod material;
 pub mod quality;
 
 #[cfg(not(target_arch = "wasm32"))]
