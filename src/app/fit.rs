@@ -6,9 +6,9 @@ use std::path::Path;
 
 use crate::imaging::components::{largest_component, subset, triangle_components};
 use crate::imaging::surface_io::check_head_extent;
-use crate::imaging::{extract_isosurface, read_nifti_volume, read_scan, Units};
+use crate::imaging::{extract_isosurface, read_scan, Units};
 use crate::mesh::vec3::bounds;
-use crate::mesh::{FaceModel, ImageVolume, Landmarks, TriSurface, Vec3};
+use crate::mesh::{FaceModel, ImageVolume, Landmarks, ScannedRegion, TriSurface, Vec3};
 use crate::register::fit::{fit_with_progress, Fit, FitModel, FitParams, Patient};
 
 /// The patient's skin (and bone) surfaces, the CT itself and the scanned region (RAS mm).
@@ -16,7 +16,7 @@ pub struct PatientData {
     pub skin: TriSurface,
     pub bone: Option<TriSurface>,
     pub ct: Option<ImageVolume>,
-    pub region: Option<(Vec3, Vec3)>,
+    pub region: Option<ScannedRegion>,
 }
 
 impl PatientData {
@@ -30,9 +30,10 @@ impl PatientData {
         })
     }
 
-    /// A CT (NIfTI, HU): see [`ct_patient_in`].
-    pub fn from_ct(path: &Path, units: Option<Units>) -> crate::Result<Self> {
-        let ct = ct_patient_in(path, units)?;
+    /// A CT (HU; NIfTI, or a DICOM folder, DICOMDIR or .zip, `series` its SeriesInstanceUID):
+    /// see [`ct_patient_in`].
+    pub fn from_ct(path: &Path, units: Option<Units>, series: Option<&str>) -> crate::Result<Self> {
+        let ct = ct_patient_in(path, units, series)?;
         Ok(PatientData {
             skin: ct.skin,
             bone: Some(ct.bone),
@@ -92,29 +93,28 @@ pub fn fit_face(request: &FitRequest, progress: &dyn Fn(&str)) -> crate::Result<
 pub struct CtPatient {
     pub skin: TriSurface,
     pub bone: TriSurface,
-    pub region: (Vec3, Vec3),
+    pub region: ScannedRegion,
     pub volume: ImageVolume,
 }
 
-/// Reads a CT (NIfTI, HU): see [`ct_patient_of`].
+/// Reads a CT (HU; NIfTI, or a DICOM folder, DICOMDIR or .zip): see [`ct_patient_of`].
 pub fn ct_patient(path: &Path) -> crate::Result<CtPatient> {
-    ct_patient_in(path, None)
+    ct_patient_in(path, None, None)
 }
 
-/// [`ct_patient`] with the voxel sizes' unit given (`None`: the header's), checked to be a
-/// head's size.
-pub fn ct_patient_in(path: &Path, units: Option<Units>) -> crate::Result<CtPatient> {
-    let mut volume = read_nifti_volume(path)?;
+/// [`ct_patient`] with the voxel sizes' unit given (`None`: the header's) and, for DICOM, the
+/// SeriesInstanceUID (`None`: the CT with the most slices), checked to be a head's size.
+pub fn ct_patient_in(
+    path: &Path,
+    units: Option<Units>,
+    series: Option<&str>,
+) -> crate::Result<CtPatient> {
+    let mut volume = crate::imaging::read_volume_series(path, series)?;
     if let Some(units) = units {
         volume = volume.with_length_unit(units.to_mm());
     }
-    let (lo, hi) = scanned_region(&volume);
-    check_head_extent(
-        path,
-        "volume",
-        [0, 1, 2].map(|a| hi[a] - lo[a] + 4.0),
-        units,
-    )?;
+    let (lo, hi) = voxel_centre_bounds(&volume);
+    check_head_extent(path, "volume", [0, 1, 2].map(|a| hi[a] - lo[a]), units)?;
     ct_patient_of(&volume).map_err(|e| crate::Error::Invalid(format!("{}: {e}", path.display())))
 }
 
@@ -139,12 +139,17 @@ pub fn ct_patient_of(volume: &ImageVolume) -> crate::Result<CtPatient> {
     })
 }
 
-/// The box a volume scanned (RAS mm): the bounding box of its voxel centres, 2 mm inside so that
-/// the cut planes (the iso-surface's caps, half a voxel outside the last slice) do not count as
-/// skin. Taken from the volume, not from the skin's bounds: those would also trim 2 mm off
-/// where the skin closes inside the field of view (the nose tip, the vertex), leaving the most
-/// anterior skin unmeasured. For an oblique affine the box is that of the rotated grid.
-pub fn scanned_region(volume: &ImageVolume) -> (Vec3, Vec3) {
+/// The region a volume scanned: its grid of voxel centres, 2 mm inside (an oriented box for an
+/// oblique or turned grid), so that the cut planes (the iso-surface's caps, half a voxel outside
+/// the last slice) do not count as skin. Taken from the volume, not from the skin's bounds:
+/// those would also trim 2 mm off where the skin closes inside the field of view (the nose
+/// tip, the vertex), leaving the most anterior skin unmeasured.
+pub fn scanned_region(volume: &ImageVolume) -> ScannedRegion {
+    ScannedRegion::of_volume(volume, 2.0)
+}
+
+/// The axis-aligned box (RAS mm) around a volume's voxel centres.
+fn voxel_centre_bounds(volume: &ImageVolume) -> (Vec3, Vec3) {
     let last = volume.dims.map(|d| d.saturating_sub(1) as f64);
     let corners: Vec<Vec3> = (0..8)
         .map(|c| {
@@ -152,8 +157,7 @@ pub fn scanned_region(volume: &ImageVolume) -> (Vec3, Vec3) {
             volume.voxel_to_world(ijk)
         })
         .collect();
-    let (lo, hi) = bounds(&corners);
-    (lo.map(|v| v + 2.0), hi.map(|v| v - 2.0))
+    bounds(&corners)
 }
 
 /// The connected pieces of `surface` with at least `fraction` of the largest one's triangles.

@@ -29,9 +29,14 @@ pub struct FitArgs {
     /// The patient's skin surface (OBJ, STL or PLY; mm).
     #[arg(long, conflicts_with = "ct", required_unless_present = "ct")]
     pub skin: Option<PathBuf>,
-    /// The patient's CT (NIfTI, HU): skin at -300 HU and bone at +300 HU are extracted.
+    /// The patient's CT (HU): NIfTI, or a DICOM folder (read recursively), DICOMDIR or .zip.
+    /// Skin at -300 HU and bone at +300 HU are extracted.
     #[arg(long)]
     pub ct: Option<PathBuf>,
+    /// With a DICOM --ct holding several series: the SeriesInstanceUID to read (default: the
+    /// CT series with the most slices).
+    #[arg(long, requires = "ct")]
+    pub series: Option<String>,
     /// The patient's landmarks (Slicer .mrk.json or menpo .ljson, named ibug_01..ibug_68).
     #[arg(long)]
     pub landmarks: Option<PathBuf>,
@@ -51,9 +56,9 @@ pub struct FitArgs {
     /// `image` (with --ct only): the model voxelised into CT-like values (HU per layer, bone
     /// behind its bone surface) and registered to the CT as an image (cubic B-spline, 16 mm
     /// final grid, 3 levels, Mattes mutual information); every node moves by the field.
-    /// `image-then-surface` (with --ct only): the image fit, then the surface fit from it (the
-    /// most accurate on a CT). `auto` (default): `image-then-surface` with --ct, `surface` with
-    /// --skin.
+    /// `image-then-surface` (with --ct only): the image fit, then the surface fit from it (more
+    /// bone-attached nodes on the bone, but the image fit's optimiser makes it depend on small
+    /// changes of the input). `auto` (default): `surface`.
     #[arg(long, value_enum, default_value_t = Method::Auto)]
     pub method: Method,
     /// Final B-spline control point spacing of `--method image` (mm).
@@ -88,7 +93,7 @@ fn patient_data(args: &FitArgs) -> crate::Result<PatientData> {
     let path = args.ct.as_ref().ok_or_else(|| {
         crate::Error::Invalid("give the patient as --skin SURFACE or --ct VOLUME".into())
     })?;
-    PatientData::from_ct(path, args.units)
+    PatientData::from_ct(path, args.units, args.series.as_deref())
 }
 
 /// A spinner on stderr naming the fit's current stage (hidden when stderr is not a terminal).

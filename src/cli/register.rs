@@ -10,7 +10,7 @@ use clap::{Args, Subcommand, ValueEnum};
 use crate::app::bench::register::{
     bench_elastix, bench_facetwin, bench_pair, field_volume, from_image, to_image,
 };
-use crate::imaging::{read_nifti_volume, write_nifti};
+use crate::imaging::{read_volume, write_nifti};
 use crate::register::bspline::{self, field_error, Image, Metric, Params};
 
 #[derive(Subcommand, Debug)]
@@ -26,10 +26,10 @@ pub enum RegisterCommand {
 
 #[derive(Args, Debug)]
 pub struct ImageArgs {
-    /// The fixed (reference) image, NIfTI (.nii or .nii.gz).
+    /// The fixed (reference) image: NIfTI (.nii or .nii.gz), or a DICOM folder, DICOMDIR or .zip.
     #[arg(long)]
     pub fixed: PathBuf,
-    /// The moving image, NIfTI.
+    /// The moving image: NIfTI, or a DICOM folder, DICOMDIR or .zip.
     #[arg(long)]
     pub moving: PathBuf,
     /// Final control point spacing of the B-spline grid (mm).
@@ -135,8 +135,8 @@ fn choose_metric(choice: MetricChoice, fixed: &Image, moving: &Image) -> (Metric
 
 fn run_image(args: &ImageArgs) -> crate::Result<()> {
     let clock = Instant::now();
-    let fixed = to_image(&read_nifti_volume(&args.fixed)?, &args.fixed)?;
-    let moving = to_image(&read_nifti_volume(&args.moving)?, &args.moving)?;
+    let fixed = to_image(&read_volume(&args.fixed)?, &args.fixed)?;
+    let moving = to_image(&read_volume(&args.moving)?, &args.moving)?;
     let (metric, why) = choose_metric(args.metric, &fixed, &moving);
     let params = Params {
         grid_spacing: args.grid_spacing,

@@ -353,7 +353,7 @@ pub fn fit(
                 0.05,
                 "extracting skin (-300 HU) and bone (+300 HU) from the CT",
             );
-            PatientData::from_ct(&case_file(case_dir, ct, "CT")?, None)?
+            PatientData::from_ct(&case_file(case_dir, ct, "CT")?, None, None)?
         }
         _ => {
             return Err(Error::Invalid(

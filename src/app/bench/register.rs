@@ -6,7 +6,7 @@ use std::path::Path;
 use std::process::Command;
 use std::time::Instant;
 
-use crate::imaging::{read_nifti_volume, write_nifti};
+use crate::imaging::{read_nifti_volume, read_volume, write_nifti};
 use crate::mesh::{ImageVolume, Vec3, VoxelData};
 use crate::register::bspline::{self, field_error, Image, Params};
 use crate::register::qa::sorted_quantile;
@@ -75,7 +75,7 @@ pub struct BenchPair {
 }
 
 pub fn bench_pair(ct: &Path, halvings: usize, amplitude: f64) -> crate::Result<BenchPair> {
-    let mut moving = to_image(&read_nifti_volume(ct)?, ct)?;
+    let mut moving = to_image(&read_volume(ct)?, ct)?;
     for _ in 0..halvings {
         moving = moving.downsample2();
     }
