@@ -243,7 +243,7 @@ fn resampled_turn(v: &ImageVolume, truth: &Similarity) -> ImageVolume {
 }
 
 fn fit_ct(volume: &ImageVolume, landmarks: Option<&Landmarks>) -> Fit {
-    let ct = facetwin::cli::fit::ct_patient_of(volume).unwrap();
+    let ct = facetwin::app::fit::ct_patient_of(volume).unwrap();
     fit_patient(
         &Patient {
             skin: &ct.skin,
