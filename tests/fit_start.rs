@@ -264,7 +264,7 @@ fn ct_skin() -> (TriSurface, facetwin::mesh::ScannedRegion) {
     let volume =
         facetwin::imaging::read_nifti_volume(sample_data(facetwin::imaging::samples::CRANIUM_CT))
             .unwrap();
-    let ct = facetwin::cli::fit::ct_patient_of(&volume).unwrap();
+    let ct = facetwin::app::fit::ct_patient_of(&volume).unwrap();
     let inside = |p: &facetwin::mesh::Vec3| ct.region.contains(*p);
     let skin = TriSurface {
         positions: ct.skin.positions.clone(),

@@ -1,17 +1,16 @@
-//! `facetwin model fit`: fits the generic face model to a patient's skin surface (3D scan) or CT.
+//! `facetwin model fit`: fits the generic face model to a patient's skin surface (3D scan) or CT
+//! (the command line over `app::fit`).
 
 use std::path::PathBuf;
 use std::time::Instant;
 
 use clap::Args;
 
-use crate::imaging::components::{largest_component, subset, triangle_components};
-use crate::imaging::surface_io::check_head_extent;
-use crate::imaging::{extract_isosurface, read_landmarks, read_scan, Units};
-use crate::mesh::vec3::bounds;
-use crate::mesh::{FaceModel, ImageVolume, Landmarks, ScannedRegion, TriSurface, Vec3};
+use crate::app::fit::{fit_face, FitRequest, PatientData};
+use crate::imaging::{read_landmarks, Units};
+use crate::mesh::{FaceModel, Landmarks};
 use crate::register::fit::checks::FitStatus;
-use crate::register::fit::{fit_with_progress, FitMethod, FitModel, FitParams, Patient};
+use crate::register::fit::{FitMethod, FitParams};
 use crate::register::image_fit::ImageFitParams;
 use crate::register::qa::{write_atomic, write_vtu};
 
@@ -92,112 +91,14 @@ pub enum Method {
     ImageThenSurface,
 }
 
-/// The patient's skin (and bone) surfaces, the CT itself and the scanned region.
-struct PatientData {
-    skin: TriSurface,
-    bone: Option<TriSurface>,
-    ct: Option<ImageVolume>,
-    region: Option<ScannedRegion>,
-}
-
 fn patient_data(args: &FitArgs) -> crate::Result<PatientData> {
     if let Some(path) = &args.skin {
-        return Ok(PatientData {
-            skin: read_scan(path, args.units)?.0,
-            bone: None,
-            ct: None,
-            region: None,
-        });
+        return PatientData::from_scan(path, args.units);
     }
     let path = args.ct.as_ref().ok_or_else(|| {
         crate::Error::Invalid("give the patient as --skin SURFACE or --ct VOLUME".into())
     })?;
-    let ct = ct_patient_in(path, args.units, args.series.as_deref())?;
-    Ok(PatientData {
-        skin: ct.skin,
-        bone: Some(ct.bone),
-        ct: Some(ct.volume),
-        region: Some(ct.region),
-    })
-}
-
-/// A CT's surfaces (RAS mm), the box it scanned and the CT itself (HU; the fit finds the deep
-/// fascia in it).
-pub struct CtPatient {
-    pub skin: TriSurface,
-    pub bone: TriSurface,
-    pub region: ScannedRegion,
-    pub volume: ImageVolume,
-}
-
-/// Reads a CT (HU; NIfTI, or a DICOM folder, DICOMDIR or .zip): see [`ct_patient_of`].
-pub fn ct_patient(path: &std::path::Path) -> crate::Result<CtPatient> {
-    ct_patient_in(path, None, None)
-}
-
-/// [`ct_patient`] with the voxel sizes' unit given (`None`: the header's) and, for DICOM, the
-/// SeriesInstanceUID (`None`: the CT with the most slices), checked to be a head's size.
-pub fn ct_patient_in(
-    path: &std::path::Path,
-    units: Option<Units>,
-    series: Option<&str>,
-) -> crate::Result<CtPatient> {
-    let mut volume = crate::imaging::read_volume_series(path, series)?;
-    if let Some(units) = units {
-        volume = volume.with_length_unit(units.to_mm());
-    }
-    let (lo, hi) = voxel_centre_bounds(&volume);
-    check_head_extent(path, "volume", [0, 1, 2].map(|a| hi[a] - lo[a]), units)?;
-    ct_patient_of(&volume).map_err(|e| crate::Error::Invalid(format!("{}: {e}", path.display())))
-}
-
-/// Skin at -300 HU, the largest connected piece (drops the head-rest), and bone at +300 HU, every
-/// piece of at least 2% of the largest one's triangles: the maxilla's alveolar bone and the
-/// teeth are often joined to the skull only through bone thinner than the threshold shows, and
-/// the bone pairing needs them; specks (calcifications, noise) are dropped, since a column's ray
-/// would stop on one. The region is the volume's [`scanned_region`].
-pub fn ct_patient_of(volume: &ImageVolume) -> crate::Result<CtPatient> {
-    let skin = largest_component(&extract_isosurface(volume, crate::imaging::SKIN_HU)?).0;
-    let bone = major_components(&extract_isosurface(volume, crate::imaging::BONE_HU)?, 0.02);
-    if skin.triangles.is_empty() || bone.triangles.is_empty() {
-        return Err(crate::Error::Invalid(
-            "no skin (-300 HU) or bone (+300 HU) surface found; is it a CT in HU?".into(),
-        ));
-    }
-    Ok(CtPatient {
-        skin,
-        bone,
-        region: scanned_region(volume),
-        volume: volume.clone(),
-    })
-}
-
-/// The region a volume scanned: its grid of voxel centres, 2 mm inside (an oriented box for an
-/// oblique or turned grid), so that the cut planes (the iso-surface's caps, half a voxel outside
-/// the last slice) do not count as skin. Taken from the volume, not from the skin's bounds:
-/// those would also trim 2 mm off where the skin closes inside the field of view (the nose
-/// tip, the vertex), leaving the most anterior skin unmeasured.
-pub fn scanned_region(volume: &ImageVolume) -> ScannedRegion {
-    ScannedRegion::of_volume(volume, 2.0)
-}
-
-/// The axis-aligned box (RAS mm) around a volume's voxel centres.
-fn voxel_centre_bounds(volume: &ImageVolume) -> (Vec3, Vec3) {
-    let last = volume.dims.map(|d| d.saturating_sub(1) as f64);
-    let corners: Vec<Vec3> = (0..8)
-        .map(|c| {
-            let ijk: Vec3 = std::array::from_fn(|a| if (c >> a) & 1 == 1 { last[a] } else { 0.0 });
-            volume.voxel_to_world(ijk)
-        })
-        .collect();
-    bounds(&corners)
-}
-
-/// The connected pieces of `surface` with at least `fraction` of the largest one's triangles.
-fn major_components(surface: &TriSurface, fraction: f64) -> TriSurface {
-    let (component, sizes) = triangle_components(surface);
-    let least = fraction * sizes.first().copied().unwrap_or(0) as f64;
-    subset(surface, |t| sizes[component[t] as usize] as f64 >= least)
+    PatientData::from_ct(path, args.units, args.series.as_deref())
 }
 
 /// A spinner on stderr naming the fit's current stage (hidden when stderr is not a terminal).
@@ -209,6 +110,24 @@ fn stage_spinner() -> indicatif::ProgressBar {
     );
     bar.enable_steady_tick(std::time::Duration::from_millis(200));
     bar
+}
+
+fn fit_params(args: &FitArgs) -> FitParams {
+    FitParams {
+        min_scaled_jacobian: args.min_scaled_jacobian,
+        method: match args.method {
+            Method::Auto => FitMethod::Auto,
+            Method::Surface => FitMethod::Surface,
+            Method::Image => FitMethod::Image,
+            Method::ImageThenSurface => FitMethod::ImageThenSurface,
+        },
+        image: {
+            let mut image = ImageFitParams::default();
+            image.registration.grid_spacing = args.image_grid_spacing;
+            image
+        },
+        ..FitParams::default()
+    }
 }
 
 pub fn run(args: &FitArgs) -> crate::Result<()> {
@@ -225,41 +144,18 @@ pub fn run(args: &FitArgs) -> crate::Result<()> {
     };
     let patient_landmarks = args.landmarks.as_ref().map(read_landmarks).transpose()?;
     let data = patient_data(args)?;
-    let skin_nodes = model.mesh.node_set("skin_surface")?.to_vec();
-    let bone_nodes = model.mesh.node_set("bone_attached")?.to_vec();
-    let fit_model = FitModel {
-        mesh: &model.mesh,
-        skin_nodes: &skin_nodes,
-        bone_nodes: &bone_nodes,
-        landmarks: (!model_landmarks.names.is_empty()).then_some(&model_landmarks),
-    };
-    let patient = Patient {
-        skin: &data.skin,
-        bone: data.bone.as_ref(),
-        ct: data.ct.as_ref(),
-        landmarks: patient_landmarks.as_ref(),
-        scanned_region: data.region,
-    };
-    let params = FitParams {
-        min_scaled_jacobian: args.min_scaled_jacobian,
-        method: match args.method {
-            Method::Auto => FitMethod::Auto,
-            Method::Surface => FitMethod::Surface,
-            Method::Image => FitMethod::Image,
-            Method::ImageThenSurface => FitMethod::ImageThenSurface,
-        },
-        image: {
-            let mut image = ImageFitParams::default();
-            image.registration.grid_spacing = args.image_grid_spacing;
-            image
-        },
-        ..FitParams::default()
+    let request = FitRequest {
+        model: &model,
+        model_landmarks: &model_landmarks,
+        patient: &data,
+        patient_landmarks: patient_landmarks.as_ref(),
+        params: &fit_params(args),
     };
     let bar = stage_spinner();
-    let result = fit_with_progress(&fit_model, &patient, &params, &|stage| {
-        bar.set_message(stage.to_string())
-    })?;
+    let fitted = fit_face(&request, &|stage| bar.set_message(stage.to_string()))?;
     bar.finish_and_clear();
+    fitted.model.save(&args.out)?;
+    let result = fitted.fit;
     if let Some(path) = &args.landmarks_out {
         let auto = result.report.automatic_landmarks.as_ref().ok_or_else(|| {
             crate::Error::Invalid(
@@ -268,12 +164,6 @@ pub fn run(args: &FitArgs) -> crate::Result<()> {
         })?;
         auto.write_markups(path)?;
     }
-    let mut fitted = model.clone();
-    fitted.mesh = result.mesh;
-    for landmark in fitted.landmarks.values_mut() {
-        landmark.position = fitted.mesh.positions[landmark.node as usize];
-    }
-    fitted.save(&args.out)?;
     let mut report = result.report;
     report.seconds = clock.elapsed().as_secs_f64();
     let json = serde_json::to_value(&report)
@@ -287,7 +177,7 @@ pub fn run(args: &FitArgs) -> crate::Result<()> {
         )?;
         write_vtu(
             &path.with_extension("vtu"),
-            &fitted.mesh,
+            &fitted.model.mesh,
             &result.node_distance,
             &result.node_bone_distance,
             &result.bone_pairings,
