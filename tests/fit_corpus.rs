@@ -130,11 +130,11 @@ fn volume_centre(v: &ImageVolume) -> Vec3 {
 fn moved(v: &ImageVolume, truth: &Similarity) -> ImageVolume {
     let m = Matrix3::from_fn(|r, c| truth.scale * truth.rotation[r][c]);
     let mut affine = v.affine;
-    for r in 0..3 {
-        for c in 0..4 {
-            affine[r][c] = (0..3).map(|k| m[(r, k)] * v.affine[k][c]).sum::<f64>()
-                + if c == 3 { truth.translation[r] } else { 0.0 };
-        }
+    for (r, row) in affine.iter_mut().take(3).enumerate() {
+        *row = std::array::from_fn(|c| {
+            (0..3).map(|k| m[(r, k)] * v.affine[k][c]).sum::<f64>()
+                + if c == 3 { truth.translation[r] } else { 0.0 }
+        });
     }
     ImageVolume::new(v.dims, affine, v.data.clone()).unwrap()
 }
@@ -148,10 +148,10 @@ fn reversed_in_plane(v: &ImageVolume) -> ImageVolume {
         .map(|(i, j, k)| v.value(nx - 1 - i, ny - 1 - j, k, 0))
         .collect();
     let mut affine = v.affine;
-    for r in 0..3 {
-        affine[r][3] += v.affine[r][0] * (nx - 1) as f64 + v.affine[r][1] * (ny - 1) as f64;
-        affine[r][0] = -v.affine[r][0];
-        affine[r][1] = -v.affine[r][1];
+    for row in affine.iter_mut().take(3) {
+        row[3] += row[0] * (nx - 1) as f64 + row[1] * (ny - 1) as f64;
+        row[0] = -row[0];
+        row[1] = -row[1];
     }
     ImageVolume::new(v.dims, affine, VoxelData::F32(data)).unwrap()
 }
@@ -203,8 +203,8 @@ fn cropped(v: &ImageVolume, keep: std::ops::Range<usize>) -> ImageVolume {
         .map(|(i, j, k)| v.value(i, j, k, 0))
         .collect();
     let mut affine = v.affine;
-    for r in 0..3 {
-        affine[r][3] += v.affine[r][2] * keep.start as f64;
+    for row in affine.iter_mut().take(3) {
+        row[3] += row[2] * keep.start as f64;
     }
     ImageVolume::new([nx, ny, keep.len()], affine, VoxelData::F32(data)).unwrap()
 }
@@ -305,7 +305,6 @@ fn figures(fitted: &Fit, reference: &Fit, truth: &Similarity) -> Figures {
             .as_ref()
             .expect("a fit without landmarks reports its start")
             .transform
-            .clone()
     };
     let expected = truth.compose(&start(reference));
     let got = start(fitted);
@@ -408,13 +407,13 @@ fn the_ct_corpus_fits_like_the_ct() {
     variants.push((
         "i, j reversed (LPS order)".into(),
         reversed_in_plane(ct),
-        identity.clone(),
+        identity,
     ));
     for thickness in [0.5, 1.25, 3.0] {
         variants.push((
             format!("{thickness} mm slices"),
             reslice(ct, thickness),
-            identity.clone(),
+            identity,
         ));
     }
     let nz = ct.dims[2];
@@ -422,19 +421,15 @@ fn the_ct_corpus_fits_like_the_ct() {
     variants.push((
         "no scalp top (30 mm)".into(),
         cropped(ct, 0..nz - top_cut),
-        identity.clone(),
+        identity,
     ));
     let bottom_cut = (10.0 / ct.spacing[2]).round() as usize;
     variants.push((
         "lower face cut 10 mm more".into(),
         cropped(ct, bottom_cut..nz),
-        identity.clone(),
+        identity,
     ));
-    variants.push((
-        "noise 25 HU".into(),
-        noisy(ct, 25.0, &mut rng),
-        identity.clone(),
-    ));
+    variants.push(("noise 25 HU".into(), noisy(ct, 25.0, &mut rng), identity));
     for (name, volume, truth) in &variants {
         let fitted = fit_ct(volume, None);
         misses.extend(check(

@@ -238,11 +238,11 @@ fn the_automatic_landmarks_follow_the_scan_turned_shifted_and_scaled() {
 }
 
 /// The CT's skin (-300 HU, the largest piece) and its scanned region.
-fn ct_skin() -> (TriSurface, (Vec3, Vec3)) {
+fn ct_skin() -> (TriSurface, facetwin::mesh::ScannedRegion) {
     let volume =
         facetwin::imaging::read_nifti_volume(sample_data(facetwin::imaging::samples::CRANIUM_CT))
             .unwrap();
-    let ct = facetwin::cli::fit::ct_patient_of(&volume).unwrap();
+    let ct = facetwin::app::fit::ct_patient_of(&volume).unwrap();
     (ct.skin, ct.region)
 }
 

@@ -368,7 +368,7 @@ fn add_muscles(
                 }
                 p
             };
-            let (bottom, top) = (centroid(&e.nodes[..4]), centroid(&e.nodes[4..]));
+            let (bottom, top) = (centroid(&e.nodes[..4]), centroid(&e.nodes[4..8]));
             let skin = {
                 let mut p = [0.0; 3];
                 for &n in &grid.cells[c] {

@@ -7,7 +7,7 @@
 //! `f_a = -p int N_a n dA` over the reference face (a dead load), by 2x2 (4-node face) or
 //! 3x3 (8-node face) Gauss points.
 
-use crate::fem::inp::quadratic::HEX20_EDGES;
+use super::shape::HEX20_EDGES;
 use crate::mesh::ElementKind;
 
 /// The corners (0-based) of hexahedron face `1..=6`, in CalculiX's order.

@@ -19,49 +19,7 @@ pub struct QuadraturePoint {
     pub gradient: Vec<[f64; 3]>,
 }
 
-/// The corner signs of the reference hexahedron, CalculiX order.
-pub const HEX_CORNERS: [[f64; 3]; 8] = [
-    [-1.0, -1.0, -1.0],
-    [1.0, -1.0, -1.0],
-    [1.0, 1.0, -1.0],
-    [-1.0, 1.0, -1.0],
-    [-1.0, -1.0, 1.0],
-    [1.0, -1.0, 1.0],
-    [1.0, 1.0, 1.0],
-    [-1.0, 1.0, 1.0],
-];
-
-/// Trilinear shape functions of the hexahedron and their reference gradients at `xi`.
-pub fn hex8_shape(xi: [f64; 3]) -> (Vec<f64>, Vec<[f64; 3]>) {
-    let mut shape = Vec::with_capacity(8);
-    let mut gradient = Vec::with_capacity(8);
-    for c in HEX_CORNERS {
-        let f = [1.0 + c[0] * xi[0], 1.0 + c[1] * xi[1], 1.0 + c[2] * xi[2]];
-        shape.push(0.125 * f[0] * f[1] * f[2]);
-        gradient.push([
-            0.125 * c[0] * f[1] * f[2],
-            0.125 * f[0] * c[1] * f[2],
-            0.125 * f[0] * f[1] * c[2],
-        ]);
-    }
-    (shape, gradient)
-}
-
-/// Linear-triangle times linear-line shape functions of the wedge at `(xi, eta, zeta)`.
-pub fn wedge6_shape(p: [f64; 3]) -> (Vec<f64>, Vec<[f64; 3]>) {
-    let [xi, eta, zeta] = p;
-    let tri = [1.0 - xi - eta, xi, eta];
-    let dtri = [[-1.0, -1.0], [1.0, 0.0], [0.0, 1.0]];
-    let mut shape = Vec::with_capacity(6);
-    let mut gradient = Vec::with_capacity(6);
-    for (s, line) in [(-1.0, 0.5 * (1.0 - zeta)), (1.0, 0.5 * (1.0 + zeta))] {
-        for a in 0..3 {
-            shape.push(tri[a] * line);
-            gradient.push([dtri[a][0] * line, dtri[a][1] * line, tri[a] * 0.5 * s]);
-        }
-    }
-    (shape, gradient)
-}
+pub use super::shape::{hex8_shape, wedge6_shape, HEX_CORNERS};
 
 /// A tensor rule of 1D Gauss points on `[-1, 1]`: `(abscissa, weight)`.
 fn gauss_line(points: usize) -> Vec<(f64, f64)> {

@@ -11,8 +11,46 @@
 //! * 10-node tetrahedron with `L = (1 - xi - eta - zeta, xi, eta, zeta)`: corner
 //!   `N = L_i (2 L_i - 1)`, mid-side `N = 4 L_i L_j`.
 
-use super::quadrature::HEX_CORNERS;
-use crate::fem::inp::quadratic::{HEX20_EDGES, WEDGE15_EDGES};
+/// The corner signs of the reference hexahedron, CalculiX order.
+pub const HEX_CORNERS: [[f64; 3]; 8] = [
+    [-1.0, -1.0, -1.0],
+    [1.0, -1.0, -1.0],
+    [1.0, 1.0, -1.0],
+    [-1.0, 1.0, -1.0],
+    [-1.0, -1.0, 1.0],
+    [1.0, -1.0, 1.0],
+    [1.0, 1.0, 1.0],
+    [-1.0, 1.0, 1.0],
+];
+
+/// The edges of a hexahedron as corner pairs, in the order of CalculiX's C3D20 nodes 9 to 20.
+pub const HEX20_EDGES: [[usize; 2]; 12] = [
+    [0, 1],
+    [1, 2],
+    [2, 3],
+    [3, 0],
+    [4, 5],
+    [5, 6],
+    [6, 7],
+    [7, 4],
+    [0, 4],
+    [1, 5],
+    [2, 6],
+    [3, 7],
+];
+
+/// The edges of a wedge as corner pairs, in the order of CalculiX's C3D15 nodes 7 to 15.
+pub const WEDGE15_EDGES: [[usize; 2]; 9] = [
+    [0, 1],
+    [1, 2],
+    [2, 0],
+    [3, 4],
+    [4, 5],
+    [5, 3],
+    [0, 3],
+    [1, 4],
+    [2, 5],
+];
 
 /// The edges of the tetrahedron as corner pairs, in the order of CalculiX's C3D10 nodes 5 to 10.
 pub const TET10_EDGES: [[usize; 2]; 6] = [[0, 1], [1, 2], [2, 0], [0, 3], [1, 3], [2, 3]];
@@ -123,9 +161,40 @@ pub fn tet10_shape(p: [f64; 3]) -> (Vec<f64>, Vec<[f64; 3]>) {
     (shape, gradient)
 }
 
+/// Trilinear shape functions of the hexahedron and their reference gradients at `xi`.
+pub fn hex8_shape(xi: [f64; 3]) -> (Vec<f64>, Vec<[f64; 3]>) {
+    let mut shape = Vec::with_capacity(8);
+    let mut gradient = Vec::with_capacity(8);
+    for c in HEX_CORNERS {
+        let f = [1.0 + c[0] * xi[0], 1.0 + c[1] * xi[1], 1.0 + c[2] * xi[2]];
+        shape.push(0.125 * f[0] * f[1] * f[2]);
+        gradient.push([
+            0.125 * c[0] * f[1] * f[2],
+            0.125 * f[0] * c[1] * f[2],
+            0.125 * f[0] * f[1] * c[2],
+        ]);
+    }
+    (shape, gradient)
+}
+
+/// Linear-triangle times linear-line shape functions of the wedge at `(xi, eta, zeta)`.
+pub fn wedge6_shape(p: [f64; 3]) -> (Vec<f64>, Vec<[f64; 3]>) {
+    let [xi, eta, zeta] = p;
+    let tri = [1.0 - xi - eta, xi, eta];
+    let dtri = [[-1.0, -1.0], [1.0, 0.0], [0.0, 1.0]];
+    let mut shape = Vec::with_capacity(6);
+    let mut gradient = Vec::with_capacity(6);
+    for (s, line) in [(-1.0, 0.5 * (1.0 - zeta)), (1.0, 0.5 * (1.0 + zeta))] {
+        for a in 0..3 {
+            shape.push(tri[a] * line);
+            gradient.push([dtri[a][0] * line, dtri[a][1] * line, tri[a] * 0.5 * s]);
+        }
+    }
+    (shape, gradient)
+}
+
 /// Shape values and reference gradients of any solid kind at `xi`.
 pub fn shape(kind: crate::mesh::ElementKind, xi: [f64; 3]) -> (Vec<f64>, Vec<[f64; 3]>) {
-    use super::quadrature::{hex8_shape, wedge6_shape};
     use crate::mesh::ElementKind;
     match kind {
         ElementKind::Hex8 => hex8_shape(xi),

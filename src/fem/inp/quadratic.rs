@@ -22,34 +22,7 @@ use std::collections::{BTreeMap, HashMap};
 use crate::fem::problem::{Boundary, DofTerm, LinearConstraint, Problem};
 use crate::mesh::{Element, ElementKind, VolumeMesh};
 
-/// The edges of a hexahedron as corner pairs, in the order of CalculiX's C3D20 nodes 9 to 20.
-pub const HEX20_EDGES: [[usize; 2]; 12] = [
-    [0, 1],
-    [1, 2],
-    [2, 3],
-    [3, 0],
-    [4, 5],
-    [5, 6],
-    [6, 7],
-    [7, 4],
-    [0, 4],
-    [1, 5],
-    [2, 6],
-    [3, 7],
-];
-
-/// The edges of a wedge as corner pairs, in the order of CalculiX's C3D15 nodes 7 to 15.
-pub const WEDGE15_EDGES: [[usize; 2]; 9] = [
-    [0, 1],
-    [1, 2],
-    [2, 0],
-    [3, 4],
-    [4, 5],
-    [5, 3],
-    [0, 3],
-    [1, 4],
-    [2, 5],
-];
+pub use crate::fem::element::shape::{HEX20_EDGES, WEDGE15_EDGES};
 
 /// The edges of an element's kind, in the order of the quadratic element's mid-side nodes.
 pub fn element_edges(kind: ElementKind) -> &'static [[usize; 2]] {

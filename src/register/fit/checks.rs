@@ -276,7 +276,14 @@ pub fn assess(report: &QaReport) -> (FitStatus, Vec<String>) {
             ));
         }
     }
-    if let Some(auto) = report.automatic_landmarks.as_ref().filter(|a| !a.confident) {
+    // Only for a surface searched in an unknown frame (a volume's frame is declared, and a CT's
+    // cut may leave the lower face's landmarks out).
+    let searched = report.start == "orientation_search_icp";
+    if let Some(auto) = report
+        .automatic_landmarks
+        .as_ref()
+        .filter(|a| searched && !a.confident)
+    {
         let confident = auto
             .landmarks
             .values()

@@ -576,9 +576,14 @@ fn global_start(
             }
         }
     });
+    // For a surface in an unknown frame, confident automatic landmarks replace the search's
+    // similarity as the start (their similarity and thin-plate spline, as given landmarks are
+    // used): the features then meet the model's. A volume declares its frame and its start is
+    // the ICP around it; a CT often cuts the lower face, so which landmarks are confident varies
+    // with the crop, and the start must not switch with it: its landmarks are reported only.
     let confident = auto.as_ref().filter(|a| a.confident);
     match (confident, model.landmarks) {
-        (Some(auto), Some(ml)) if START_FROM_AUTOMATIC_LANDMARKS => {
+        (Some(auto), Some(ml)) if patient.scanned_region.is_none() => {
             let found = confident_landmarks(auto);
             let (src, dst) = common_landmarks(ml, &found);
             let similarity = fit_similarity(&src, &dst, true)?;
@@ -596,10 +601,6 @@ fn global_start(
     }
     Ok((name.into(), Some(refined), auto))
 }
-
-/// Whether a confident set of automatic landmarks replaces the search's similarity as the start
-/// (their similarity and thin-plate spline, as given landmarks are used).
-const START_FROM_AUTOMATIC_LANDMARKS: bool = true;
 
 /// The automatic landmarks at or above [`landmarks::CONFIDENT`].
 fn confident_landmarks(auto: &AutoLandmarks) -> Landmarks {
