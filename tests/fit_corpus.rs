@@ -289,6 +289,9 @@ struct Figures {
     node_max: f64,
     status: FitStatus,
     reasons: Vec<String>,
+    /// The automatic landmarks the start did not use against the fitted model's: median and max
+    /// (mm), and how many.
+    auto_held_out: Option<(f64, f64, usize)>,
     valid: bool,
     seconds: f64,
 }
@@ -336,6 +339,10 @@ fn figures(fitted: &Fit, reference: &Fit, truth: &Similarity) -> Figures {
         node_max: node.last().copied().unwrap_or(0.0),
         status: r.status,
         reasons: r.status_reasons.clone(),
+        auto_held_out: r
+            .automatic_landmarks_to_model
+            .as_ref()
+            .and_then(|a| Some((a.held_out_median_mm?, a.held_out_max_mm?, a.held_out_count))),
         valid: r.jacobian_after_repair.non_positive == 0,
         seconds: r.seconds,
     }
@@ -355,6 +362,11 @@ fn check(name: &str, f: &Figures, reference_bone: Option<f64>) -> Vec<String> {
         f.status,
         f.seconds
     );
+    if let Some((median, max, count)) = f.auto_held_out {
+        println!(
+            "{name:<28} automatic landmarks not used by the start ({count}) to the fitted model's: median {median:.2}, max {max:.2} mm"
+        );
+    }
     let mut misses = Vec::new();
     let mut miss = |ok: bool, what: String| {
         if !ok {

@@ -576,7 +576,7 @@ async function saveLandmarks() {
 }
 
 /// Loads the case's `file` (a Slicer point list, LPS or RAS): `landmarks.mrk.json` as saved, or
-/// `auto_landmarks.mrk.json`, the automatic landmarks of `model fit --landmarks-out` (each
+/// `auto_landmarks.mrk.json`, the automatic landmarks a fit job without landmarks writes (each
 /// point's description gives its confidence); moved and saved, they become the case's landmarks.
 async function loadLandmarks(file = 'landmarks.mrk.json') {
   const markups = await json(`/api/files/${encodePath(`${state.caseName}/${file}`)}`);

@@ -71,6 +71,9 @@ pub struct QaReport {
     /// frame, mm; each with a confidence), the start's when they are confident; `None` when
     /// landmarks were given or the model has none.
     pub automatic_landmarks: Option<super::landmarks::AutoLandmarks>,
+    /// The automatic landmarks against the fitted model's (see
+    /// [`super::fit::checks::LandmarkAgreement`]); `None` without automatic landmarks.
+    pub automatic_landmarks_to_model: Option<super::fit::checks::LandmarkAgreement>,
     /// "landmarks_tps", "anatomical_axes_icp" (a volume's data, in its patient frame) or
     /// "orientation_search_icp" (a surface in an unknown frame).
     pub start: String,

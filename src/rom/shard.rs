@@ -34,6 +34,60 @@ impl std::str::FromStr for Shard {
     }
 }
 
+impl Shard {
+    /// The shard a batch scheduler's array task is, from its environment (`var` reads a
+    /// variable): Slurm's `SLURM_ARRAY_TASK_ID` counted from `SLURM_ARRAY_TASK_MIN` (default 0)
+    /// with `SLURM_ARRAY_TASK_COUNT` tasks (an array of step 1), or a Kubernetes Indexed Job's
+    /// `JOB_COMPLETION_INDEX` (0-based). `count` (`--shard-count`, or `FACETWIN_SHARD_COUNT`)
+    /// overrides the task count, and is needed for Kubernetes, which does not export the Job's
+    /// completions.
+    pub fn from_environment(
+        count: Option<usize>,
+        var: impl Fn(&str) -> Option<String>,
+    ) -> Result<Self> {
+        let number = |name: &str| -> Result<Option<usize>> {
+            var(name)
+                .map(|v| {
+                    v.trim().parse::<usize>().map_err(|_| {
+                        Error::Invalid(format!("--shard auto: {name}={v:?} is not a whole number"))
+                    })
+                })
+                .transpose()
+        };
+        let count = match count {
+            Some(n) => Some(n),
+            None => number("FACETWIN_SHARD_COUNT")?,
+        };
+        let (index, count) = if let Some(id) = number("SLURM_ARRAY_TASK_ID")? {
+            if number("SLURM_ARRAY_TASK_STEP")?.is_some_and(|step| step != 1) {
+                return Err(Error::Invalid(
+                    "--shard auto: the Slurm array has a step other than 1; use --array=1-N (or --shard I/N)".into(),
+                ));
+            }
+            let min = number("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
+            let count = count.or(number("SLURM_ARRAY_TASK_COUNT")?);
+            (id.checked_sub(min).map(|i| i + 1), count)
+        } else if let Some(index) = number("JOB_COMPLETION_INDEX")? {
+            (Some(index + 1), count)
+        } else {
+            return Err(Error::Invalid(
+                "--shard auto: neither SLURM_ARRAY_TASK_ID (a Slurm job array) nor JOB_COMPLETION_INDEX (a Kubernetes Indexed Job) is set; give --shard I/N".into(),
+            ));
+        };
+        let count = count.ok_or_else(|| {
+            Error::Invalid(
+                "--shard auto: the number of shards is not in the environment; give --shard-count N (or FACETWIN_SHARD_COUNT)".into(),
+            )
+        })?;
+        match index {
+            Some(index) if (1..=count).contains(&index) => Ok(Shard { index, count }),
+            _ => Err(Error::Invalid(format!(
+                "--shard auto: the task's index is outside 1..={count} shards (check the array's range and --shard-count)"
+            ))),
+        }
+    }
+}
+
 /// What one shard did.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ShardReport {
@@ -86,4 +140,67 @@ pub fn solve_shard<F: SnapshotSource>(
     }
     bar.finish_and_clear();
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn env<'a>(pairs: &'a [(&'a str, &'a str)]) -> impl Fn(&str) -> Option<String> + 'a {
+        move |name| {
+            pairs
+                .iter()
+                .find(|(n, _)| *n == name)
+                .map(|(_, v)| v.to_string())
+        }
+    }
+
+    /// Slurm arrays 0-3 and 1-4 both give shards 1..4 of 4; Kubernetes' 0-based index with the
+    /// count given; what is missing or out of range is an error that names the fix.
+    #[test]
+    fn the_shard_comes_from_slurm_or_kubernetes() {
+        let slurm0 = [
+            ("SLURM_ARRAY_TASK_ID", "2"),
+            ("SLURM_ARRAY_TASK_MIN", "0"),
+            ("SLURM_ARRAY_TASK_COUNT", "4"),
+        ];
+        assert_eq!(
+            Shard::from_environment(None, env(&slurm0)).unwrap(),
+            Shard { index: 3, count: 4 }
+        );
+        let slurm1 = [
+            ("SLURM_ARRAY_TASK_ID", "4"),
+            ("SLURM_ARRAY_TASK_MIN", "1"),
+            ("SLURM_ARRAY_TASK_COUNT", "4"),
+        ];
+        assert_eq!(
+            Shard::from_environment(None, env(&slurm1)).unwrap(),
+            Shard { index: 4, count: 4 }
+        );
+        let k8s = [("JOB_COMPLETION_INDEX", "0")];
+        assert_eq!(
+            Shard::from_environment(Some(3), env(&k8s)).unwrap(),
+            Shard { index: 1, count: 3 }
+        );
+        let counted = [("JOB_COMPLETION_INDEX", "2"), ("FACETWIN_SHARD_COUNT", "3")];
+        assert_eq!(
+            Shard::from_environment(None, env(&counted)).unwrap(),
+            Shard { index: 3, count: 3 }
+        );
+        let message = |pairs: &[(&str, &str)], count| {
+            Shard::from_environment(count, env(pairs))
+                .unwrap_err()
+                .to_string()
+        };
+        assert!(message(&k8s, None).contains("--shard-count"));
+        assert!(message(&[], None).contains("--shard I/N"));
+        assert!(message(&[("JOB_COMPLETION_INDEX", "3")], Some(3)).contains("outside 1..=3"));
+        assert!(message(&[("SLURM_ARRAY_TASK_ID", "x")], None).contains("whole number"));
+        let stepped = [
+            ("SLURM_ARRAY_TASK_ID", "2"),
+            ("SLURM_ARRAY_TASK_STEP", "2"),
+            ("SLURM_ARRAY_TASK_COUNT", "4"),
+        ];
+        assert!(message(&stepped, None).contains("step"));
+    }
 }

@@ -324,7 +324,11 @@ pub struct FitInputs<'a> {
     pub method: FitMethod,
 }
 
-/// Fits a face model of the case to the patient's skin scan or CT (as `facetwin model fit`).
+/// The case file the fit writes its automatic landmarks to (3D Slicer point list, LPS mm).
+pub const AUTO_LANDMARKS_FILE: &str = "auto_landmarks.mrk.json";
+
+/// Fits a face model of the case to the patient's skin scan or CT (as `facetwin model fit`);
+/// without landmarks, its automatic landmarks are written to the case as [`AUTO_LANDMARKS_FILE`].
 pub fn fit(
     case_dir: &Path,
     inputs: FitInputs,
@@ -376,6 +380,10 @@ pub fn fit(
     context.report(0.95, "writing the fitted model");
     fitted.model.save(&out.join("fitted.json"))?;
     let result = fitted.fit;
+    // The planning page's "Load automatic" reads them from the case, to be moved and saved.
+    if let Some(auto) = &result.report.automatic_landmarks {
+        auto.write_markups(case_dir.join(AUTO_LANDMARKS_FILE))?;
+    }
     let mut report = result.report;
     report.seconds = start.elapsed().as_secs_f64();
     let summary = serde_json::to_value(&report)

@@ -139,8 +139,14 @@ pub struct TrainArgs {
     pub work: Option<PathBuf>,
     /// Solve only slice I of N of the fixed plan of solves into --work and stop (no ROM); run
     /// `facetwin rom merge` over the shards' work directories afterwards. E.g. --shard 2/4.
-    #[arg(long, value_name = "I/N")]
+    /// `auto`: the slice from a batch scheduler's array task (Slurm's SLURM_ARRAY_TASK_ID,
+    /// a Kubernetes Indexed Job's JOB_COMPLETION_INDEX; see the README).
+    #[arg(long, value_name = "I/N|auto")]
     pub shard: Option<String>,
+    /// With `--shard auto`: the number of shards, where the environment does not give it
+    /// (Kubernetes; default FACETWIN_SHARD_COUNT, or Slurm's SLURM_ARRAY_TASK_COUNT).
+    #[arg(long, value_name = "N")]
+    pub shard_count: Option<usize>,
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
@@ -171,6 +177,10 @@ pub fn run_train(args: &TrainArgs) -> Result<()> {
     let setup = args.setup.to_setup()?;
     let work = work_dir(args.work.as_deref(), args.out.as_deref())?;
     if let Some(shard) = &args.shard {
+        let shard = match shard.as_str() {
+            "auto" => Shard::from_environment(args.shard_count, |name| std::env::var(name).ok())?,
+            text => text.parse()?,
+        };
         return run_shard(&setup, &work, shard, args.json);
     }
     let out = args.out.as_deref().ok_or_else(|| {
@@ -200,9 +210,8 @@ pub fn run_train(args: &TrainArgs) -> Result<()> {
     Ok(())
 }
 
-fn run_shard(setup: &TrainSetup, work: &Path, shard: &str, json: bool) -> Result<()> {
+fn run_shard(setup: &TrainSetup, work: &Path, shard: Shard, json: bool) -> Result<()> {
     let clock = Instant::now();
-    let shard: Shard = shard.parse()?;
     let report = train_shard(setup, work, shard)?;
     let summary = serde_json::json!({
         "shard": format!("{}/{}", shard.index, shard.count),

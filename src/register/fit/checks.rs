@@ -205,6 +205,69 @@ fn nearest_node(positions: &[Vec3], nodes: &[u32], target: Vec3) -> Option<u32> 
     })
 }
 
+/// The automatic landmarks against the fitted model's landmarks of the same names, written in
+/// the report as `automatic_landmarks_to_model`: those the start did not use (all of a volume's;
+/// a surface's unconfident ones) are held out, a check of the fit's correspondence that its skin
+/// distances cannot give (a face slid along the skin keeps them near zero).
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct LandmarkAgreement {
+    /// By landmark: the distance (mm) and whether the start was fitted to it.
+    pub landmarks: std::collections::BTreeMap<String, LandmarkDistance>,
+    /// Median and largest distance of the held-out ones (mm); `None` when none is held out.
+    pub held_out_median_mm: Option<f64>,
+    pub held_out_max_mm: Option<f64>,
+    pub held_out_count: usize,
+}
+
+/// One automatic landmark's distance to the fitted model's (mm).
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct LandmarkDistance {
+    pub distance_mm: f64,
+    pub confidence: f64,
+    pub used_by_start: bool,
+}
+
+/// [`LandmarkAgreement`] of a fit: `original` and `fitted` are the node positions before and
+/// after it, `skin_nodes` the model's skin nodes (its landmarks lie on them), `used_by_start`
+/// whether the confident automatic landmarks were the start.
+pub fn landmark_agreement(
+    auto: &crate::register::landmarks::AutoLandmarks,
+    model_landmarks: &Landmarks,
+    original: &[Vec3],
+    fitted: &[Vec3],
+    skin_nodes: &[u32],
+    used_by_start: bool,
+) -> LandmarkAgreement {
+    let mut out = LandmarkAgreement::default();
+    let mut held_out = Vec::new();
+    for (name, found) in &auto.landmarks {
+        let Some(node) = model_landmarks
+            .get(name)
+            .and_then(|at| nearest_node(original, skin_nodes, at))
+        else {
+            continue;
+        };
+        let used = used_by_start && found.confidence >= crate::register::landmarks::CONFIDENT;
+        let distance_mm = norm(sub(fitted[node as usize], found.position_mm));
+        if !used {
+            held_out.push(distance_mm);
+        }
+        out.landmarks.insert(
+            name.clone(),
+            LandmarkDistance {
+                distance_mm,
+                confidence: found.confidence,
+                used_by_start: used,
+            },
+        );
+    }
+    held_out.sort_by(f64::total_cmp);
+    out.held_out_count = held_out.len();
+    out.held_out_median_mm = (!held_out.is_empty()).then(|| held_out[(held_out.len() - 1) / 2]);
+    out.held_out_max_mm = held_out.last().copied();
+    out
+}
+
 /// The patient's skin point nearest the fitted pronasale, in front of the mean of the patient's
 /// skin 25 to 40 mm from it, along the face's forward direction: the direction in the mid-plane
 /// from the fitted skin's centroid to the tip.

@@ -369,12 +369,28 @@ pub fn fit_with_progress(
         patient_skin_to_model(&mesh, model, patient, &skin_index, &skin_triangles);
     let hausdorff = summarize(&d).max.max(patient_to_model.distance_mm.max);
     let anatomy_checks = anatomy_checks_of(model, &mesh, &skin_triangles, &skin_index);
+    let automatic_landmarks_to_model =
+        automatic_landmarks
+            .as_ref()
+            .zip(model.landmarks)
+            .map(|(auto, ml)| {
+                let used = auto.confident && patient.scanned_region.is_none();
+                checks::landmark_agreement(
+                    auto,
+                    ml,
+                    &model.mesh.positions,
+                    &mesh.positions,
+                    model.skin_nodes,
+                    used,
+                )
+            });
     stages.distances = laps.lap();
     let mut report = QaReport {
         status: checks::FitStatus::Ok,
         status_reasons: Vec::new(),
         anatomy_checks,
         automatic_landmarks,
+        automatic_landmarks_to_model,
         start,
         method,
         image_registration,

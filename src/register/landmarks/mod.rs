@@ -10,7 +10,7 @@
 //!    ([`profile`]).
 //! 4. The landmarks off the midline (endocanthions, exocanthions, cheilions) are the model's,
 //!    carried by a rigid ICP of the model's skin around each onto the patient's skin: a local
-//!    match of the eye's corner or the mouth's corner shape ([`patch`]); the endocanthion is
+//!    match of the eye's corner or the mouth's corner shape (`patch.rs`); the endocanthion is
 //!    then the bottom of the outer skin's hollow at the eye's medial corner.
 //! 5. The model's landmarks are put on the confident ones found ([`landmark_start`]) and the
 //!    steps run once more from that start, so that the result depends on the face rather than

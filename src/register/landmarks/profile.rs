@@ -57,7 +57,7 @@ pub fn midline_cut(frame: &FaceFrame, skin: &SurfaceIndex) -> Vec<ProfilePoint> 
     out
 }
 
-/// The front envelope of the cut between heights `lo` and `hi`: per [`BIN_MM`] bin the most
+/// The front envelope of the cut between heights `lo` and `hi`: per `BIN_MM` bin the most
 /// anterior point, top to bottom, its depth smoothed by a moving median; empty bins are skipped.
 pub fn envelope(cut: &[ProfilePoint], lo: f64, hi: f64) -> Vec<ProfilePoint> {
     let bins = ((hi - lo) / BIN_MM).ceil().max(0.0) as usize;
