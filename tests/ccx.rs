@@ -443,7 +443,7 @@ fn free_weight(problem: &Problem, held: &[bool]) -> [f64; 3] {
             let element = mesh.elements[e as usize];
             assert_eq!(element.kind, ElementKind::Hex8);
             let x: Vec<[f64; 3]> = element
-                .nodes
+                .node_slice()
                 .iter()
                 .map(|&n| mesh.positions[n as usize])
                 .collect();
@@ -452,7 +452,7 @@ fn free_weight(problem: &Problem, held: &[bool]) -> [f64; 3] {
                 let xi = q.map(|s| s * g);
                 let free_share: f64 = signs
                     .iter()
-                    .zip(&element.nodes)
+                    .zip(element.node_slice())
                     .filter(|(_, &n)| !held[n as usize])
                     .map(|(s, _)| (0..3).map(|o| 0.5 * (1.0 + s[o] * xi[o])).product::<f64>())
                     .sum();

@@ -27,12 +27,15 @@ pub struct ServeArgs {
     /// TCP port on 127.0.0.1; 0 picks a free one (the URL printed says which).
     #[arg(long, default_value_t = 8080)]
     pub port: u16,
-    /// Directory of the page (index.html, main.js, style.css).
-    #[arg(long, default_value = "www")]
-    pub www: PathBuf,
-    /// Directory of the wasm-pack output (facetwin.js, facetwin_bg.wasm).
-    #[arg(long, default_value = "pkg")]
-    pub pkg: PathBuf,
+    /// Directory of the page (index.html, main.js, style.css). Default: the first `www` found in
+    /// the working folder, beside the binary (or in its `../share/facetwin/`) and in the source
+    /// checkout the binary was built from (so that `cargo install --path .` serves the page).
+    #[arg(long)]
+    pub www: Option<PathBuf>,
+    /// Directory of the wasm-pack output (facetwin.js, facetwin_bg.wasm). Default: `pkg`, found
+    /// as `www` is.
+    #[arg(long)]
+    pub pkg: Option<PathBuf>,
     /// The folder of patient cases the API works on (created if missing): one sub-folder per
     /// case, job states and results inside it.
     #[arg(long)]
@@ -50,7 +53,9 @@ pub struct ServeArgs {
 
 /// Runs `facetwin serve` until the process is stopped.
 pub fn run(args: ServeArgs) -> Result<()> {
-    let site = Site::new(&args.www, &args.pkg, &args.roms)?;
+    let www = args.www.clone().map_or_else(|| find_dir("www"), Ok)?;
+    let pkg = args.pkg.clone().map_or_else(|| find_dir("pkg"), Ok)?;
+    let site = Site::new(&www, &pkg, &args.roms)?;
     server::run(server::Config {
         port: args.port,
         site: Some(site),
@@ -58,4 +63,57 @@ pub fn run(args: ServeArgs) -> Result<()> {
         max_upload: args.max_upload_mb.saturating_mul(1 << 20),
         json: args.json,
     })
+}
+
+/// Where a default `name` directory may be: the working folder, beside the binary, the binary's
+/// `../share/facetwin/`, and the source checkout the binary was built from.
+fn candidates(name: &str) -> Vec<PathBuf> {
+    let mut dirs = vec![PathBuf::from(name)];
+    if let Some(bin) = std::env::current_exe()
+        .ok()
+        .and_then(|e| e.parent().map(PathBuf::from))
+    {
+        dirs.push(bin.join(name));
+        dirs.push(bin.join("../share/facetwin").join(name));
+    }
+    dirs.push(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(name));
+    dirs
+}
+
+/// The first of [`candidates`] that exists, or an error naming where it looked and the command
+/// that builds it.
+fn find_dir(name: &str) -> Result<PathBuf> {
+    let dirs = candidates(name);
+    if let Some(found) = dirs.iter().find(|d| d.is_dir()) {
+        return Ok(found.clone());
+    }
+    let looked: Vec<String> = dirs.iter().map(|d| d.display().to_string()).collect();
+    let build = match name {
+        "pkg" => format!(
+            "build it with `wasm-pack build --target web --out-dir pkg` in the source checkout ({}), or run `./build.sh demo` there",
+            env!("CARGO_MANIFEST_DIR")
+        ),
+        _ => format!("it is the source checkout's `{name}/` ({})", env!("CARGO_MANIFEST_DIR")),
+    };
+    Err(crate::Error::Invalid(format!(
+        "no `{name}` directory for the page (looked in {}): {build}; or give --{name} DIR",
+        looked.join(", ")
+    )))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The source checkout's `www` is found from any working folder, and a missing directory's
+    /// error names where it looked and what to run.
+    #[test]
+    fn the_page_is_found_from_the_checkout_and_a_missing_one_is_named() {
+        let www = find_dir("www").unwrap();
+        assert!(www.join("index.html").is_file(), "{}", www.display());
+        let message = find_dir("no-such-dir").unwrap_err().to_string();
+        assert!(message.contains("looked in no-such-dir"), "{message}");
+        assert!(message.contains(env!("CARGO_MANIFEST_DIR")), "{message}");
+        assert!(message.contains("--no-such-dir DIR"), "{message}");
+    }
 }

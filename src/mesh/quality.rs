@@ -173,8 +173,9 @@ const TET_CORNERS: [Vec3; 4] = [
     [0.0, 0.0, 1.0],
 ];
 
-/// Natural coordinates of the `Hex8` nodes in C3D8 order.
-pub(crate) const HEX_CORNERS: [Vec3; 8] = [
+/// Natural coordinates of the `Hex8` nodes in C3D8 (CalculiX) order: the reference
+/// hexahedron's corner signs, shared by the solver's shape functions.
+pub const HEX_CORNERS: [Vec3; 8] = [
     [-1.0, -1.0, -1.0],
     [1.0, -1.0, -1.0],
     [1.0, 1.0, -1.0],

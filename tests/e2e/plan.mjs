@@ -20,7 +20,7 @@
 //                           [--chromium /usr/bin/chromium] [--out DIR (writes DIR/plan.png)]
 // (pkg/ from `wasm-pack build --target web --dev --out-dir pkg`; WebGL2 by default, as e2e.mjs.)
 
-import { spawn } from 'node:child_process';
+import { execFileSync, spawn } from 'node:child_process';
 import { mkdirSync, mkdtempSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { dirname, join, resolve } from 'node:path';
@@ -162,6 +162,22 @@ async function main() {
     const loaded = await page.evaluate(() => window.facetwinPlan.state.landmarks);
     check(loaded.length === 1 && loaded[0].label === 'ibug_31' && loaded[0].position.every((v, k) => Math.abs(v - (k < 2 ? -1 : 1) * point.position[k]) < 1e-6),
       `loaded back from the case at the saved place (${loaded.map((l) => l.position)})`);
+
+    // The automatic landmarks of a fit without landmarks (the sample scan on a coarse generic
+    // model, written as the fit job writes them into its case): loaded with their confidences.
+    const data = process.env.FACETWIN_DATA ?? join(root, 'data');
+    const coarse = join(workspace, 'coarse-generic.json');
+    execFileSync(bin, ['model', 'generic', '--resolution', '0.5', '--out', coarse], { stdio: 'ignore' });
+    execFileSync(bin, ['model', 'fit', '--model', coarse, '--skin', join(data, 'menpo3d_james.obj'), '--out', join(workspace, 'coarse-fit.json'),
+      '--landmarks-out', join(workspace, 'patient-01', 'auto_landmarks.mrk.json')], { stdio: 'ignore' });
+    await page.click('#load-auto-landmarks');
+    await page.waitForFunction(() => window.facetwinPlan.state.landmarks.some((l) => l.label === 'pronasale'));
+    const automatic = await page.evaluate(() => window.facetwinPlan.state.landmarks);
+    check(automatic.length >= 10 && automatic.every((l) => /confidence \d/.test(l.description)),
+      `the automatic landmarks load with their confidences (${automatic.length}: ${automatic.map((l) => l.label).join(', ')})`);
+    check((await page.locator('#landmarks li', { hasText: 'pronasale' }).textContent()).includes('confidence'), 'the list shows each one\'s confidence');
+    await page.click('#load-landmarks');
+    await page.waitForFunction(() => document.querySelectorAll('#landmarks li').length === 1);
 
     // A thread: first cone, then its direction.
     await page.check('input[name=mode][value=thread]');

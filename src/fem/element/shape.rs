@@ -11,17 +11,7 @@
 //! * 10-node tetrahedron with `L = (1 - xi - eta - zeta, xi, eta, zeta)`: corner
 //!   `N = L_i (2 L_i - 1)`, mid-side `N = 4 L_i L_j`.
 
-/// The corner signs of the reference hexahedron, CalculiX order.
-pub const HEX_CORNERS: [[f64; 3]; 8] = [
-    [-1.0, -1.0, -1.0],
-    [1.0, -1.0, -1.0],
-    [1.0, 1.0, -1.0],
-    [-1.0, 1.0, -1.0],
-    [-1.0, -1.0, 1.0],
-    [1.0, -1.0, 1.0],
-    [1.0, 1.0, 1.0],
-    [-1.0, 1.0, 1.0],
-];
+pub use crate::mesh::quality::HEX_CORNERS;
 
 /// The edges of a hexahedron as corner pairs, in the order of CalculiX's C3D20 nodes 9 to 20.
 pub const HEX20_EDGES: [[usize; 2]; 12] = [
