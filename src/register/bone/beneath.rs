@@ -431,8 +431,15 @@ pub(super) fn mark_no_bone_shown(
     let spacing = grid_spacing(candidates);
     let area = std::f64::consts::PI * (rule.min_defect_diameter_mm / 2.0).powi(2);
     let min_columns = (area / (spacing * spacing)).ceil() as usize;
+    // A defect shows the brain (soft tissue) under at least its smallest area: air columns join
+    // a defect's patch (a sinus it opens) but do not make one (the nasal aperture with one
+    // column over the septum's cartilage is no hole in the skull).
     for patch in patches(&no_bone, candidates) {
-        let defect = patch.len() >= min_columns.max(2);
+        let over_soft = patch
+            .iter()
+            .filter(|i| soft.binary_search(i).is_ok())
+            .count();
+        let defect = over_soft >= min_columns.max(2);
         for i in patch {
             if let Pairing::OverOpening { ratio, capped } = found[i].1 {
                 found[i].1 = if defect {
