@@ -432,8 +432,8 @@ pub(super) fn mark_no_bone_shown(
     let area = std::f64::consts::PI * (rule.min_defect_diameter_mm / 2.0).powi(2);
     let min_columns = (area / (spacing * spacing)).ceil() as usize;
     // A defect shows the brain (soft tissue) under at least its smallest area: air columns join
-    // a defect's patch (a sinus it opens) but do not make one (the nasal aperture with one
-    // column over the septum's cartilage is no hole in the skull).
+    // a defect's patch (a sinus it opens) but do not make one (the nasal aperture, with two
+    // columns over the septum's cartilage, is no hole in the skull).
     for patch in patches(&no_bone, candidates) {
         let over_soft = patch
             .iter()

@@ -31,8 +31,9 @@ fn pair_over_hole(hole: f64, beneath: fn(Vec3) -> f32) -> (Vec<(u32, Pairing)>, 
 /// continued over it are over a defect of the skull, every one (21 columns, as over the plain
 /// opening); over the same hole with air beneath (a sinus, the nasal cavity) they are over an
 /// air cavity instead; over a hole 9.6 mm across the soft tissue is not taken for a defect,
-/// which must be 10 mm across (it is soft tissue with no bone beneath, a muscle's), but over a
-/// 20 mm hole with the brain under a small part of it and a sinus under the rest it is. The
+/// which must be 10 mm across (it is soft tissue with no bone beneath, a muscle's), and neither
+/// is a 20 mm hole with the brain under a small part of it and a sinus under the rest; with the
+/// brain under half of it, it is. The
 /// columns over the bone are paired either way.
 #[test]
 fn tells_a_defect_of_the_skull_and_an_air_cavity_from_an_opening() {
@@ -65,12 +66,20 @@ fn tells_a_defect_of_the_skull_and_an_air_cavity_from_an_opening() {
     assert_eq!((open, defect, air, soft), (0, 0, 0, 5), "{report:?}");
     assert_eq!(report.over_soft_tissue, soft);
     // The 20 mm hole over the brain at one side (x > 2 mm: 3 columns, fewer than a 10 mm patch
-    // holds) and over a sinus elsewhere: the hole is both, 21 columns, and its soft part is over
-    // the defect.
+    // holds) and over a sinus elsewhere: the soft part is too small to show a hole in the skull
+    // (air joins a defect's patch but does not make one), so it is soft tissue over an opening.
     let (opened_sinus, report) =
         pair_over_hole(OPENING, |p| if p[0] > 2.0 { 35.0 } else { -1000.0 });
-    let [_, defect, air, _] = kinds(&opened_sinus);
-    assert_eq!((defect, air), (3, 18), "{report:?}");
+    let [_, defect, air, soft] = kinds(&opened_sinus);
+    assert_eq!((defect, air, soft), (0, 18, 3), "{report:?}");
+    // Over the brain on the half x > -2 mm (12 columns, more than a 10 mm patch holds) and a
+    // sinus under the rest: a defect that opens the sinus.
+    let (half, report) = pair_over_hole(OPENING, |p| if p[0] > -2.0 { 35.0 } else { -1000.0 });
+    let [_, defect, air, _] = kinds(&half);
+    assert!(
+        defect >= 6 && defect + air == 21,
+        "{defect} {air} {report:?}"
+    );
 }
 
 /// A CT of one column along +z from z = 0 (0.5 mm voxels, 40 mm): each layer (up to its depth
