@@ -1,3 +1,4 @@
+#![cfg(not(target_arch = "wasm32"))]
 //! The import rule of `ARCHITECTURE.md`: which top-level module of `src/` may import which, and no
 //! import circle between files. Reads every `.rs` file under `src/`, takes the paths that start
 //! with `crate::`, `super::` or `self::` (in `use` declarations and inline, outside comments and

@@ -1,3 +1,4 @@
+#![cfg(not(target_arch = "wasm32"))]
 //! DICOM in, against the real tools: the sample CT (NIfTI) written as DICOM series by pydicom,
 //! DCMTK and GDCM (tests/dicom/make_series.py) in explicit and implicit VR little endian,
 //! deflate, JPEG lossless, JPEG 2000 lossless and RLE; axial, oblique, head-first and
