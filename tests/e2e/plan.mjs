@@ -175,7 +175,7 @@ async function main() {
     const automatic = await page.evaluate(() => window.facetwinPlan.state.landmarks);
     check(automatic.length >= 10 && automatic.every((l) => /confidence \d/.test(l.description)),
       `the automatic landmarks load with their confidences (${automatic.length}: ${automatic.map((l) => l.label).join(', ')})`);
-    check((await page.locator('#landmarks li', { hasText: 'pronasale' }).textContent()).includes('confidence'), 'the list shows each one\'s confidence');
+    check((await page.locator('#landmarks li', { hasText: /^pronasale:/ }).textContent()).includes('confidence'), 'the list shows each one\'s confidence');
     await page.click('#load-landmarks');
     await page.waitForFunction(() => document.querySelectorAll('#landmarks li').length === 1);
 
